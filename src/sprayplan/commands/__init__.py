@@ -1,0 +1,30 @@
+"""Subcommands of the ``sprayplan`` program; each module registers one."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from sprayplan.commands import validate
+
+SubParsers = Any  # argparse._SubParsersAction is private
+
+
+@dataclass(frozen=True, slots=True)
+class Command:
+    """A subcommand: its name, one-line help, arguments and handler."""
+
+    name: str
+    help: str
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+    def register(self, sub: SubParsers) -> None:
+        parser = sub.add_parser(self.name, help=self.help, description=self.help)
+        self.add_arguments(parser)
+        parser.set_defaults(run=self.run)
+
+
+COMMANDS = (Command("validate", validate.HELP, validate.add_arguments, validate.run),)

@@ -1,0 +1,259 @@
+"""Side files a mission may name: a CSV of infected points and a GeoJSON of field features.
+
+Both report problems against their own file and line (CSV row numbers, GeoJSON feature
+paths) rather than against the mission file that names them.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from sprayplan.mission.diagnostics import Diagnostics
+from sprayplan.mission.source import KeyPath, SourceMap, json_source_map, read_text
+
+FloatArray = npt.NDArray[np.float64]
+
+_EAST = {"x", "east", "east_m", "e"}
+_NORTH = {"y", "north", "north_m", "n"}
+_LON = {"lon", "lon_deg", "longitude", "lng"}
+_LAT = {"lat", "lat_deg", "latitude"}
+
+
+@dataclass(frozen=True, slots=True)
+class PointsTable:
+    """Points read from a CSV, in the units its header (or the mission) says."""
+
+    points: FloatArray
+    geodetic: bool
+    rows: npt.NDArray[np.int64]  # 1-based line number of each point, for messages
+
+
+def read_points_csv(path: Path, geodetic_default: bool, diag: Diagnostics) -> PointsTable | None:
+    """Read ``x,y`` / ``east_m,north_m`` / ``lon_deg,lat_deg`` rows (header optional).
+
+    Without a header the two columns are in the mission's ``coordinates`` order. Extra
+    columns (an id, a severity) are allowed when there is a header.
+    """
+    try:
+        text = read_text(path)
+    except FileNotFoundError:
+        diag.add(path, None, (), "file not found; check infected_points_csv in the mission")
+        return None
+    except (OSError, UnicodeDecodeError) as exc:
+        diag.add(path, None, (), f"cannot be read ({exc}); save it as UTF-8 CSV")
+        return None
+    rows = list(csv.reader(text.splitlines()))
+    first = next((i for i, r in enumerate(rows) if any(c.strip() for c in r)), None)
+    if first is None:
+        diag.add(path, None, (), "the file is empty; add one point per row", line=1)
+        return None
+    header = [c.strip().lower() for c in rows[first]]
+    geodetic = geodetic_default
+    cols = (0, 1)
+    start = first
+    if not _is_number(header[0]):
+        names = {name: i for i, name in enumerate(header)}
+        pairs = [(_EAST, _NORTH, False), (_LON, _LAT, True)]
+        found = None
+        for xs, ys, geo in pairs:
+            xi = next((names[n] for n in names if n in xs), None)
+            yi = next((names[n] for n in names if n in ys), None)
+            if xi is not None and yi is not None:
+                found = (xi, yi, geo)
+                break
+        if found is None:
+            diag.add(
+                path,
+                None,
+                ("header",),
+                f"header {','.join(header)!r} names no coordinate columns; "
+                "use x,y or east_m,north_m or lon_deg,lat_deg",
+                line=first + 1,
+            )
+            return None
+        cols, geodetic = (found[0], found[1]), found[2]
+        start = first + 1
+    pts: list[tuple[float, float]] = []
+    lines: list[int] = []
+    bad = 0
+    for index in range(start, len(rows)):
+        row = rows[index]
+        if not any(c.strip() for c in row):
+            continue
+        try:
+            x, y = float(row[cols[0]]), float(row[cols[1]])
+            if not (math.isfinite(x) and math.isfinite(y)):
+                raise ValueError("not finite")
+        except (ValueError, IndexError):
+            bad += 1
+            if bad <= 5:
+                shown = ",".join(row)[:40]
+                diag.add(
+                    path,
+                    None,
+                    (f"row {index + 1}",),
+                    f"{shown!r} is not a pair of finite numbers in columns "
+                    f"{cols[0] + 1} and {cols[1] + 1}; fix or delete the row",
+                    line=index + 1,
+                )
+            continue
+        pts.append((x, y))
+        lines.append(index + 1)
+    if bad > 5:
+        diag.add(path, None, (), f"{bad} bad rows in all (first 5 shown); fix them", line=None)
+    if bad:
+        return None
+    return PointsTable(
+        np.asarray(pts, dtype=np.float64).reshape(-1, 2), geodetic, np.asarray(lines, np.int64)
+    )
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+@dataclass(frozen=True, slots=True)
+class RawPolygon:
+    """A polygon as given, before conversion: exterior and holes in input units."""
+
+    file: Path | None
+    source: SourceMap | None
+    path: KeyPath
+    exterior: FloatArray
+    holes: tuple[FloatArray, ...]
+    geodetic: bool
+    name: str = ""
+    buffer_m: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class GeoFeatures:
+    """Field, obstacles and no-spray zones read from a GeoJSON file."""
+
+    fields: list[RawPolygon]
+    obstacles: list[RawPolygon]
+    no_spray: list[RawPolygon]
+
+
+KINDS = ("field", "obstacle", "no_spray")
+
+
+def read_geojson(path: Path, diag: Diagnostics) -> GeoFeatures | None:
+    """Read a FeatureCollection whose features carry ``kind`` (field, obstacle, no_spray).
+
+    Coordinates are WGS84 [lon, lat] (RFC 7946). Polygon holes are kept; MultiPolygons
+    give one polygon per part.
+    """
+    try:
+        text = read_text(path)
+    except FileNotFoundError:
+        diag.add(path, None, (), "file not found; check field_geojson in the mission")
+        return None
+    except (OSError, UnicodeDecodeError) as exc:
+        diag.add(path, None, (), f"cannot be read ({exc}); save it as UTF-8 GeoJSON")
+        return None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        diag.add(path, None, (), f"not valid JSON ({exc.msg}); re-export it", line=exc.lineno)
+        return None
+    source = json_source_map(text)
+    if not isinstance(data, dict) or data.get("type") != "FeatureCollection":
+        diag.add(path, source, ("type",), "expected a GeoJSON FeatureCollection; re-export it")
+        return None
+    features = data.get("features")
+    if not isinstance(features, list):
+        diag.add(path, source, ("features",), "expected a list of features")
+        return None
+    out = GeoFeatures([], [], [])
+    for i, feature in enumerate(features):
+        where: KeyPath = ("features", i)
+        props = feature.get("properties") if isinstance(feature, dict) else None
+        geometry = feature.get("geometry") if isinstance(feature, dict) else None
+        kind = props.get("kind") if isinstance(props, dict) else None
+        if kind not in KINDS:
+            diag.add(
+                path,
+                source,
+                (*where, "properties", "kind"),
+                f"kind must be one of {', '.join(KINDS)}, got {kind!r}; set the property",
+            )
+            continue
+        assert isinstance(props, dict)
+        name = str(props.get("name") or f"{kind} {i}")
+        buffer_m = props.get("buffer_m", 0.0)
+        if kind == "no_spray" and (
+            isinstance(buffer_m, bool)
+            or not isinstance(buffer_m, int | float)
+            or not math.isfinite(buffer_m)
+            or buffer_m < 0
+        ):
+            diag.add(
+                path,
+                source,
+                (*where, "properties", "buffer_m"),
+                f"must be a number >= 0, got {buffer_m!r}",
+            )
+            continue
+        parts = _polygon_parts(geometry)
+        if parts is None:
+            diag.add(
+                path,
+                source,
+                (*where, "geometry"),
+                "expected a Polygon or MultiPolygon with [lon, lat] positions",
+            )
+            continue
+        for k, rings in enumerate(parts):
+            gpath: KeyPath = (*where, "geometry", "coordinates")
+            if len(parts) > 1:
+                gpath = (*gpath, k)
+            raw = RawPolygon(
+                path,
+                source,
+                gpath,
+                rings[0],
+                tuple(rings[1:]),
+                True,
+                name if len(parts) == 1 else f"{name} {k + 1}",
+                float(buffer_m) if kind == "no_spray" else 0.0,
+            )
+            {"field": out.fields, "obstacle": out.obstacles, "no_spray": out.no_spray}[kind].append(
+                raw
+            )
+    return out
+
+
+def _polygon_parts(geometry: object) -> list[list[FloatArray]] | None:
+    if not isinstance(geometry, dict):
+        return None
+    kind, coords = geometry.get("type"), geometry.get("coordinates")
+    polys = [coords] if kind == "Polygon" else coords if kind == "MultiPolygon" else None
+    if not isinstance(polys, list):
+        return None
+    parts: list[list[FloatArray]] = []
+    for poly in polys:
+        if not isinstance(poly, list) or not poly:
+            return None
+        rings: list[FloatArray] = []
+        for ring in poly:
+            try:
+                arr = np.asarray([p[:2] for p in ring], dtype=np.float64)
+            except (TypeError, ValueError, IndexError):
+                return None
+            if arr.ndim != 2 or arr.shape[1] != 2 or not np.isfinite(arr).all():
+                return None
+            rings.append(arr)
+        parts.append(rings)
+    return parts

@@ -1,0 +1,56 @@
+"""The validated mission: what every later stage reads, in local ENU metres."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+from shapely.geometry import Polygon
+
+from sprayplan.errors import Problem
+from sprayplan.geo import LocalFrame
+from sprayplan.mission.schema import FlightConfig, PlanningConfig, SprayConfig, VehicleSpec
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Area:
+    """A named polygon in local metres (an obstacle, or a no-spray zone with its buffer)."""
+
+    name: str
+    polygon: Polygon
+    buffer_m: float = 0.0
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class MissionSpec:
+    """A mission that passed validation.
+
+    Geometry is in the local ENU frame about ``frame`` (x east, y north, metres).
+    ``infected_points_m`` is (N, 2) float64 [east_m, north_m] of every infected plant read,
+    including those that cannot be sprayed (they are warned about, then reported by the
+    planner). Overlapping obstacles have already been merged into one.
+    """
+
+    name: str
+    description: str
+    source: Path | None
+    coordinates: Literal["local", "geodetic"]
+    frame: LocalFrame
+    field: Polygon
+    obstacles: tuple[Area, ...]
+    no_spray_zones: tuple[Area, ...]
+    infected_points_m: npt.NDArray[np.float64]
+    home_m: tuple[float, float]
+    vehicle: VehicleSpec
+    spray: SprayConfig
+    planning: PlanningConfig
+    flight: FlightConfig
+    warnings: tuple[Problem, ...] = ()
+
+    @property
+    def sweep_half_width_m(self) -> float:
+        """R: half the strip width (see :class:`VehicleSpec`)."""
+        return self.vehicle.sweep_half_width_m

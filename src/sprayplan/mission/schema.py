@@ -1,0 +1,252 @@
+"""The mission file's schema: every key, its type, range, default and meaning.
+
+The section dataclasses (:class:`VehicleSpec`, :class:`SprayConfig`, :class:`PlanningConfig`,
+:class:`FlightConfig`) are plain frozen dataclasses validated by pydantic, and travel
+unchanged into the planner and the vehicle edge, so a key is defined in exactly one place.
+The field descriptions are the mission file reference in README.md
+(:func:`sprayplan.mission.reference.schema_reference` renders them).
+
+Numbers are strict: ``"3"`` or ``true`` where a number belongs is an error, not a guess.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from annotated_types import Len
+from pydantic import BaseModel, ConfigDict, Field, Strict, field_validator
+from pydantic.dataclasses import dataclass
+
+Number = Annotated[float, Strict()]
+Text = Annotated[str, Strict()]
+Point = Annotated[list[Number], Len(2, 2)]
+Ring = Annotated[list[Point], Len(min_length=3)]
+
+_SECTION = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+CONNECTION_SCHEMES = ("udpin", "udpout", "udp", "tcpin", "tcpout", "tcp", "serial", "raw")
+
+
+@dataclass(frozen=True, slots=True, config=_SECTION)
+class Origin:
+    """Ground point of the local frame (x east, y north, metres)."""
+
+    lat_deg: Number = Field(ge=-90.0, le=90.0, description="Latitude of the local origin, WGS84.")
+    lon_deg: Number = Field(
+        ge=-180.0, le=180.0, description="Longitude of the local origin, WGS84."
+    )
+    alt_amsl_m: Number = Field(
+        default=0.0, ge=-500.0, le=9000.0, description="Ground altitude above mean sea level there."
+    )
+
+
+@dataclass(frozen=True, slots=True, config=_SECTION)
+class VehicleSpec:
+    """What the multicopter and its sprayer can do.
+
+    e = tracking_tolerance_m, c = corridor_half_width_m and the sweep half-width
+    R = spray_radius_m - e - c (must be positive): strips are 2R wide, the planned
+    trajectory stays within c of the sweep lines and the vehicle within e of the trajectory,
+    so the footprint still reaches every point of each strip.
+    """
+
+    spray_radius_m: Number = Field(
+        gt=0.0, le=50.0, description="Radius of the ground footprint sprayed around the vehicle."
+    )
+    tracking_tolerance_m: Number = Field(
+        default=0.3,
+        ge=0.0,
+        le=10.0,
+        description="How far the vehicle may be from its planned trajectory.",
+    )
+    corridor_half_width_m: Number = Field(
+        default=0.3,
+        ge=0.0,
+        le=10.0,
+        description="How far the planned trajectory may leave the straight sweep lines.",
+    )
+    spray_altitude_m: Number = Field(
+        default=3.0,
+        gt=0.0,
+        le=120.0,
+        description="Height above ground while spraying and in transit.",
+    )
+    spray_speed_m_s: Number = Field(
+        default=3.0, gt=0.0, le=30.0, description="Ground speed along spray lines."
+    )
+    max_speed_m_s: Number = Field(
+        default=8.0, gt=0.0, le=30.0, description="Speed limit anywhere on the trajectory."
+    )
+    max_accel_m_s2: Number = Field(
+        default=2.5, gt=0.0, le=20.0, description="Horizontal acceleration limit."
+    )
+
+    @property
+    def sweep_half_width_m(self) -> float:
+        """R = spray_radius_m - tracking_tolerance_m - corridor_half_width_m."""
+        return self.spray_radius_m - self.tracking_tolerance_m - self.corridor_half_width_m
+
+
+@dataclass(frozen=True, slots=True, config=_SECTION)
+class SprayConfig:
+    """The spray actuator and the liquid."""
+
+    actuator: int = Field(
+        default=1,
+        ge=1,
+        le=16,
+        strict=True,
+        description="Actuator (PX4) or servo (ArduPilot) number.",
+    )
+    on_value: Number = Field(default=1.0, description="Actuator value that turns the spray on.")
+    off_value: Number = Field(default=-1.0, description="Actuator value that turns the spray off.")
+    latency_s: Number = Field(
+        default=0.3,
+        ge=0.0,
+        le=5.0,
+        description="Delay from command to liquid on the ground; commands are issued this early.",
+    )
+    flow_l_min: Number | None = Field(
+        default=None,
+        gt=0.0,
+        le=100.0,
+        description="Pump flow when on (L/min); enables rate figures.",
+    )
+
+
+@dataclass(frozen=True, slots=True, config=_SECTION)
+class PlanningConfig:
+    """How regions, strips and the trajectory are built."""
+
+    cluster_distance_m: Number = Field(
+        default=8.0,
+        gt=0.0,
+        le=1000.0,
+        description="Single-linkage: points closer than this cluster.",
+    )
+    region_shape: Literal["convex", "concave"] = Field(
+        default="convex", description="Region around a cluster: convex hull or concave boundary."
+    )
+    concave_ratio: Number = Field(
+        default=0.3,
+        ge=0.0,
+        le=1.0,
+        description="Concave boundary tightness (0 tightest, 1 = hull).",
+    )
+    region_margin_m: Number = Field(
+        default=1.0, ge=0.0, le=100.0, description="Each region is grown by this around its points."
+    )
+    obstacle_clearance_m: Number = Field(
+        default=1.0,
+        ge=0.0,
+        le=100.0,
+        description="Kept from obstacles and the field edge beyond the tracking tolerance.",
+    )
+    sweep_angle_deg: Number | Literal["auto"] = Field(
+        default="auto", description="'auto' (fewest strips per piece) or a fixed sweep direction."
+    )
+    trajectory: Literal["continuous", "stop_at_waypoints"] = Field(
+        default="continuous",
+        description="Fly through waypoints, or stop at each (the paper's rest-to-rest legs).",
+    )
+    setpoint_rate_hz: Number = Field(
+        default=20.0, ge=1.0, le=100.0, description="Rate of offboard setpoints."
+    )
+
+    @field_validator("sweep_angle_deg", mode="before")
+    @classmethod
+    def _angle_or_auto(cls, value: object) -> object:
+        if value == "auto":
+            return value
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"expected 'auto' or an angle in degrees, got {value!r}")
+        return value
+
+
+@dataclass(frozen=True, slots=True, config=_SECTION)
+class FlightConfig:
+    """How to reach and fly the vehicle."""
+
+    autopilot: Literal["px4", "ardupilot"] = Field(default="px4", description="Autopilot firmware.")
+    connection: Text = Field(
+        default="udpin://0.0.0.0:14540",
+        description="MAVSDK connection URL (udpin://, tcpout://, ...).",
+    )
+    mode: Literal["offboard", "mission"] = Field(
+        default="offboard", description="Stream setpoints (offboard) or upload a mission."
+    )
+    end: Literal["land", "rtl", "hold"] = Field(
+        default="land", description="What the vehicle does after the last leg."
+    )
+
+    @field_validator("connection")
+    @classmethod
+    def _known_scheme(cls, value: str) -> str:
+        scheme, sep, rest = value.partition("://")
+        if not sep or scheme not in CONNECTION_SCHEMES or not rest:
+            raise ValueError(
+                f"{value!r} is not a MAVSDK connection URL; "
+                f"write e.g. udpin://0.0.0.0:14540 (schemes: {', '.join(CONNECTION_SCHEMES)})"
+            )
+        return value
+
+
+class Obstacle(BaseModel):
+    """A polygon the vehicle never enters (any simple polygon, non-convex allowed)."""
+
+    model_config = _SECTION
+    name: Text = Field(description="Shown in messages and plots.")
+    polygon: Ring = Field(description="Outline, 3 or more points.")
+
+
+class NoSprayZone(BaseModel):
+    """A polygon the spray footprint must keep ``buffer_m`` away from."""
+
+    model_config = _SECTION
+    name: Text = Field(description="Shown in messages and plots.")
+    polygon: Ring = Field(description="Outline, 3 or more points.")
+    buffer_m: Number = Field(
+        default=0.0, ge=0.0, le=1000.0, description="Extra distance kept from it."
+    )
+
+
+class MissionDocument(BaseModel):
+    """The mission file as written, before coordinates are converted and geometry checked."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    name: Text = Field(min_length=1, max_length=80, description="Mission name.")
+    description: Text = Field(default="", description="Free text for the operator.")
+    origin: Origin = Field(description="Ground point of the local frame.")
+    coordinates: Literal["local", "geodetic"] = Field(
+        default="local",
+        description="local: [east_m, north_m] from origin; geodetic: [lon_deg, lat_deg].",
+    )
+    field: Ring | None = Field(
+        default=None, description="Field boundary; the vehicle stays inside."
+    )
+    field_geojson: Text | None = Field(
+        default=None,
+        description="GeoJSON file (WGS84) with features of kind field/obstacle/no_spray.",
+    )
+    obstacles: list[Obstacle] = Field(
+        default_factory=list, description="Areas the vehicle never enters."
+    )
+    no_spray_zones: list[NoSprayZone] = Field(
+        default_factory=list, description="Areas the spray must keep buffer_m away from."
+    )
+    infected_points: list[Point] | None = Field(
+        default=None, description="Coordinates of infected plants."
+    )
+    infected_points_csv: Text | None = Field(
+        default=None, description="CSV of infected plants, path relative to the mission file."
+    )
+    home: Point | None = Field(
+        default=None, description="Take-off and landing point; default the origin."
+    )
+    vehicle: VehicleSpec = Field(description="Vehicle and sprayer.")
+    spray: SprayConfig = Field(default_factory=lambda: SprayConfig(), description="Spray actuator.")
+    planning: PlanningConfig = Field(
+        default_factory=lambda: PlanningConfig(), description="Planner."
+    )
+    flight: FlightConfig = Field(default_factory=lambda: FlightConfig(), description="Flight.")
