@@ -49,6 +49,10 @@ MIN_POINT_REGION_RADIUS_M = 0.5
 #: the chords are inside it: a grown keep-out is slightly larger, never smaller, when it
 #: is subtracted; a grown reach is slightly smaller, never larger).
 QUAD_SEGS = 8
+#: Keep-outs (obstacles and no-spray zones grown by a distance) use mitred corners: a
+#: superset of the round offset (safe), with far fewer vertices, so the target and free
+#: space gain fewer reflex corners and the decomposition fewer pieces.
+MITRE_LIMIT = 2.0
 #: Areas below this (m^2) are numerical dust from set operations and are dropped.
 DUST_AREA_M2 = 1e-6
 
@@ -205,6 +209,13 @@ def as_multipolygon(geom: BaseGeometry) -> MultiPolygon:
     return MultiPolygon(polys)
 
 
+def _grow(poly: Polygon, distance_m: float) -> BaseGeometry:
+    """A keep-out: ``poly`` grown by at least ``distance_m`` everywhere (mitred corners)."""
+    if distance_m <= 0:
+        return poly
+    return poly.buffer(distance_m, join_style="mitre", mitre_limit=MITRE_LIMIT)
+
+
 def build_targets(spec: MissionSpec) -> Targets:
     """Clusters, regions, free space, spray-leg space, the target and what is left out."""
     vehicle, planning = spec.vehicle, spec.planning
@@ -221,23 +232,15 @@ def build_targets(spec: MissionSpec) -> Targets:
         planning.region_margin_m,
     )
     obstacles = shapely.union_all([a.polygon for a in spec.obstacles])
-    grown_obstacles = shapely.union_all(
-        [a.polygon.buffer(keep_m, quad_segs=QUAD_SEGS) for a in spec.obstacles]
-    )
+    grown_obstacles = shapely.union_all([_grow(a.polygon, keep_m) for a in spec.obstacles])
     free = shapely.make_valid(spec.field.buffer(-keep_m, quad_segs=QUAD_SEGS)).difference(
         grown_obstacles
     )
     zone_target_keepout = shapely.union_all(
-        [
-            z.polygon.buffer(z.buffer_m + vehicle.spray_radius_m + e, quad_segs=QUAD_SEGS)
-            for z in spec.no_spray_zones
-        ]
+        [_grow(z.polygon, z.buffer_m + vehicle.spray_radius_m + e) for z in spec.no_spray_zones]
     )
     zone_leg_keepout = shapely.union_all(
-        [
-            z.polygon.buffer(z.buffer_m + vehicle.spray_radius_m + e + c, quad_segs=QUAD_SEGS)
-            for z in spec.no_spray_zones
-        ]
+        [_grow(z.polygon, z.buffer_m + vehicle.spray_radius_m + e + c) for z in spec.no_spray_zones]
     )
     leg_space = free.buffer(-c, quad_segs=QUAD_SEGS) if c > 0 else free
     leg_space = leg_space.difference(zone_leg_keepout)

@@ -1,0 +1,367 @@
+"""Paper section II: split the target into a minimum number of convex pieces.
+
+Pieces are cut along diagonals between the polygon's own vertices (no new vertices), as in
+Greene's and Keil's algorithms. Two methods, sharing one local criterion:
+
+**The criterion.** Diagonals split a polygon (holes allowed) into faces that are all convex
+and hole-free exactly when, at every vertex, each angle between consecutive incident edges
+(boundary edges or chosen diagonals, inside the polygon) is at most 180 degrees: a face's
+angles all sit at polygon vertices, and a face with a hole would need an angle over 180
+along that hole. Only reflex vertices constrain anything, and every diagonal of an optimal
+partition may be assumed to have a reflex endpoint (a diagonal between two convex vertices
+can always be dropped), so the candidates are the reflex-vertex diagonals (Keil's
+observation).
+
+**exact**: a 0/1 integer program over those candidates, solved by HiGHS (scipy's ``milp``)
+with proven optimality: minimise the number of diagonals subject to, at each reflex
+vertex, "after every present edge, another present edge follows within 180 degrees", and
+no two chosen diagonals crossing (added lazily, only for crossings the solver actually
+picks; they are few). For a polygon with h holes the pieces number ``diagonals + 1 - h``,
+so minimising diagonals minimises pieces there too. This is exact for hole-free polygons
+(where Greene's O(n^4) or Keil's O(n r^2 log r) dynamic programs are the textbook route)
+and, unlike them, also for polygons with holes, where the problem is NP-hard: the solve
+runs under a time limit and, past it, the method falls back.
+
+**Hertel-Mehlhorn**: triangulate (constrained Delaunay, holes respected), then drop every
+diagonal whose removal keeps both endpoints' angles at most 180 degrees. Linear after the
+triangulation and at most 4x the optimum; used as the fallback and as the upper bound the
+exact result is checked against (the fewer pieces win).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+import shapely
+from scipy.optimize import Bounds, LinearConstraint, milp
+from scipy.sparse import coo_matrix, csr_matrix
+from shapely.geometry import LineString, MultiLineString, Polygon
+from shapely.geometry.polygon import orient
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Angles within this of 180 degrees count as straight (collinear boundary points).
+ANGLE_EPS_RAD = 1e-9
+#: A polygon's vertices are taken as distinct above this distance (m).
+VERTEX_EPS_M = 1e-9
+
+Method = Literal["exact", "hertel_mehlhorn"]
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Decomposition:
+    """Convex pieces of one polygon and how they were found."""
+
+    pieces: tuple[Polygon, ...]
+    method: Method
+    optimal: bool  # proven minimum
+    solve_time_s: float
+    note: str = ""
+
+
+@dataclass(slots=True)
+class _Vertices:
+    """All ring vertices of a polygon, interior on the left of every ring edge."""
+
+    xy: FloatArray  # (V, 2)
+    prev: npt.NDArray[np.int64]
+    next: npt.NDArray[np.int64]
+    ring: npt.NDArray[np.int64]
+    edges: list[tuple[int, int]] = field(default_factory=list)
+
+    @classmethod
+    def of(cls, poly: Polygon) -> _Vertices:
+        poly = orient(poly, 1.0)  # exterior CCW, holes CW: interior always on the left
+        xy_parts, prev, nxt, ring = [], [], [], []
+        offset = 0
+        for k, r in enumerate([poly.exterior, *poly.interiors]):
+            pts = np.asarray(r.coords, dtype=np.float64)[:-1]
+            n = len(pts)
+            idx = np.arange(n)
+            xy_parts.append(pts)
+            prev.append(offset + (idx - 1) % n)
+            nxt.append(offset + (idx + 1) % n)
+            ring.append(np.full(n, k))
+            offset += n
+        xy = np.vstack(xy_parts)
+        out = cls(xy, np.concatenate(prev), np.concatenate(nxt), np.concatenate(ring))
+        out.edges = [(int(i), int(j)) for i, j in enumerate(out.next)]
+        return out
+
+    def interior_angle(self) -> FloatArray:
+        """Interior angle at each vertex, in (0, 2 pi)."""
+        a = self.xy[self.next] - self.xy
+        b = self.xy[self.prev] - self.xy
+        return np.asarray(
+            np.mod(np.arctan2(b[:, 1], b[:, 0]) - np.arctan2(a[:, 1], a[:, 0]), 2 * np.pi)
+        )
+
+    def offset_angle(self, v: int, w: npt.NDArray[np.int64]) -> FloatArray:
+        """Angle of each direction v->w, counter-clockwise from the edge v->next(v)."""
+        base = self.xy[self.next[v]] - self.xy[v]
+        d = self.xy[w] - self.xy[v]
+        ang = np.arctan2(d[:, 1], d[:, 0]) - np.arctan2(base[1], base[0])
+        return np.asarray(np.mod(ang, 2 * np.pi))
+
+
+def _clean(poly: Polygon) -> Polygon:
+    """Drop repeated and collinear vertices (they would be fake reflex/convex corners)."""
+    cleaned = shapely.remove_repeated_points(poly, VERTEX_EPS_M).simplify(0.0)
+    return orient(cleaned if isinstance(cleaned, Polygon) else poly, 1.0)
+
+
+def _candidate_diagonals(
+    verts: _Vertices, poly: Polygon, reflex: npt.NDArray[np.bool_]
+) -> npt.NDArray[np.int64]:
+    """(D, 2) diagonals with a reflex endpoint whose interior lies inside the polygon."""
+    n = len(verts.xy)
+    ii, jj = np.triu_indices(n, k=1)
+    keep = (reflex[ii] | reflex[jj]) & (verts.next[ii] != jj) & (verts.prev[ii] != jj)
+    ii, jj = ii[keep], jj[keep]
+    if len(ii) == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    p, q = verts.xy[ii], verts.xy[jj]
+    # inside near each endpoint: the direction lies within the interior wedge there
+    ang = verts.interior_angle()
+    ok = np.ones(len(ii), dtype=bool)
+    for a, b in ((ii, jj), (jj, ii)):
+        base = verts.xy[verts.next[a]] - verts.xy[a]
+        d = verts.xy[b] - verts.xy[a]
+        off = np.mod(np.arctan2(d[:, 1], d[:, 0]) - np.arctan2(base[:, 1], base[:, 0]), 2 * np.pi)
+        ok &= (off > ANGLE_EPS_RAD) & (off < ang[a] - ANGLE_EPS_RAD)
+    ii, jj, p, q = ii[ok], jj[ok], p[ok], q[ok]
+    # no boundary edge (other than those at the endpoints) touched or crossed
+    e0 = verts.xy
+    e1 = verts.xy[verts.next]
+    ea, eb = np.arange(n), verts.next
+    clear = np.ones(len(ii), dtype=bool)
+    chunk = max(1, 2_000_000 // max(n, 1))
+    for s in range(0, len(ii), chunk):
+        sl = slice(s, s + chunk)
+        hit = _touches(p[sl, None, :], q[sl, None, :], e0[None, :, :], e1[None, :, :])
+        own = (
+            (ea[None, :] == ii[sl, None])
+            | (eb[None, :] == ii[sl, None])
+            | (ea[None, :] == jj[sl, None])
+            | (eb[None, :] == jj[sl, None])
+        )
+        clear[sl] = ~np.any(hit & ~own, axis=1)
+    ii, jj = ii[clear], jj[clear]
+    # a vertex lying on the open segment (collinear pass-through) also disqualifies it
+    if len(ii):
+        mids = shapely.points(0.5 * (verts.xy[ii] + verts.xy[jj]))
+        inside = shapely.contains(poly, mids)
+        ii, jj = ii[inside], jj[inside]
+    return np.column_stack([ii, jj]).astype(np.int64)
+
+
+def _cross(o: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
+    return np.asarray(
+        (a[..., 0] - o[..., 0]) * (b[..., 1] - o[..., 1])
+        - (a[..., 1] - o[..., 1]) * (b[..., 0] - o[..., 0])
+    )
+
+
+def _touches(p: FloatArray, q: FloatArray, r: FloatArray, s: FloatArray) -> npt.NDArray[np.bool_]:
+    """Segments pq and rs intersect or touch (closed segments), broadcast."""
+    d1, d2 = _cross(r, s, p), _cross(r, s, q)
+    d3, d4 = _cross(p, q, r), _cross(p, q, s)
+    scale = 1e-12 * (np.abs(q - p).sum(axis=-1) + np.abs(s - r).sum(axis=-1)) ** 2
+    proper = (d1 * d2 <= scale) & (d3 * d4 <= scale)
+    # collinear, non-overlapping segments satisfy the test above spuriously: check boxes
+    box = np.all(
+        (np.maximum(p, q) >= np.minimum(r, s) - 1e-12)
+        & (np.minimum(p, q) <= np.maximum(r, s) + 1e-12),
+        axis=-1,
+    )
+    return np.asarray(proper & box)
+
+
+def _crossing_pairs(diagonals: npt.NDArray[np.int64], xy: FloatArray) -> npt.NDArray[np.int64]:
+    """(K, 2) index pairs d1 < d2 of diagonals that cross at an interior point."""
+    m = len(diagonals)
+    p, q = xy[diagonals[:, 0]], xy[diagonals[:, 1]]
+    out = []
+    chunk = max(1, 4_000_000 // max(m, 1))
+    for s in range(0, m, chunk):
+        sl = slice(s, min(m, s + chunk))
+        d1 = _cross(p[None, :], q[None, :], p[sl, None])
+        d2 = _cross(p[None, :], q[None, :], q[sl, None])
+        d3 = _cross(p[sl, None], q[sl, None], p[None, :])
+        d4 = _cross(p[sl, None], q[sl, None], q[None, :])
+        hit = (d1 * d2 < 0) & (d3 * d4 < 0)
+        shared = (
+            (diagonals[sl, None, 0] == diagonals[None, :, 0])
+            | (diagonals[sl, None, 0] == diagonals[None, :, 1])
+            | (diagonals[sl, None, 1] == diagonals[None, :, 0])
+            | (diagonals[sl, None, 1] == diagonals[None, :, 1])
+        )
+        r, c = np.nonzero(hit & ~shared)
+        r = r + s
+        keep = r < c
+        out.append(np.column_stack([r[keep], c[keep]]))
+    return np.vstack(out).astype(np.int64) if out else np.zeros((0, 2), dtype=np.int64)
+
+
+def _angle_rows(
+    verts: _Vertices, diagonals: npt.NDArray[np.int64], reflex_idx: npt.NDArray[np.int64]
+) -> tuple[csr_matrix, FloatArray]:
+    """Rows A, lower bounds lb of "A x >= lb": the 180-degree rule at every reflex vertex."""
+    ang = verts.interior_angle()
+    at: dict[int, list[int]] = defaultdict(list)
+    for d, (i, j) in enumerate(diagonals):
+        at[int(i)].append(d)
+        at[int(j)].append(d)
+    rows, cols, vals, lbs = [], [], [], []
+    r = 0
+    for v in reflex_idx:
+        v = int(v)
+        ds = np.asarray(at.get(v, []), dtype=np.int64)
+        others = np.where(diagonals[ds, 0] == v, diagonals[ds, 1], diagonals[ds, 0])
+        phi = verts.offset_angle(v, others) if len(ds) else np.zeros(0)
+        alpha = ang[v]
+        # start directions: the boundary edge (phi = 0, always present) and each diagonal
+        starts = [(-1, 0.0)] + [(int(d), float(p)) for d, p in zip(ds, phi, strict=True)]
+        for s, phi_s in starts:
+            if phi_s + np.pi >= alpha - ANGLE_EPS_RAD:
+                continue  # the other boundary edge closes the gap
+            window = ds[(phi > phi_s + ANGLE_EPS_RAD) & (phi <= phi_s + np.pi + ANGLE_EPS_RAD)]
+            # sum(window) - x_s >= 0   (boundary start: sum(window) >= 1)
+            for d in window:
+                rows.append(r)
+                cols.append(int(d))
+                vals.append(1.0)
+            if s >= 0:
+                rows.append(r)
+                cols.append(s)
+                vals.append(-1.0)
+                lbs.append(0.0)
+            else:
+                lbs.append(1.0)
+            r += 1
+    a = coo_matrix((vals, (rows, cols)), shape=(r, len(diagonals))).tocsr()
+    return a, np.asarray(lbs, dtype=np.float64)
+
+
+def _faces(poly: Polygon, verts: _Vertices, chosen: list[tuple[int, int]]) -> tuple[Polygon, ...]:
+    lines = [LineString(r.coords) for r in [poly.exterior, *poly.interiors]]
+    lines += [LineString([verts.xy[i], verts.xy[j]]) for i, j in chosen]
+    faces = [
+        orient(f, 1.0)
+        for f in shapely.get_parts(
+            shapely.polygonize(shapely.get_parts(shapely.unary_union(MultiLineString(lines))))
+        )
+        if isinstance(f, Polygon) and f.area > 0 and poly.covers(f.representative_point())
+    ]
+    return tuple(sorted(faces, key=lambda f: (round(f.bounds[0], 9), round(f.bounds[1], 9))))
+
+
+def exact_partition(poly: Polygon, time_limit_s: float = 1.0) -> Decomposition | None:
+    """Minimum convex partition by integer programming; None if no proof in time."""
+    t0 = time.perf_counter()
+    poly = _clean(poly)
+    verts = _Vertices.of(poly)
+    reflex = verts.interior_angle() > np.pi + ANGLE_EPS_RAD
+    if not reflex.any():
+        return Decomposition((poly,), "exact", True, time.perf_counter() - t0)
+    diagonals = _candidate_diagonals(verts, poly, reflex)
+    a, lb = _angle_rows(verts, diagonals, np.flatnonzero(reflex))
+    constraints = [LinearConstraint(a, lb, np.inf)]
+    m = len(diagonals)
+    crossings = _crossing_pairs(diagonals, verts.xy)
+    partners: dict[int, list[int]] = defaultdict(list)
+    for k, (d1, d2) in enumerate(crossings):
+        partners[int(d1)].append(k)
+        partners[int(d2)].append(k)
+    active: set[int] = set()  # crossing constraints in the model, by row of ``crossings``
+    c = np.ones(m)
+    while True:
+        left = time_limit_s - (time.perf_counter() - t0)
+        if left <= 0:
+            return None
+        all_cons = constraints
+        if active:
+            pairs = crossings[sorted(active)]
+            rows = np.repeat(np.arange(len(pairs)), 2)
+            cut_a = csr_matrix(
+                (np.ones(2 * len(pairs)), (rows, pairs.ravel())), shape=(len(pairs), m)
+            )
+            all_cons = [*constraints, LinearConstraint(cut_a, -np.inf, 1.0)]
+        res = milp(
+            c,
+            constraints=all_cons,
+            integrality=np.ones(m),
+            bounds=Bounds(0, 1),
+            options={"time_limit": left, "disp": False},
+        )
+        if res.status != 0 or res.x is None:
+            return None
+        picked = res.x > 0.5
+        violated = picked[crossings[:, 0]] & picked[crossings[:, 1]] if len(crossings) else []
+        if not np.any(violated):
+            chosen = [(int(i), int(j)) for i, j in diagonals[picked]]
+            return Decomposition(
+                _faces(poly, verts, chosen), "exact", True, time.perf_counter() - t0
+            )
+        # Forbid, for every diagonal in a violated pair, all crossings with it at once.
+        for row in np.flatnonzero(violated):
+            for d in crossings[row]:
+                active.update(partners[int(d)])
+
+
+def hertel_mehlhorn(poly: Polygon) -> Decomposition:
+    """Triangulate, then drop every diagonal not needed for convexity."""
+    t0 = time.perf_counter()
+    poly = _clean(poly)
+    verts = _Vertices.of(poly)
+    index = {(round(x, 12), round(y, 12)): k for k, (x, y) in enumerate(verts.xy)}
+    boundary = {tuple(sorted(e)) for e in verts.edges}
+    diagonals: set[tuple[int, int]] = set()
+    for tri in shapely.get_parts(shapely.constrained_delaunay_triangles(poly)):
+        ids = [index[(round(x, 12), round(y, 12))] for x, y in np.asarray(tri.exterior.coords)[:-1]]
+        for k in range(3):
+            e = tuple(sorted((ids[k], ids[(k + 1) % 3])))
+            if e not in boundary:
+                diagonals.add((e[0], e[1]))
+    ang = verts.interior_angle()
+    incident: dict[int, set[int]] = defaultdict(set)
+    for i, j in diagonals:
+        incident[i].add(j)
+        incident[j].add(i)
+
+    def needed_at(v: int, w: int) -> bool:
+        others = np.asarray(sorted(incident[v] - {w}), dtype=np.int64)
+        phis = np.sort(verts.offset_angle(v, others)) if len(others) else np.zeros(0)
+        cuts = np.concatenate([[0.0], phis, [ang[v]]])
+        return bool(np.max(np.diff(cuts)) > np.pi + ANGLE_EPS_RAD)
+
+    for i, j in sorted(diagonals):
+        if not needed_at(i, j) and not needed_at(j, i):
+            incident[i].discard(j)
+            incident[j].discard(i)
+    chosen = sorted({(min(i, j), max(i, j)) for i in incident for j in incident[i]})
+    return Decomposition(
+        _faces(poly, verts, chosen), "hertel_mehlhorn", False, time.perf_counter() - t0
+    )
+
+
+def convex_partition(poly: Polygon, time_limit_s: float = 1.0) -> Decomposition:
+    """Fewest convex pieces found: exact when proven in time, else Hertel-Mehlhorn."""
+    fast = hertel_mehlhorn(poly)
+    if len(fast.pieces) == 1:
+        return Decomposition(fast.pieces, "exact", True, fast.solve_time_s)
+    exact = exact_partition(poly, time_limit_s)
+    if exact is not None and len(exact.pieces) <= len(fast.pieces):
+        return exact
+    return Decomposition(
+        fast.pieces,
+        "hertel_mehlhorn",
+        False,
+        fast.solve_time_s,
+        note=f"exact partition not proven within {time_limit_s:g} s; Hertel-Mehlhorn used",
+    )
