@@ -51,6 +51,19 @@ class Diagnostics:
         return [p for p in self.problems if p.severity == "warning"]
 
 
+def read_input(diag: Diagnostics, path: Path, named_by: str, kind: str) -> str | None:
+    """The UTF-8 text of an input file, or None with the reason recorded."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        diag.add(path, None, (), f"file not found; check {named_by}")
+    except IsADirectoryError:
+        diag.add(path, None, (), f"is a folder; give the {kind} file")
+    except (OSError, UnicodeDecodeError) as exc:
+        diag.add(path, None, (), f"cannot be read ({exc}); save it as UTF-8 {kind}")
+    return None
+
+
 def _show(value: Any) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"

@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from sprayplan.mission.diagnostics import Diagnostics
-from sprayplan.mission.source import KeyPath, SourceMap, json_source_map, read_text
+from sprayplan.mission.diagnostics import Diagnostics, read_input
+from sprayplan.mission.source import KeyPath, SourceMap, json_source_map
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -41,13 +41,8 @@ def read_points_csv(path: Path, geodetic_default: bool, diag: Diagnostics) -> Po
     Without a header the two columns are in the mission's ``coordinates`` order. Extra
     columns (an id, a severity) are allowed when there is a header.
     """
-    try:
-        text = read_text(path)
-    except FileNotFoundError:
-        diag.add(path, None, (), "file not found; check infected_points_csv in the mission")
-        return None
-    except (OSError, UnicodeDecodeError) as exc:
-        diag.add(path, None, (), f"cannot be read ({exc}); save it as UTF-8 CSV")
+    text = read_input(diag, path, "infected_points_csv in the mission", "CSV")
+    if text is None:
         return None
     rows = list(csv.reader(text.splitlines()))
     first = next((i for i, r in enumerate(rows) if any(c.strip() for c in r)), None)
@@ -155,13 +150,8 @@ def read_geojson(path: Path, diag: Diagnostics) -> GeoFeatures | None:
     Coordinates are WGS84 [lon, lat] (RFC 7946). Polygon holes are kept; MultiPolygons
     give one polygon per part.
     """
-    try:
-        text = read_text(path)
-    except FileNotFoundError:
-        diag.add(path, None, (), "file not found; check field_geojson in the mission")
-        return None
-    except (OSError, UnicodeDecodeError) as exc:
-        diag.add(path, None, (), f"cannot be read ({exc}); save it as UTF-8 GeoJSON")
+    text = read_input(diag, path, "field_geojson in the mission", "GeoJSON")
+    if text is None:
         return None
     try:
         data = json.loads(text)

@@ -29,11 +29,11 @@ from shapely.geometry.polygon import orient
 
 from sprayplan.errors import MissionError, Problem
 from sprayplan.geo import LocalFrame
-from sprayplan.mission.diagnostics import Diagnostics, report_validation_error
+from sprayplan.mission.diagnostics import Diagnostics, read_input, report_validation_error
 from sprayplan.mission.inputs import RawPolygon, read_geojson, read_points_csv
 from sprayplan.mission.model import Area, MissionSpec
 from sprayplan.mission.schema import MissionDocument
-from sprayplan.mission.source import KeyPath, SourceError, SourceMap, load_yaml, read_text
+from sprayplan.mission.source import KeyPath, SourceError, SourceMap, load_yaml
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -62,16 +62,8 @@ def check_mission(path: Path | str) -> tuple[MissionSpec | None, list[Problem]]:
 
 
 def _check(path: Path, diag: Diagnostics) -> MissionSpec | None:
-    try:
-        text = read_text(path)
-    except FileNotFoundError:
-        diag.add(path, None, (), "file not found; check the path")
-        return None
-    except IsADirectoryError:
-        diag.add(path, None, (), "is a folder; give the mission's .yaml file")
-        return None
-    except (OSError, UnicodeDecodeError) as exc:
-        diag.add(path, None, (), f"cannot be read ({exc}); save it as UTF-8 YAML")
+    text = read_input(diag, path, "the path", "mission YAML")
+    if text is None:
         return None
     try:
         data, source = load_yaml(text)

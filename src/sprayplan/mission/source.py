@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import yaml
@@ -134,8 +133,3 @@ def json_source_map(text: str) -> SourceMap:
             loader.dispose()
     except yaml.YAMLError:
         return SourceMap(None)
-
-
-def read_text(path: Path) -> str:
-    """Read a UTF-8 text file; OSError and UnicodeDecodeError propagate to the caller."""
-    return path.read_text(encoding="utf-8")
