@@ -204,7 +204,7 @@ CASES: list[tuple[str, tuple[str, str], str, str, str]] = [
         ("  - [100, 80]\n  - [0, 80]\n", "  - [0, 60]\n  - [100, 80]\n"),
         "field[1]",
         "[100, 0]",
-        "crosses itself at [42.85714, 34.28571] m: edge 1->2 meets edge 3->0",
+        "crosses itself at [42.85714, 34.28571]: edge 1->2 meets edge 3->0",
     ),
     (
         "point-wrong-length",

@@ -37,6 +37,8 @@ from sprayplan.mission.source import KeyPath, SourceError, SourceMap, load_yaml
 
 FloatArray = npt.NDArray[np.float64]
 
+#: Polygons with more vertices than this are not searched for the crossing edge pair.
+MAX_CROSSING_SEARCH = 5000
 #: Geodetic input farther than this from the origin is taken as a mistake.
 MAX_RANGE_FROM_ORIGIN_M = 50_000.0
 
@@ -384,12 +386,9 @@ def _polygon(diag: Diagnostics, frame: LocalFrame, raw: RawPolygon, what: str) -
     given = Polygon(ext, holes)
     reason = shapely.is_valid_reason(given)
     if reason != "Valid Geometry":
-        diag.add(
-            raw.file,
-            raw.source,
-            _crossing_path(raw, ext),
-            _invalid_message(what, reason, ext, raw.geodetic),
-        )
+        pair = _crossing_edges(ext) if len(ext) <= MAX_CROSSING_SEARCH else None
+        path = (*raw.path, pair[0]) if pair is not None else raw.path
+        diag.add(raw.file, raw.source, path, _invalid_message(what, reason, len(ext), pair))
         return None
     return orient(Polygon(local_ext, local_holes), 1.0)
 
@@ -448,20 +447,13 @@ def _segments_intersect(
     return np.asarray(proper)
 
 
-def _crossing_path(raw: RawPolygon, ext: FloatArray) -> KeyPath:
-    pair = _crossing_edges(ext) if len(ext) <= 5000 else None
-    return (*raw.path, pair[0]) if pair is not None else raw.path
-
-
-def _invalid_message(what: str, reason: str, ext: FloatArray, geodetic: bool) -> str:
-    unit = "" if geodetic else " m"
+def _invalid_message(what: str, reason: str, n: int, pair: tuple[int, int] | None) -> str:
+    """Name where the outline fails (point and edges, in the file's own units)."""
     where = reason[reason.find("[") + 1 : reason.find("]")] if "[" in reason else ""
     at = ""
     if where:
         nums = [float(v) for v in where.split()[:2]]
-        at = f" at [{nums[0]:.7g}, {nums[1]:.7g}]{unit}"
-    pair = _crossing_edges(ext) if len(ext) <= 5000 else None
-    n = len(ext)
+        at = f" at [{nums[0]:.7g}, {nums[1]:.7g}]"
     if pair is not None:
         i, j = pair
         return (
