@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import time
 from collections import defaultdict
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -43,10 +43,15 @@ from scipy.sparse import coo_matrix, csr_matrix
 from shapely.geometry import LineString, MultiLineString, Polygon
 from shapely.geometry.polygon import orient
 
+from sprayplan.segments import segments_cross, segments_touch
+
 FloatArray = npt.NDArray[np.float64]
 
 #: Angles within this of 180 degrees count as straight (collinear boundary points).
 ANGLE_EPS_RAD = 1e-9
+#: Near-touches of a candidate diagonal with the boundary count as touches (see
+#: :func:`sprayplan.segments.segments_touch`).
+TOUCH_EPS = 1e-12
 #: A polygon's vertices are taken as distinct above this distance (m).
 VERTEX_EPS_M = 1e-9
 
@@ -71,27 +76,26 @@ class _Vertices:
     xy: FloatArray  # (V, 2)
     prev: npt.NDArray[np.int64]
     next: npt.NDArray[np.int64]
-    ring: npt.NDArray[np.int64]
-    edges: list[tuple[int, int]] = field(default_factory=list)
 
     @classmethod
     def of(cls, poly: Polygon) -> _Vertices:
         poly = orient(poly, 1.0)  # exterior CCW, holes CW: interior always on the left
-        xy_parts, prev, nxt, ring = [], [], [], []
+        xy_parts, prev, nxt = [], [], []
         offset = 0
-        for k, r in enumerate([poly.exterior, *poly.interiors]):
+        for r in [poly.exterior, *poly.interiors]:
             pts = np.asarray(r.coords, dtype=np.float64)[:-1]
             n = len(pts)
             idx = np.arange(n)
             xy_parts.append(pts)
             prev.append(offset + (idx - 1) % n)
             nxt.append(offset + (idx + 1) % n)
-            ring.append(np.full(n, k))
             offset += n
-        xy = np.vstack(xy_parts)
-        out = cls(xy, np.concatenate(prev), np.concatenate(nxt), np.concatenate(ring))
-        out.edges = [(int(i), int(j)) for i, j in enumerate(out.next)]
-        return out
+        return cls(np.vstack(xy_parts), np.concatenate(prev), np.concatenate(nxt))
+
+    @property
+    def edges(self) -> list[tuple[int, int]]:
+        """Boundary edges (v, next(v))."""
+        return [(int(i), int(j)) for i, j in enumerate(self.next)]
 
     def interior_angle(self) -> FloatArray:
         """Interior angle at each vertex, in (0, 2 pi)."""
@@ -101,11 +105,14 @@ class _Vertices:
             np.mod(np.arctan2(b[:, 1], b[:, 0]) - np.arctan2(a[:, 1], a[:, 0]), 2 * np.pi)
         )
 
-    def offset_angle(self, v: int, w: npt.NDArray[np.int64]) -> FloatArray:
-        """Angle of each direction v->w, counter-clockwise from the edge v->next(v)."""
+    def offset_angle(self, v: int | npt.NDArray[np.int64], w: npt.NDArray[np.int64]) -> FloatArray:
+        """Angle of each direction v->w, counter-clockwise from the edge v->next(v).
+
+        ``v`` is one vertex or one per ``w``.
+        """
         base = self.xy[self.next[v]] - self.xy[v]
         d = self.xy[w] - self.xy[v]
-        ang = np.arctan2(d[:, 1], d[:, 0]) - np.arctan2(base[1], base[0])
+        ang = np.arctan2(d[..., 1], d[..., 0]) - np.arctan2(base[..., 1], base[..., 0])
         return np.asarray(np.mod(ang, 2 * np.pi))
 
 
@@ -130,9 +137,7 @@ def _candidate_diagonals(
     ang = verts.interior_angle()
     ok = np.ones(len(ii), dtype=bool)
     for a, b in ((ii, jj), (jj, ii)):
-        base = verts.xy[verts.next[a]] - verts.xy[a]
-        d = verts.xy[b] - verts.xy[a]
-        off = np.mod(np.arctan2(d[:, 1], d[:, 0]) - np.arctan2(base[:, 1], base[:, 0]), 2 * np.pi)
+        off = verts.offset_angle(a, b)
         ok &= (off > ANGLE_EPS_RAD) & (off < ang[a] - ANGLE_EPS_RAD)
     ii, jj, p, q = ii[ok], jj[ok], p[ok], q[ok]
     # no boundary edge (other than those at the endpoints) touched or crossed
@@ -143,7 +148,9 @@ def _candidate_diagonals(
     chunk = max(1, 2_000_000 // max(n, 1))
     for s in range(0, len(ii), chunk):
         sl = slice(s, s + chunk)
-        hit = _touches(p[sl, None, :], q[sl, None, :], e0[None, :, :], e1[None, :, :])
+        hit = segments_touch(
+            p[sl, None, :], q[sl, None, :], e0[None, :, :], e1[None, :, :], TOUCH_EPS
+        )
         own = (
             (ea[None, :] == ii[sl, None])
             | (eb[None, :] == ii[sl, None])
@@ -152,34 +159,12 @@ def _candidate_diagonals(
         )
         clear[sl] = ~np.any(hit & ~own, axis=1)
     ii, jj = ii[clear], jj[clear]
-    # a vertex lying on the open segment (collinear pass-through) also disqualifies it
+    # a segment clear of the boundary is wholly inside or wholly outside: test its midpoint
     if len(ii):
         mids = shapely.points(0.5 * (verts.xy[ii] + verts.xy[jj]))
         inside = shapely.contains(poly, mids)
         ii, jj = ii[inside], jj[inside]
     return np.column_stack([ii, jj]).astype(np.int64)
-
-
-def _cross(o: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
-    return np.asarray(
-        (a[..., 0] - o[..., 0]) * (b[..., 1] - o[..., 1])
-        - (a[..., 1] - o[..., 1]) * (b[..., 0] - o[..., 0])
-    )
-
-
-def _touches(p: FloatArray, q: FloatArray, r: FloatArray, s: FloatArray) -> npt.NDArray[np.bool_]:
-    """Segments pq and rs intersect or touch (closed segments), broadcast."""
-    d1, d2 = _cross(r, s, p), _cross(r, s, q)
-    d3, d4 = _cross(p, q, r), _cross(p, q, s)
-    scale = 1e-12 * (np.abs(q - p).sum(axis=-1) + np.abs(s - r).sum(axis=-1)) ** 2
-    proper = (d1 * d2 <= scale) & (d3 * d4 <= scale)
-    # collinear, non-overlapping segments satisfy the test above spuriously: check boxes
-    box = np.all(
-        (np.maximum(p, q) >= np.minimum(r, s) - 1e-12)
-        & (np.minimum(p, q) <= np.maximum(r, s) + 1e-12),
-        axis=-1,
-    )
-    return np.asarray(proper & box)
 
 
 def _crossing_pairs(diagonals: npt.NDArray[np.int64], xy: FloatArray) -> npt.NDArray[np.int64]:
@@ -190,11 +175,7 @@ def _crossing_pairs(diagonals: npt.NDArray[np.int64], xy: FloatArray) -> npt.NDA
     chunk = max(1, 4_000_000 // max(m, 1))
     for s in range(0, m, chunk):
         sl = slice(s, min(m, s + chunk))
-        d1 = _cross(p[None, :], q[None, :], p[sl, None])
-        d2 = _cross(p[None, :], q[None, :], q[sl, None])
-        d3 = _cross(p[sl, None], q[sl, None], p[None, :])
-        d4 = _cross(p[sl, None], q[sl, None], q[None, :])
-        hit = (d1 * d2 < 0) & (d3 * d4 < 0)
+        hit = segments_cross(p[sl, None], q[sl, None], p[None, :], q[None, :])
         shared = (
             (diagonals[sl, None, 0] == diagonals[None, :, 0])
             | (diagonals[sl, None, 0] == diagonals[None, :, 1])

@@ -236,12 +236,18 @@ def build_targets(spec: MissionSpec) -> Targets:
     free = shapely.make_valid(spec.field.buffer(-keep_m, quad_segs=QUAD_SEGS)).difference(
         grown_obstacles
     )
-    zone_target_keepout = shapely.union_all(
-        [_grow(z.polygon, z.buffer_m + vehicle.spray_radius_m + e) for z in spec.no_spray_zones]
-    )
-    zone_leg_keepout = shapely.union_all(
-        [_grow(z.polygon, z.buffer_m + vehicle.spray_radius_m + e + c) for z in spec.no_spray_zones]
-    )
+
+    def zones_grown_by(extra_m: float) -> BaseGeometry:
+        """Every no-spray zone grown by its buffer, the footprint radius, e and extra_m."""
+        return shapely.union_all(
+            [
+                _grow(z.polygon, z.buffer_m + vehicle.spray_radius_m + e + extra_m)
+                for z in spec.no_spray_zones
+            ]
+        )
+
+    zone_target_keepout = zones_grown_by(0.0)
+    zone_leg_keepout = zones_grown_by(c)
     leg_space = free.buffer(-c, quad_segs=QUAD_SEGS) if c > 0 else free
     leg_space = leg_space.difference(zone_leg_keepout)
     reach = leg_space.buffer(r_m, quad_segs=QUAD_SEGS)

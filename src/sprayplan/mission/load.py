@@ -34,6 +34,7 @@ from sprayplan.mission.inputs import RawPolygon, read_geojson, read_points_csv
 from sprayplan.mission.model import Area, MissionSpec
 from sprayplan.mission.schema import MissionDocument
 from sprayplan.mission.source import KeyPath, SourceError, SourceMap, load_yaml
+from sprayplan.segments import segments_touch
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -421,30 +422,9 @@ def _crossing_edges(ext: FloatArray) -> tuple[int, int] | None:
             j = j[j != n - 1]
         if j.size == 0:
             continue
-        if np.any(hit := _segments_intersect(a[i], b[i], a[j], b[j])):
+        if np.any(hit := segments_touch(a[i], b[i], a[j], b[j])):
             return i, int(j[np.argmax(hit)])
     return None
-
-
-def _segments_intersect(
-    p: FloatArray, q: FloatArray, r: FloatArray, s: FloatArray
-) -> npt.NDArray[np.bool_]:
-    def cross(o: FloatArray, u: FloatArray, v: FloatArray) -> FloatArray:
-        return np.asarray(
-            (u[..., 0] - o[..., 0]) * (v[..., 1] - o[..., 1])
-            - (u[..., 1] - o[..., 1]) * (v[..., 0] - o[..., 0])
-        )
-
-    d1, d2 = cross(r, s, p), cross(r, s, q)
-    d3, d4 = cross(p, q, r), cross(p, q, s)
-    proper = (d1 * d2 <= 0) & (d3 * d4 <= 0)
-    collinear = (d1 == 0) & (d2 == 0)
-    if np.any(collinear):
-        lo = np.minimum(r, s)
-        hi = np.maximum(r, s)
-        overlap = np.all((np.maximum(p, q) >= lo) & (np.minimum(p, q) <= hi), axis=-1)
-        proper = np.where(collinear, overlap, proper)
-    return np.asarray(proper)
 
 
 def _invalid_message(what: str, reason: str, n: int, pair: tuple[int, int] | None) -> str:
