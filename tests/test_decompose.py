@@ -11,7 +11,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from shapely.geometry import LineString, MultiLineString, Polygon, box
 
-from sprayplan.decompose import convex_partition, exact_partition, hertel_mehlhorn
+from sprayplan import decompose
+from sprayplan.decompose import (
+    convex_partition,
+    exact_partition,
+    hertel_mehlhorn,
+    integer_program_partition,
+)
 
 
 def star_polygon(seed: int, n: int, spikiness: float = 0.6) -> Polygon:
@@ -71,6 +77,32 @@ def test_exact_matches_brute_force(seed: int, n: int) -> None:
     if not poly.is_valid or poly.area < 1:
         return
     result = exact_partition(poly, time_limit_s=10.0)
+    assert result is not None and result.optimal
+    assert_partition(poly, result.pieces)
+    assert len(result.pieces) == brute_force_minimum(poly)
+
+
+def grid_polygon(seed: int, cells: int) -> Polygon | None:
+    """A random hole-free union of grid squares: many collinear vertices and cuts."""
+    rng = np.random.default_rng(seed)
+    chosen = {(0, 0)}
+    while len(chosen) < cells:
+        x, y = sorted(chosen)[rng.integers(len(chosen))]
+        dx, dy = [(1, 0), (-1, 0), (0, 1), (0, -1)][rng.integers(4)]
+        chosen.add((x + dx, y + dy))
+    union = shapely.union_all([box(x, y, x + 1, y + 1) for x, y in chosen]).simplify(0)
+    if not isinstance(union, Polygon) or union.interiors:
+        return None
+    return union
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000), cells=st.integers(3, 6))
+def test_exact_matches_brute_force_with_collinear_vertices(seed: int, cells: int) -> None:
+    poly = grid_polygon(seed, cells)
+    if poly is None or len(poly.exterior.coords) > 11:
+        return
+    result = exact_partition(poly)
     assert result is not None and result.optimal
     assert_partition(poly, result.pieces)
     assert len(result.pieces) == brute_force_minimum(poly)
@@ -144,8 +176,29 @@ def test_convex_input_is_one_piece_and_collinear_points_are_ignored() -> None:
 
 
 def test_time_limit_falls_back_with_a_note() -> None:
-    poly = star_polygon(1, 60)
+    poly = Polygon(star_polygon(1, 40).exterior, [box(-1, -1, 1, 1).exterior])
     result = convex_partition(poly, time_limit_s=1e-6)
     assert result.method == "hertel_mehlhorn" and not result.optimal
     assert "not proven" in result.note
     assert_partition(poly, result.pieces)
+
+
+def test_size_limit_falls_back_with_a_note(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(decompose, "DP_MAX_VERTICES", 20)
+    poly = star_polygon(1, 30)
+    result = convex_partition(poly)
+    assert result.method == "hertel_mehlhorn" and not result.optimal
+    assert "30 vertices" in result.note
+    assert_partition(poly, result.pieces)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_dynamic_program_agrees_with_integer_program(seed: int) -> None:
+    """Two independent exact methods agree beyond what brute force can check."""
+    poly = star_polygon(seed, 16)
+    dp = exact_partition(poly)
+    ip = integer_program_partition(poly, time_limit_s=60.0)
+    assert dp is not None and ip is not None
+    assert_partition(poly, dp.pieces)
+    assert len(dp.pieces) == len(ip.pieces)
+    assert len(dp.pieces) <= len(hertel_mehlhorn(poly).pieces)

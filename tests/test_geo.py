@@ -21,7 +21,9 @@ def test_round_trip(lat: float, lon: float, east: float, north: float) -> None:
     frame = LocalFrame(lat, lon)
     local = np.array([[east, north]])
     back = frame.to_local(frame.to_geodetic(local))
-    assert np.allclose(back, local, atol=1e-6)
+    # PROJ's aeqd snaps points within about 1 mm of its centre onto the centre
+    atol_m = 1e-6 if np.hypot(east, north) > 0.01 else 1e-3
+    assert np.allclose(back, local, atol=atol_m)
 
 
 def test_distance_and_bearing_from_origin_are_exact() -> None:

@@ -43,6 +43,7 @@ from scipy.sparse import coo_matrix, csr_matrix
 from shapely.geometry import LineString, MultiLineString, Polygon
 from shapely.geometry.polygon import orient
 
+from sprayplan.convex_dp import minimum_convex_diagonals
 from sprayplan.segments import segments_cross, segments_touch
 
 FloatArray = npt.NDArray[np.float64]
@@ -54,6 +55,10 @@ ANGLE_EPS_RAD = 1e-9
 TOUCH_EPS = 1e-12
 #: A polygon's vertices are taken as distinct above this distance (m).
 VERTEX_EPS_M = 1e-9
+
+#: Above this many vertices the dynamic program (O(n^3) time and bytes) would take well
+#: over a second; the fast method is used instead, with a note.
+DP_MAX_VERTICES = 260
 
 Method = Literal["exact", "hertel_mehlhorn"]
 
@@ -123,12 +128,17 @@ def _clean(poly: Polygon) -> Polygon:
 
 
 def _candidate_diagonals(
-    verts: _Vertices, poly: Polygon, reflex: npt.NDArray[np.bool_]
+    verts: _Vertices, poly: Polygon, reflex: npt.NDArray[np.bool_] | None
 ) -> npt.NDArray[np.int64]:
-    """(D, 2) diagonals with a reflex endpoint whose interior lies inside the polygon."""
+    """(D, 2) diagonals i < j whose interior lies inside the polygon.
+
+    With ``reflex`` given, only those with a reflex endpoint.
+    """
     n = len(verts.xy)
     ii, jj = np.triu_indices(n, k=1)
-    keep = (reflex[ii] | reflex[jj]) & (verts.next[ii] != jj) & (verts.prev[ii] != jj)
+    keep = (verts.next[ii] != jj) & (verts.prev[ii] != jj)
+    if reflex is not None:
+        keep &= reflex[ii] | reflex[jj]
     ii, jj = ii[keep], jj[keep]
     if len(ii) == 0:
         return np.zeros((0, 2), dtype=np.int64)
@@ -243,7 +253,30 @@ def _faces(poly: Polygon, verts: _Vertices, chosen: list[tuple[int, int]]) -> tu
 
 
 def exact_partition(poly: Polygon, time_limit_s: float = 1.0) -> Decomposition | None:
-    """Minimum convex partition by integer programming; None if no proof in time."""
+    """Minimum convex partition; None if it cannot be proven in time.
+
+    Hole-free polygons: Keil's dynamic program (:mod:`sprayplan.convex_dp`), up to
+    :data:`DP_MAX_VERTICES`. Polygons with holes: the 0/1 program, under ``time_limit_s``.
+    """
+    t0 = time.perf_counter()
+    poly = _clean(poly)
+    verts = _Vertices.of(poly)
+    reflex = verts.interior_angle() > np.pi + ANGLE_EPS_RAD
+    if not reflex.any():
+        return Decomposition((poly,), "exact", True, time.perf_counter() - t0)
+    if not poly.interiors:
+        if len(verts.xy) > DP_MAX_VERTICES:
+            return None
+        every = _candidate_diagonals(verts, poly, None)
+        valid = np.zeros((len(verts.xy), len(verts.xy)), dtype=bool)
+        valid[every[:, 0], every[:, 1]] = True
+        chosen = minimum_convex_diagonals(verts.xy, valid)
+        return Decomposition(_faces(poly, verts, chosen), "exact", True, time.perf_counter() - t0)
+    return integer_program_partition(poly, time_limit_s)
+
+
+def integer_program_partition(poly: Polygon, time_limit_s: float) -> Decomposition | None:
+    """Minimum convex partition by the 0/1 program (holes allowed); None if not proven."""
     t0 = time.perf_counter()
     poly = _clean(poly)
     verts = _Vertices.of(poly)
@@ -339,10 +372,16 @@ def convex_partition(poly: Polygon, time_limit_s: float = 1.0) -> Decomposition:
     exact = exact_partition(poly, time_limit_s)
     if exact is not None and len(exact.pieces) <= len(fast.pieces):
         return exact
+    n = len(_Vertices.of(_clean(poly)).xy)
+    why = (
+        f"{n} vertices are more than the exact method's {DP_MAX_VERTICES}"
+        if not poly.interiors and n > DP_MAX_VERTICES
+        else f"exact partition not proven within {time_limit_s:g} s"
+    )
     return Decomposition(
         fast.pieces,
         "hertel_mehlhorn",
         False,
         fast.solve_time_s,
-        note=f"exact partition not proven within {time_limit_s:g} s; Hertel-Mehlhorn used",
+        note=f"{why}; Hertel-Mehlhorn used",
     )

@@ -5,6 +5,8 @@ The planner works in a local east/north frame in metres about the mission's orig
 way out. The projection is the azimuthal equidistant one centred on the origin, on the
 WGS84 ellipsoid: it is what PX4 uses for its local frame (on a sphere), distances from the
 origin are exact, and over a field of a few kilometres the scale error is below 1 ppm.
+PROJ snaps points within about a millimetre of the origin onto it (its aeqd centre test),
+so round trips are exact to 1 mm there and to micrometres elsewhere.
 """
 
 from __future__ import annotations
