@@ -175,12 +175,23 @@ def test_convex_input_is_one_piece_and_collinear_points_are_ignored() -> None:
     assert len(result.pieces) == 1 and result.optimal
 
 
-def test_time_limit_falls_back_with_a_note() -> None:
-    poly = Polygon(star_polygon(1, 40).exterior, [box(-1, -1, 1, 1).exterior])
+def test_holes_without_proof_say_so() -> None:
+    poly = Polygon(star_polygon(1, 30).exterior, [box(-1, -1, 1, 1).exterior])
     result = convex_partition(poly, time_limit_s=1e-6)
-    assert result.method == "hertel_mehlhorn" and not result.optimal
-    assert "not proven" in result.note
+    assert not result.optimal and result.method in ("hole_cuts", "hertel_mehlhorn")
+    assert "did not prove" in result.note
     assert_partition(poly, result.pieces)
+    assert len(result.pieces) <= len(hertel_mehlhorn(poly).pieces)
+
+
+@pytest.mark.parametrize("n", [12, 16, 20])
+def test_hole_cuts_reach_the_proven_minimum(n: int) -> None:
+    poly = Polygon(star_polygon(1, n).exterior, [box(-1, -1, 1, 1).exterior])
+    proven = integer_program_partition(poly, time_limit_s=60.0)
+    best = convex_partition(poly, time_limit_s=1e-6)  # no time for the 0/1 program
+    assert proven is not None
+    assert_partition(poly, best.pieces)
+    assert len(best.pieces) == len(proven.pieces)
 
 
 def test_size_limit_falls_back_with_a_note(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -1,4 +1,4 @@
-"""Strips of width <= 2R and covering centre-line legs on convex pieces."""
+"""Strips of width <= 2R on convex pieces, and paths that provably cover them."""
 
 from __future__ import annotations
 
@@ -9,9 +9,16 @@ import pytest
 import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from shapely.geometry import LineString, MultiPoint, Polygon, box
+from shapely.geometry import LineString, MultiPoint, Point, Polygon, box
 
-from sprayplan.sweep import best_sweep_angle, cut_strips, strip_count, width_at
+from sprayplan.sweep import (
+    best_sweep_angle,
+    cut_strips,
+    footprint,
+    strip_count,
+    sweep_piece,
+    width_at,
+)
 
 
 def min_width(piece: Polygon) -> float:
@@ -23,29 +30,27 @@ convex_pieces = st.lists(
 ).map(lambda pts: MultiPoint(pts).convex_hull)
 
 
+def path_geometry(path: np.ndarray) -> shapely.Geometry:
+    return Point(path[0]) if len(path) == 1 else LineString(path)
+
+
 @settings(max_examples=200, deadline=None)
 @given(piece=convex_pieces, r_m=st.floats(0.5, 5.0))
-def test_strips_cover_the_piece_exactly(piece: object, r_m: float) -> None:
+def test_strips_and_paths_cover_the_piece(piece: object, r_m: float) -> None:
     if not isinstance(piece, Polygon) or piece.area < 1.0:
         return
     angle = best_sweep_angle(piece, r_m)
-    strips = cut_strips(piece, angle, r_m)
+    strips = sweep_piece(piece, r_m, piece.buffer(1.0))
     # the strip count is the minimum over all directions: ceil(min width / 2R)
     assert len(strips) == strip_count(piece, angle, r_m)
     assert len(strips) == max(1, math.ceil(min_width(piece) / (2 * r_m) - 1e-6))
-    covered = shapely.union_all(
-        [
-            LineString(s.leg_m).buffer(r_m, quad_segs=64)
-            if s.leg_m[0].tolist() != s.leg_m[1].tolist()
-            else shapely.Point(s.leg_m[0]).buffer(r_m, quad_segs=64)
-            for s in strips
-        ]
-    )
-    # polygonal buffers are inscribed in the true footprint: allow their chord error only
-    missed = piece.difference(covered.buffer(r_m * (1 - math.cos(math.pi / 256)) + 1e-9))
-    assert missed.area <= 1e-6 * piece.area
     assert sum(s.polygon.area for s in strips) == pytest.approx(piece.area, rel=1e-9)
-    # (legs may still run past a slanted strip end; clipping them is the next step)
+    # the polygon footprints (inside the true ones) cover every strip: no chord allowance
+    covered = shapely.union_all([footprint(s.path_m, r_m) for s in strips])
+    assert piece.difference(covered).area <= 1e-9 * piece.area
+    for s in strips:
+        assert s.covered
+        assert piece.buffer(1e-6).covers(path_geometry(s.path_m))
 
 
 def test_rectangle_is_swept_along_its_long_side() -> None:
@@ -54,6 +59,44 @@ def test_rectangle_is_swept_along_its_long_side() -> None:
     assert angle == pytest.approx(0.0)
     strips = cut_strips(rect, angle, 2.4)
     assert len(strips) == 5
-    for s in strips:
-        (x0, _), (x1, _) = sorted(s.leg_m.tolist())
+    for _, leg in strips:
+        (x0, _), (x1, _) = sorted(leg.tolist())
         assert x0 == pytest.approx(0.0, abs=1e-9) and x1 == pytest.approx(100.0, abs=1e-9)
+
+
+def test_slanted_strip_end_is_reached_by_a_bend_inside_the_piece() -> None:
+    # a parallelogram swept along its long sides: the centre-line leg would run past the
+    # slanted ends, so it is clipped to the piece and bends towards the far corners
+    piece = Polygon([(0, 0), (40, 0), (52, 4), (12, 4)])
+    strips = sweep_piece(piece, 2.0, piece)
+    assert len(strips) == 1
+    (s,) = strips
+    assert s.covered
+    assert piece.buffer(1e-6).covers(LineString(s.path_m))
+    assert len(s.path_m) > 2  # bent at least at one end
+
+
+def test_no_spray_band_leaves_a_reported_residual() -> None:
+    piece = box(0, 0, 30, 4)
+    # the spray-leg space stops 10 m short of the right end: 10 - R is out of reach
+    strips = sweep_piece(piece, 2.0, box(-5, -5, 20, 9))
+    (s,) = strips
+    assert not s.covered
+    assert s.residual.area == pytest.approx((30 - 22 * 1.0) * 4, rel=0.05)
+    assert box(-5, -5, 20, 9).buffer(1e-6).covers(LineString(s.path_m))
+    # what is reported plus what is covered is the whole strip
+    covered = piece.intersection(footprint(s.path_m, 2.0))
+    assert covered.area + s.residual.area == pytest.approx(piece.area, rel=1e-9)
+
+
+def test_tiny_piece_is_covered_by_one_point() -> None:
+    piece = box(0, 0, 0.5, 0.5)
+    (s,) = sweep_piece(piece, 2.0, piece)
+    assert len(s.path_m) == 1 and s.covered
+
+
+def test_fixed_angle_is_used() -> None:
+    piece = box(0, 0, 100, 24)
+    strips = sweep_piece(piece, 2.4, piece, angle_rad=math.pi / 2)
+    assert len(strips) == math.ceil(100 / 4.8)
+    assert all(s.angle_rad == pytest.approx(math.pi / 2) for s in strips)

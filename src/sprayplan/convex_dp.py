@@ -88,6 +88,9 @@ def extended_chords(
         ys = ys[~ext[x, ys]]
         if len(ys) == 0:
             continue
+        ys = ys[np.any(xy[ys] != xy[x], axis=1)]  # a bridged ring repeats points
+        if len(ys) == 0:
+            continue
         d = xy[ys] - xy[x]  # (m, 2)
         rel = xy[None, :, :] - xy[x]  # (1, n, 2)
         length2 = np.einsum("ij,ij->i", d, d)[:, None]

@@ -1,31 +1,28 @@
 """Paper section II: split the target into a minimum number of convex pieces.
 
-Pieces are cut along diagonals between the polygon's own vertices (no new vertices), as in
-Greene's and Keil's algorithms. Two methods, sharing one local criterion:
+Pieces are cut along diagonals between the polygon's own vertices, as in Greene's and
+Keil's algorithms (cuts that run straight through collinear vertices included).
 
-**The criterion.** Diagonals split a polygon (holes allowed) into faces that are all convex
-and hole-free exactly when, at every vertex, each angle between consecutive incident edges
-(boundary edges or chosen diagonals, inside the polygon) is at most 180 degrees: a face's
-angles all sit at polygon vertices, and a face with a hole would need an angle over 180
-along that hole. Only reflex vertices constrain anything, and every diagonal of an optimal
-partition may be assumed to have a reflex endpoint (a diagonal between two convex vertices
-can always be dropped), so the candidates are the reflex-vertex diagonals (Keil's
-observation).
+**Hole-free polygons: exact.** Keil's dynamic program over diagonals
+(:mod:`sprayplan.convex_dp`), O(n^3), proven minimal; up to :data:`DP_MAX_VERTICES`
+vertices (about a second), past which the fast method is used with a note.
 
-**exact**: a 0/1 integer program over those candidates, solved by HiGHS (scipy's ``milp``)
-with proven optimality: minimise the number of diagonals subject to, at each reflex
-vertex, "after every present edge, another present edge follows within 180 degrees", and
-no two chosen diagonals crossing (added lazily, only for crossings the solver actually
-picks; they are few). For a polygon with h holes the pieces number ``diagonals + 1 - h``,
-so minimising diagonals minimises pieces there too. This is exact for hole-free polygons
-(where Greene's O(n^4) or Keil's O(n r^2 log r) dynamic programs are the textbook route)
-and, unlike them, also for polygons with holes, where the problem is NP-hard: the solve
-runs under a time limit and, past it, the method falls back.
+**Polygons with holes** (an obstacle inside a region; NP-hard): three candidates, the
+fewest pieces kept (ties: the proven one):
 
-**Hertel-Mehlhorn**: triangulate (constrained Delaunay, holes respected), then drop every
-diagonal whose removal keeps both endpoints' angles at most 180 degrees. Linear after the
-triangulation and at most 4x the optimum; used as the fallback and as the upper bound the
-exact result is checked against (the fewer pieces win).
+- *hole cuts*: chords through hole edges remove the holes, then the exact program runs
+  on each hole-free part (:mod:`sprayplan.hole_cuts`);
+- *0/1 program*: exact, for polygons up to :data:`MILP_MAX_VERTICES` vertices and under a
+  time limit. It rests on the local criterion: diagonals split a polygon (holes allowed)
+  into faces that are all convex and hole-free exactly when, at every vertex, each angle
+  between consecutive incident edges is at most 180 degrees. Only reflex vertices
+  constrain anything, and every diagonal of an optimal partition has a reflex endpoint
+  (one between two convex vertices can be dropped). HiGHS (scipy's ``milp``) minimises
+  the number of such diagonals (pieces = diagonals + 1 - holes) subject to the criterion
+  at each reflex vertex and to no two chosen diagonals crossing (added lazily);
+- *Hertel-Mehlhorn*: triangulate (constrained Delaunay, holes respected), then drop
+  every diagonal whose removal keeps both endpoints' angles at most 180 degrees. At most
+  4x the optimum, and the fallback everywhere.
 """
 
 from __future__ import annotations
@@ -44,6 +41,7 @@ from shapely.geometry import LineString, MultiLineString, Polygon
 from shapely.geometry.polygon import orient
 
 from sprayplan.convex_dp import minimum_convex_diagonals
+from sprayplan.hole_cuts import bridged_rings
 from sprayplan.segments import segments_cross, segments_touch
 
 FloatArray = npt.NDArray[np.float64]
@@ -60,7 +58,11 @@ VERTEX_EPS_M = 1e-9
 #: over a second; the fast method is used instead, with a note.
 DP_MAX_VERTICES = 260
 
-Method = Literal["exact", "hertel_mehlhorn"]
+#: The 0/1 program is tried on polygons with holes up to this many vertices (beyond,
+#: its relaxation is too weak to prove anything within a second).
+MILP_MAX_VERTICES = 40
+
+Method = Literal["exact", "hole_cuts", "hertel_mehlhorn"]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -135,8 +137,9 @@ def _candidate_diagonals(
     With ``reflex`` given, only those with a reflex endpoint.
     """
     n = len(verts.xy)
+    pos = np.unique(verts.xy, axis=0, return_inverse=True)[1].reshape(-1)
     ii, jj = np.triu_indices(n, k=1)
-    keep = (verts.next[ii] != jj) & (verts.prev[ii] != jj)
+    keep = (verts.next[ii] != jj) & (verts.prev[ii] != jj) & (pos[ii] != pos[jj])
     if reflex is not None:
         keep &= reflex[ii] | reflex[jj]
     ii, jj = ii[keep], jj[keep]
@@ -161,11 +164,12 @@ def _candidate_diagonals(
         hit = segments_touch(
             p[sl, None, :], q[sl, None, :], e0[None, :, :], e1[None, :, :], TOUCH_EPS
         )
+        # edges at the endpoints (by position: a bridged ring visits a point twice)
         own = (
-            (ea[None, :] == ii[sl, None])
-            | (eb[None, :] == ii[sl, None])
-            | (ea[None, :] == jj[sl, None])
-            | (eb[None, :] == jj[sl, None])
+            (pos[ea][None, :] == pos[ii[sl], None])
+            | (pos[eb][None, :] == pos[ii[sl], None])
+            | (pos[ea][None, :] == pos[jj[sl], None])
+            | (pos[eb][None, :] == pos[jj[sl], None])
         )
         clear[sl] = ~np.any(hit & ~own, axis=1)
     ii, jj = ii[clear], jj[clear]
@@ -239,9 +243,14 @@ def _angle_rows(
     return a, np.asarray(lbs, dtype=np.float64)
 
 
-def _faces(poly: Polygon, verts: _Vertices, chosen: list[tuple[int, int]]) -> tuple[Polygon, ...]:
+def _faces(
+    poly: Polygon,
+    verts: _Vertices,
+    chosen: list[tuple[int, int]],
+    extra: list[LineString] | None = None,
+) -> tuple[Polygon, ...]:
     lines = [LineString(r.coords) for r in [poly.exterior, *poly.interiors]]
-    lines += [LineString([verts.xy[i], verts.xy[j]]) for i, j in chosen]
+    lines += [LineString([verts.xy[i], verts.xy[j]]) for i, j in chosen] + (extra or [])
     faces = [
         orient(f, 1.0)
         for f in shapely.get_parts(
@@ -364,24 +373,78 @@ def hertel_mehlhorn(poly: Polygon) -> Decomposition:
     )
 
 
+def _vertex_count(poly: Polygon) -> int:
+    return len(_Vertices.of(_clean(poly)).xy)
+
+
+def _hole_cut_partition(poly: Polygon) -> Decomposition | None:
+    """Bridge the holes to the boundary, then partition the weakly simple ring exactly."""
+    t0 = time.perf_counter()
+    poly = _clean(poly)
+    best: tuple[Polygon, ...] | None = None
+    for ring, bridges in bridged_rings(poly):
+        n = len(ring)
+        if n > DP_MAX_VERTICES:
+            continue
+        idx = np.arange(n)
+        verts = _Vertices(ring, (idx - 1) % n, (idx + 1) % n)
+        every = _candidate_diagonals(verts, poly, None)
+        valid = np.zeros((n, n), dtype=bool)
+        valid[every[:, 0], every[:, 1]] = True
+        chosen = minimum_convex_diagonals(ring, valid)
+        extra = [LineString(b) for b in bridges]
+        pieces = _faces(poly, verts, chosen, extra)
+        if _is_partition(poly, pieces) and (best is None or len(pieces) < len(best)):
+            best = pieces
+    if best is None:
+        return None
+    return Decomposition(best, "hole_cuts", False, time.perf_counter() - t0)
+
+
+def _is_partition(poly: Polygon, pieces: tuple[Polygon, ...]) -> bool:
+    """Convex, hole-free pieces whose areas add up to the polygon's."""
+    tol = 1e-9 * max(poly.area, 1.0)
+    return (
+        all(not p.interiors and p.convex_hull.area - p.area <= tol for p in pieces)
+        and abs(sum(p.area for p in pieces) - poly.area) <= tol
+    )
+
+
 def convex_partition(poly: Polygon, time_limit_s: float = 1.0) -> Decomposition:
-    """Fewest convex pieces found: exact when proven in time, else Hertel-Mehlhorn."""
+    """Fewest convex pieces found (see the module docstring for the methods)."""
+    t0 = time.perf_counter()
     fast = hertel_mehlhorn(poly)
     if len(fast.pieces) == 1:
         return Decomposition(fast.pieces, "exact", True, fast.solve_time_s)
-    exact = exact_partition(poly, time_limit_s)
-    if exact is not None and len(exact.pieces) <= len(fast.pieces):
-        return exact
-    n = len(_Vertices.of(_clean(poly)).xy)
-    why = (
-        f"{n} vertices are more than the exact method's {DP_MAX_VERTICES}"
-        if not poly.interiors and n > DP_MAX_VERTICES
-        else f"exact partition not proven within {time_limit_s:g} s"
+    n = _vertex_count(poly)
+    if not poly.interiors:
+        exact = exact_partition(poly, time_limit_s)
+        if exact is not None:
+            return exact
+        return Decomposition(
+            fast.pieces,
+            "hertel_mehlhorn",
+            False,
+            fast.solve_time_s,
+            note=f"{n} vertices are more than the exact method's {DP_MAX_VERTICES}; "
+            "Hertel-Mehlhorn used",
+        )
+    found = [fast]
+    cut = _hole_cut_partition(poly)
+    if cut is not None:
+        found.append(cut)
+    proven = integer_program_partition(poly, time_limit_s) if n <= MILP_MAX_VERTICES else None
+    if proven is not None:
+        found.append(proven)
+    best = min(found, key=lambda d: (len(d.pieces), not d.optimal))
+    note = (
+        ""
+        if best.optimal
+        else (
+            f"holes: the 0/1 program did not prove a minimum within {time_limit_s:g} s"
+            if n <= MILP_MAX_VERTICES
+            else f"holes: {n} vertices are too many to prove a minimum"
+        )
+        + f"; best of {', '.join(d.method for d in found)} kept"
     )
-    return Decomposition(
-        fast.pieces,
-        "hertel_mehlhorn",
-        False,
-        fast.solve_time_s,
-        note=f"{why}; Hertel-Mehlhorn used",
-    )
+    return Decomposition(best.pieces, best.method, best.optimal, time.perf_counter() - t0, note)

@@ -6,10 +6,13 @@ corridor_half_width_m, R = spray_radius_m - e - c):
 - **free space** F: the field inset by e + obstacle_clearance_m, minus every obstacle grown
   by the same. The planned path and trajectory stay inside it, so the vehicle (within e of
   the trajectory) keeps obstacle_clearance_m from every obstacle and the field edge.
-- **spray-leg space** L: F inset by c (a leg's corridor, of half-width c, then lies in F),
-  minus every no-spray zone grown by buffer_m + spray_radius_m + e + c (a footprint of
-  radius spray_radius_m + e around a trajectory within c of the leg then stays out of the
-  zone and its buffer).
+- **corridor reach** rho = c * sqrt(2): a leg's corridor is the rectangle of half-width c
+  around it, extended by c past each end (so a trajectory can round a corner inside it);
+  every corridor point is within rho of its leg.
+- **transit space** M: F inset by rho. A leg in M has its whole corridor in F.
+- **spray-leg space** L: M minus every no-spray zone grown by buffer_m + spray_radius_m +
+  e + rho (a footprint of radius spray_radius_m + e around a trajectory inside the corridor
+  then stays out of the zone and its buffer).
 - **target** T: the union of the regions, clipped to the field, minus obstacles, minus each
   no-spray zone grown by buffer_m + spray_radius_m + e, and limited to what a leg in L can
   reach (L grown by R). Every part of a region that is left out is reported with its area,
@@ -25,6 +28,7 @@ pairs inside a dense patch.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -85,6 +89,7 @@ class Targets:
     labels: IntArray  # (N,) cluster of each infected point
     regions: tuple[Region, ...]
     free_space: BaseGeometry  # F
+    transit_space: BaseGeometry  # M
     spray_leg_space: BaseGeometry  # L
     target: MultiPolygon  # T
     unsprayable: tuple[Unsprayable, ...]
@@ -209,6 +214,11 @@ def as_multipolygon(geom: BaseGeometry) -> MultiPolygon:
     return MultiPolygon(polys)
 
 
+def corridor_reach_m(corridor_half_width_m: float) -> float:
+    """rho: how far a corridor point can be from its leg (the corridor's corner)."""
+    return corridor_half_width_m * math.sqrt(2.0)
+
+
 def _grow(poly: Polygon, distance_m: float) -> BaseGeometry:
     """A keep-out: ``poly`` grown by at least ``distance_m`` everywhere (mitred corners)."""
     if distance_m <= 0:
@@ -246,10 +256,11 @@ def build_targets(spec: MissionSpec) -> Targets:
             ]
         )
 
+    rho = corridor_reach_m(c)
     zone_target_keepout = zones_grown_by(0.0)
-    zone_leg_keepout = zones_grown_by(c)
-    leg_space = free.buffer(-c, quad_segs=QUAD_SEGS) if c > 0 else free
-    leg_space = leg_space.difference(zone_leg_keepout)
+    zone_leg_keepout = zones_grown_by(rho)
+    transit = shapely.make_valid(free.buffer(-rho, quad_segs=QUAD_SEGS)) if rho > 0 else free
+    leg_space = transit.difference(zone_leg_keepout)
     reach = leg_space.buffer(r_m, quad_segs=QUAD_SEGS)
 
     wanted = shapely.union_all([r.polygon for r in regions])
@@ -283,6 +294,7 @@ def build_targets(spec: MissionSpec) -> Targets:
         labels=labels,
         regions=regions,
         free_space=free,
+        transit_space=transit,
         spray_leg_space=leg_space,
         target=as_multipolygon(remaining),
         unsprayable=tuple(unsprayable),
