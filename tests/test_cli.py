@@ -20,7 +20,7 @@ def test_validate_good_files(capsys: pytest.CaptureFixture[str]) -> None:
     out = capsys.readouterr().out.splitlines()
     assert len(out) == len(missions)
     demo = next(line for line in out if "demo.yaml" in line)
-    assert "field 3.00 ha, 3 obstacles" in demo and "R = 2.40 m" in demo
+    assert "field 3.00 ha, 4 obstacles" in demo and "R = 2.40 m" in demo
 
 
 def test_validate_bad_file_exit_2_one_line_each(

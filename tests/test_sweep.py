@@ -43,7 +43,12 @@ def test_strips_and_paths_cover_the_piece(piece: object, r_m: float) -> None:
     strips = sweep_piece(piece, r_m, piece.buffer(1.0))
     # the strip count is the minimum over all directions: ceil(min width / 2R)
     assert len(strips) == strip_count(piece, angle, r_m)
-    assert len(strips) == max(1, math.ceil(min_width(piece) / (2 * r_m) - 1e-6))
+    # against sampled directions: width is Lipschitz in the angle with the diameter D
+    sampled = min_width(piece)
+    x0, y0, x1, y1 = piece.bounds
+    slack = math.hypot(x1 - x0, y1 - y0) * (math.pi / 3600) / 2
+    assert len(strips) <= max(1, math.ceil(sampled / (2 * r_m) - 1e-9))
+    assert len(strips) >= max(1, math.ceil((sampled - slack) / (2 * r_m) - 1e-9))
     assert sum(s.polygon.area for s in strips) == pytest.approx(piece.area, rel=1e-9)
     # the polygon footprints (inside the true ones) cover every strip: no chord allowance
     covered = shapely.union_all([footprint(s.path_m, r_m) for s in strips])

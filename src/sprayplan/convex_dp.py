@@ -175,15 +175,17 @@ def minimum_convex_diagonals(xy: FloatArray, valid: npt.NDArray[np.bool_]) -> li
                     bb[sb],
                 ]
             ).astype(np.int64)
-            kind = np.r_[np.full(len(sf), FRONT), np.full(len(sb), BACK)].astype(np.int64)
-            vert = np.r_[a[sf], bb[sb]].astype(np.int64)
-            kk = np.r_[kf[sf], kb[sb]].astype(np.int64)
+            kind = np.concatenate([np.full(len(sf), FRONT), np.full(len(sb), BACK)])
+            vert = np.concatenate([a[sf], bb[sb]])
+            kk = np.concatenate([kf[sf], kb[sb]])
             # Pareto filter: large alpha (small angle at i), small beta (small angle at j).
             alpha = _angle_from(xy[i], xy[i + 1], xy[pa])
             beta = _angle_from(xy[j], xy[i], xy[pb])
             order = np.lexsort((beta, -alpha))
             beta_sorted = beta[order]
-            keep = beta_sorted < np.minimum.accumulate(np.r_[np.inf, beta_sorted[:-1]])
+            prior = np.minimum.accumulate(beta_sorted)
+            keep = np.ones(len(order), dtype=bool)
+            keep[1:] = beta_sorted[1:] < prior[:-1]
             order = order[keep]
             pa, pb, alpha, beta = pa[order], pb[order], alpha[order], beta[order]
             pairs[(i, j)] = (pa, pb, kind[order], vert[order], kk[order])

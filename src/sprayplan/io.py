@@ -28,6 +28,7 @@ def atomic_open(path: Path, mode: str = "w", newline: str | None = "\n") -> Iter
     fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     tmp = Path(tmp_name)
     try:
+        tmp.chmod(0o666 & ~_umask())  # mkstemp makes 0600; give what open() would
         if "b" in mode:
             handle: IO[Any] = os.fdopen(fd, mode)
         else:
@@ -40,6 +41,12 @@ def atomic_open(path: Path, mode: str = "w", newline: str | None = "\n") -> Iter
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def write_text_atomic(path: Path, text: str) -> None:

@@ -53,6 +53,11 @@ MIN_POINT_REGION_RADIUS_M = 0.5
 #: the chords are inside it: a grown keep-out is slightly larger, never smaller, when it
 #: is subtracted; a grown reach is slightly smaller, never larger).
 QUAD_SEGS = 8
+#: Segments per quarter circle of a hull's margin. Few are enough (the polygon still
+#: contains the cluster's hull and every infected point), and each arc vertex costs the
+#: exact decomposition time (O(n^3)) without ever adding a piece (they are convex).
+#: Discs around one or two points keep QUAD_SEGS: there the margin is all there is.
+REGION_QUAD_SEGS = 3
 #: Keep-outs (obstacles and no-spray zones grown by a distance) use mitred corners: a
 #: superset of the round offset (safe), with far fewer vertices, so the target and free
 #: space gain fewer reflex corners and the decomposition fewer pieces.
@@ -182,7 +187,7 @@ def build_regions(
             else cluster_pts.convex_hull
         )
         if isinstance(hull, Polygon) and hull.area > DUST_AREA_M2:
-            poly = hull.buffer(margin_m, quad_segs=QUAD_SEGS) if margin_m > 0 else hull
+            poly = hull.buffer(margin_m, quad_segs=REGION_QUAD_SEGS) if margin_m > 0 else hull
         else:
             radius = max(margin_m, MIN_POINT_REGION_RADIUS_M)
             poly = hull.buffer(radius, quad_segs=QUAD_SEGS)

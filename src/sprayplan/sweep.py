@@ -40,6 +40,8 @@ from shapely.geometry.base import BaseGeometry
 from shapely.geometry.polygon import orient
 from shapely.ops import nearest_points
 
+from sprayplan.transit import TransitGraph
+
 FloatArray = npt.NDArray[np.float64]
 
 #: Segments per quarter circle of a footprint polygon. Vertices lie on the true circle, so
@@ -171,6 +173,13 @@ class AllowedSpace:
         self.geometry = piece.intersection(leg_space)
         self._slack = self.geometry.buffer(CONTAIN_TOL_M, quad_segs=2)
         shapely.prepare(self._slack)
+        self._graph: TransitGraph | None = None
+
+    def route(self, a: FloatArray, b: FloatArray) -> FloatArray | None:
+        """Shortest path a -> b inside the allowed space (K, 2), or None."""
+        if self._graph is None:
+            self._graph = TransitGraph(self.geometry)
+        return self._graph.path(a, b)
 
     def holds(self, a: FloatArray, b: FloatArray) -> bool:
         """Whether segment a-b (or point a) lies in the allowed space."""
@@ -212,6 +221,24 @@ def _bend_target(e: FloatArray, v: FloatArray, r_in: float) -> FloatArray:
     return np.asarray(v - d * (r_in * (1.0 - 1e-9) / dist))
 
 
+def _bend(e: FloatArray, far: FloatArray, r_in: float, allowed: AllowedSpace) -> FloatArray | None:
+    """Waypoints after ``e`` that bring the path within reach of ``far``, or None.
+
+    Straight towards ``far`` when that stays allowed; otherwise to the allowed point
+    nearest ``far``, along the shortest path inside the allowed space.
+    """
+    target = _bend_target(e, far, r_in)
+    if not np.allclose(target, e) and allowed.holds(e, target):
+        return target[None, :]
+    near = allowed.nearest(far)
+    if near is None or np.allclose(near, e):
+        return None
+    if allowed.holds(e, near):
+        return near[None, :]
+    way = allowed.route(e, near)
+    return None if way is None else way[1:]
+
+
 def strip_path(
     polygon: Polygon, angle_rad: float, leg: FloatArray, r_m: float, allowed: AllowedSpace
 ) -> StripPath:
@@ -236,16 +263,11 @@ def strip_path(
         far = corners[np.argmax(shapely.distance(shapely.points(corners), _as_line(path)))]
         at_start = np.hypot(*(far - path[0])) < np.hypot(*(far - path[-1]))
         e = path[0] if at_start else path[-1]
-        target = _bend_target(e, far, r_in)
-        if np.allclose(target, e) or not allowed.holds(e, target):
-            near = allowed.nearest(far)
-            target = near if near is not None else e
-            if np.allclose(target, e) or not allowed.holds(e, target):
-                given_up.append(zone.buffer(1e-9))
-                continue
-        path = (
-            np.vstack([target[None, :], path]) if at_start else np.vstack([path, target[None, :]])
-        )
+        bend = _bend(e, far, r_in, allowed)
+        if bend is None:
+            given_up.append(zone.buffer(1e-9))
+            continue
+        path = np.vstack([bend[::-1], path]) if at_start else np.vstack([path, bend])
     final = polygon.difference(footprint(path, r_m))
     return StripPath(polygon, angle_rad, path, _drop_dust(final))
 

@@ -61,7 +61,10 @@ class Paths:
         seq = [j]
         while seq[-1] != i:
             seq.append(int(self._pred[i, seq[-1]]))
-        return np.asarray(self.nodes[seq[::-1]])
+        pts = np.asarray(self.nodes[seq[::-1]])
+        # a query point can coincide with a corner: drop the zero-length step
+        keep = np.r_[True, np.any(np.diff(pts, axis=0) != 0, axis=1)]
+        return np.asarray(pts[keep])
 
 
 class TransitGraph:

@@ -84,8 +84,10 @@ def test_repository_missions_are_valid(mission: Path) -> None:
 def test_mission_set_covers_the_required_cases() -> None:
     specs = {p.stem: load_mission(p) for p in MISSIONS.glob("*.yaml")}
     demo = specs["demo"]
-    assert len(demo.obstacles) == 3
-    assert all(ob.polygon.convex_hull.area > ob.polygon.area * 1.05 for ob in demo.obstacles)
+    non_convex = [
+        ob for ob in demo.obstacles if ob.polygon.convex_hull.area > ob.polygon.area * 1.05
+    ]
+    assert len(non_convex) >= 3
     assert any(s.planning.region_shape == "concave" for s in specs.values())
     assert any(s.coordinates == "geodetic" for s in specs.values())
     assert any(s.no_spray_zones for s in specs.values())

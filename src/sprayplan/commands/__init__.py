@@ -7,7 +7,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from sprayplan.commands import validate
+from sprayplan.commands import plan, validate
 
 SubParsers = Any  # argparse._SubParsersAction is private
 
@@ -27,4 +27,7 @@ class Command:
         parser.set_defaults(run=self.run)
 
 
-COMMANDS = (Command("validate", validate.HELP, validate.add_arguments, validate.run),)
+COMMANDS = (
+    Command("validate", validate.HELP, validate.add_arguments, validate.run),
+    Command("plan", plan.HELP, plan.add_arguments, plan.run),
+)

@@ -1,0 +1,109 @@
+"""``sprayplan plan MISSION [--out DIR]``: plan a mission and write its files.
+
+Writes plan.json (byte-stable), plan.geojson, report.json and plan.png into DIR (default
+``out/<mission file stem>``), then prints a summary table, or the report with
+``--format json``. Exits 1 without writing a plan when the plan's own checks fail
+(coverage below 1, a corridor leaving free space): such a plan must never be flown.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.table import Table
+
+from sprayplan.coverage import CoveragePlan, check_plan, plan_coverage
+from sprayplan.errors import PlanningError
+from sprayplan.mission import load_mission
+from sprayplan.output.geojson import write_plan_geojson
+from sprayplan.output.plan_json import write_plan_json
+from sprayplan.output.plot import write_plan_png
+from sprayplan.output.report import write_report
+
+HELP = "plan a mission: convex pieces, strips, route; write plan.json, report.json, maps"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("mission", type=Path, metavar="MISSION")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="output folder (default: out/<mission name>)"
+    )
+    parser.add_argument("--format", choices=("text", "json"), default="text", help="output format")
+    parser.add_argument("--no-plot", action="store_true", help="skip plan.png")
+
+
+def default_out(mission: Path) -> Path:
+    return Path("out") / mission.stem
+
+
+def make_plan(mission: Path, quiet: bool = False) -> CoveragePlan:
+    """Load and plan, with a status line on a terminal."""
+    spec = load_mission(mission)
+    console = Console(stderr=True)
+    for warning in spec.warnings:
+        console.print(warning.format(), style="yellow", markup=False, highlight=False)
+    if quiet or not console.is_terminal:
+        return plan_coverage(spec)
+    with console.status("planning") as status:
+        return plan_coverage(spec, lambda stage: status.update(f"planning: {stage}"))
+
+
+def write_outputs(plan: CoveragePlan, out: Path, plot: bool = True) -> dict[str, Any]:
+    """Check the plan, then write every file; return the report."""
+    checks = check_plan(plan)
+    if not checks.ok:
+        raise PlanningError(
+            f"plan failed its own checks (coverage {checks.coverage_ratio:.9f}, "
+            f"{checks.corridors_outside_free_space} corridors outside free space, "
+            f"{checks.spray_legs_outside_leg_space} spray legs outside the spray-leg space); "
+            "nothing written: please report this mission"
+        )
+    write_plan_json(plan, out / "plan.json")
+    write_plan_geojson(plan, out / "plan.geojson")
+    report = write_report(plan, checks, out / "report.json")
+    if plot:
+        write_plan_png(plan, out / "plan.png")
+    return report
+
+
+def summary_table(report: dict[str, Any], out: Path) -> Table:
+    table = Table(title=f"{report['mission']}: plan written to {out}", show_header=False)
+    table.add_column(style="bold")
+    table.add_column(justify="right")
+    rows = [
+        ("target area", f"{report['target_area_m2']:.1f} m²"),
+        ("unsprayable", f"{report['unsprayable_area_m2']:.1f} m²"),
+        (
+            "pieces",
+            f"{report['pieces']}" + (" (minimal)" if report["pieces_proven_minimal"] else ""),
+        ),
+        ("strips", f"{report['strips']}"),
+        ("spray length", f"{report['spray_length_m']:.1f} m"),
+        ("transit length", f"{report['transit_length_m']:.1f} m"),
+        ("coverage", f"{report['coverage_ratio']:.6f}"),
+        ("min clearance (vehicle)", f"{report['obstacle_min_clearance_m']:.2f} m"),
+        ("planning time", f"{report['planning_time_s']:.2f} s"),
+    ]
+    for reason, area in report["unsprayable_by_reason_m2"].items():
+        rows.insert(2, (f"  {reason}", f"{area:.1f} m²"))
+    for key, value in rows:
+        table.add_row(key, value)
+    return table
+
+
+def run(args: argparse.Namespace) -> int:
+    out = args.out or default_out(args.mission)
+    plan = make_plan(args.mission, quiet=args.format == "json")
+    report = write_outputs(plan, out, plot=not args.no_plot)
+    if args.format == "json":
+        print(json.dumps(report, indent=2, sort_keys=True))
+    else:
+        Console().print(summary_table(report, out))
+        for note in report["decomposition_notes"]:
+            print(f"note: {note}", file=sys.stderr)
+    return 0

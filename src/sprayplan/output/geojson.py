@@ -1,0 +1,91 @@
+"""plan.geojson: the plan on a map (RFC 7946: WGS84 longitude/latitude, CCW exteriors).
+
+One FeatureCollection; every feature has a ``kind`` property (field, obstacle, no_spray,
+region, piece, unsprayable, leg, home) so a GIS or a web map can style it; legs also carry
+``leg_kind`` (SPRAY or TRANSIT), their index and length.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+from shapely.geometry.base import BaseGeometry
+from shapely.geometry.polygon import orient
+
+from sprayplan.coverage import CoveragePlan
+from sprayplan.geo import LocalFrame
+from sprayplan.io import write_json_atomic
+from sprayplan.output.numbers import DEGREE_DECIMALS, num, xy
+
+
+def _ll(frame: LocalFrame, points: Any) -> list[list[float]]:
+    return xy(frame.to_geodetic(np.asarray(points, dtype=np.float64)), DEGREE_DECIMALS)
+
+
+def _polygon(frame: LocalFrame, geom: BaseGeometry) -> dict[str, Any] | None:
+    polys = [
+        orient(p, 1.0) for p in shapely.get_parts(geom) if isinstance(p, Polygon) and not p.is_empty
+    ]
+    if not polys:
+        return None
+    coords = [
+        [_ll(frame, p.exterior.coords), *[_ll(frame, r.coords) for r in p.interiors]] for p in polys
+    ]
+    if len(coords) == 1:
+        return {"type": "Polygon", "coordinates": coords[0]}
+    return {"type": "MultiPolygon", "coordinates": coords}
+
+
+def _feature(geometry: dict[str, Any] | None, **props: Any) -> dict[str, Any] | None:
+    if geometry is None:
+        return None
+    return {"type": "Feature", "geometry": geometry, "properties": props}
+
+
+def plan_geojson(plan: CoveragePlan) -> dict[str, Any]:
+    spec, frame = plan.spec, plan.spec.frame
+    feats: list[dict[str, Any] | None] = [_feature(_polygon(frame, spec.field), kind="field")]
+    feats += [
+        _feature(_polygon(frame, a.polygon), kind="obstacle", name=a.name) for a in spec.obstacles
+    ]
+    feats += [
+        _feature(_polygon(frame, z.polygon), kind="no_spray", name=z.name, buffer_m=z.buffer_m)
+        for z in spec.no_spray_zones
+    ]
+    feats += [
+        _feature(_polygon(frame, r.polygon), kind="region", cluster=r.cluster, points=r.point_count)
+        for r in plan.targets.regions
+    ]
+    feats += [
+        _feature(_polygon(frame, p.polygon), kind="piece", index=p.index, strips=len(p.strips))
+        for p in plan.pieces
+    ]
+    feats += [
+        _feature(
+            _polygon(frame, u.geometry), kind="unsprayable", reason=u.reason, area_m2=num(u.area_m2)
+        )
+        for u in plan.unsprayable
+    ]
+    feats += [
+        _feature(
+            {"type": "LineString", "coordinates": _ll(frame, [leg.start_m, leg.end_m])},
+            kind="leg",
+            leg_kind=leg.kind,
+            index=k,
+            piece=leg.piece,
+            length_m=num(leg.length_m),
+        )
+        for k, leg in enumerate(plan.route.legs)
+    ]
+    feats.append(
+        _feature({"type": "Point", "coordinates": _ll(frame, [spec.home_m])[0]}, kind="home")
+    )
+    return {"type": "FeatureCollection", "features": [f for f in feats if f is not None]}
+
+
+def write_plan_geojson(plan: CoveragePlan, path: Path) -> None:
+    write_json_atomic(path, plan_geojson(plan))

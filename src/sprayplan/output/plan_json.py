@@ -1,0 +1,121 @@
+"""plan.json: the versioned, byte-stable record of a plan, in local ENU metres.
+
+Every later stage and tool reads this file rather than re-planning: the mission's frame,
+the parameters the guarantees rest on, the pieces with their strips and paths, and every
+leg with its kind and corridor. No timings or dates, so planning the same mission twice
+gives identical bytes (planning_time_s lives in report.json).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import shapely
+from shapely.geometry import Polygon
+from shapely.geometry.base import BaseGeometry
+
+from sprayplan import __version__
+from sprayplan.coverage import CoveragePlan
+from sprayplan.io import write_json_atomic
+from sprayplan.output.numbers import num, xy
+from sprayplan.regions import corridor_reach_m
+
+FORMAT = "sprayplan-plan"
+VERSION = 1
+
+
+def polygon_rings(poly: Polygon) -> list[list[list[float]]]:
+    """A polygon as [exterior, *holes], each ring closed."""
+    return [xy(poly.exterior.coords), *[xy(r.coords) for r in poly.interiors]]
+
+
+def polygons(geom: BaseGeometry) -> list[list[list[list[float]]]]:
+    return [polygon_rings(p) for p in shapely.get_parts(geom) if isinstance(p, Polygon)]
+
+
+def bearing_deg(angle_rad: float) -> float:
+    """A direction (radians counter-clockwise from east) as a bearing in [0, 180)."""
+    return (90.0 - math.degrees(angle_rad)) % 180.0
+
+
+def plan_document(plan: CoveragePlan) -> dict[str, Any]:
+    spec = plan.spec
+    v = spec.vehicle
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "generator": f"sprayplan {__version__}",
+        "mission": {
+            "name": spec.name,
+            "source": spec.source.name if spec.source else None,
+            "origin": {
+                "lat_deg": spec.frame.lat_deg,
+                "lon_deg": spec.frame.lon_deg,
+                "alt_amsl_m": spec.frame.alt_amsl_m,
+            },
+            "frame": "local ENU metres about the origin: [east_m, north_m]",
+        },
+        "parameters": {
+            "spray_radius_m": v.spray_radius_m,
+            "tracking_tolerance_m": v.tracking_tolerance_m,
+            "corridor_half_width_m": v.corridor_half_width_m,
+            "corridor_reach_m": num(corridor_reach_m(v.corridor_half_width_m)),
+            "sweep_half_width_m": num(spec.sweep_half_width_m),
+            "obstacle_clearance_m": spec.planning.obstacle_clearance_m,
+            "spray_altitude_m": v.spray_altitude_m,
+            "spray_speed_m_s": v.spray_speed_m_s,
+        },
+        "home_m": xy([spec.home_m])[0],
+        "decomposition": [
+            {
+                "target_part": k,
+                "method": d.method,
+                "optimal": d.optimal,
+                "pieces": len(d.pieces),
+                "note": d.note,
+            }
+            for k, d in enumerate(plan.decompositions)
+        ],
+        "pieces": [
+            {
+                "index": p.index,
+                "target_part": p.target_part,
+                "polygon_m": polygon_rings(p.polygon),
+                "sweep_bearing_deg": num(bearing_deg(p.angle_rad)),
+                "strips": [
+                    {"polygon_m": polygon_rings(s.polygon), "path_m": xy(s.path_m)}
+                    for s in p.strips
+                ],
+            }
+            for p in plan.pieces
+        ],
+        "piece_order": [r.piece for r in plan.route.pieces],
+        "legs": [
+            {
+                "index": k,
+                "kind": leg.kind,
+                "piece": leg.piece,
+                "strip": leg.strip,
+                "start_m": xy([leg.start_m])[0],
+                "end_m": xy([leg.end_m])[0],
+                "length_m": num(leg.length_m),
+                "corridor_m": xy(leg.corridor_m),
+            }
+            for k, leg in enumerate(plan.route.legs)
+        ],
+        "unsprayable": [
+            {
+                "reason": u.reason,
+                "area_m2": num(u.area_m2),
+                "note": u.note,
+                "polygons_m": polygons(u.geometry),
+            }
+            for u in plan.unsprayable
+        ],
+    }
+
+
+def write_plan_json(plan: CoveragePlan, path: Path) -> None:
+    write_json_atomic(path, plan_document(plan))

@@ -1,0 +1,90 @@
+"""report.json: the figures an operator and a reviewer check (see the README's keys)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+from sprayplan.coverage import CoveragePlan, PlanChecks
+from sprayplan.io import write_json_atomic
+from sprayplan.output.numbers import clean
+from sprayplan.output.plan_json import polygons
+from sprayplan.regions import corridor_reach_m
+
+
+def spray_length_lower_bound_m(area_m2: float, r_m: float, stretches: int) -> float:
+    """No path of this many spray stretches covers the area with radius R if shorter.
+
+    A stretch of length l covers at most 2 R l + pi R^2.
+    """
+    return max(0.0, (area_m2 - stretches * math.pi * r_m * r_m) / (2.0 * r_m))
+
+
+def report_document(plan: CoveragePlan, checks: PlanChecks) -> dict[str, Any]:
+    spec = plan.spec
+    r_m = spec.sweep_half_width_m
+    route = plan.route
+    regions_area = sum(r.polygon.area for r in plan.targets.regions)
+    unsprayable_area = sum(u.area_m2 for u in plan.unsprayable)
+    stretches = sum(1 for p in plan.pieces for s in p.strips if len(s.path_m))
+    vehicle_clearance = (
+        checks.path_min_clearance_m
+        - corridor_reach_m(spec.vehicle.corridor_half_width_m)
+        - spec.vehicle.tracking_tolerance_m
+    )
+    by_reason: dict[str, float] = {}
+    for u in plan.unsprayable:
+        by_reason[u.reason] = by_reason.get(u.reason, 0.0) + u.area_m2
+    doc: dict[str, Any] = clean(
+        {
+            "mission": spec.name,
+            "infected_points": len(spec.infected_points_m),
+            "clusters": len(plan.targets.regions),
+            "region_area_m2": regions_area,
+            "target_area_m2": plan.sprayable.area,
+            "unsprayable_area_m2": unsprayable_area,
+            "unsprayable_by_reason_m2": dict(sorted(by_reason.items())),
+            "unsprayable": [
+                {
+                    "reason": u.reason,
+                    "area_m2": u.area_m2,
+                    "note": u.note,
+                    "parts": len(polygons(u.geometry)),
+                    "near_m": [
+                        round(u.geometry.representative_point().x, 2),
+                        round(u.geometry.representative_point().y, 2),
+                    ],
+                }
+                for u in plan.unsprayable
+            ],
+            "pieces": len(plan.pieces),
+            "pieces_proven_minimal": all(d.optimal for d in plan.decompositions),
+            "decomposition_notes": [d.note for d in plan.decompositions if d.note],
+            "strips": plan.strip_count,
+            "legs": len(route.legs),
+            "spray_legs": sum(1 for leg in route.legs if leg.kind == "SPRAY"),
+            "transit_legs": sum(1 for leg in route.legs if leg.kind == "TRANSIT"),
+            "path_length_m": route.length_m(),
+            "spray_length_m": route.length_m("SPRAY"),
+            "transit_length_m": route.length_m("TRANSIT"),
+            "spray_length_lower_bound_m": spray_length_lower_bound_m(
+                plan.sprayable.area, r_m, stretches
+            ),
+            "coverage_ratio": checks.coverage_ratio,
+            "uncovered_area_m2": checks.uncovered_area_m2,
+            "corridors_outside_free_space": checks.corridors_outside_free_space,
+            "spray_legs_outside_leg_space": checks.spray_legs_outside_leg_space,
+            "path_min_clearance_m": checks.path_min_clearance_m,
+            "obstacle_min_clearance_m": vehicle_clearance,
+            "planning_time_s": plan.timings_s.get("planning_s", 0.0),
+            "timings_s": plan.timings_s,
+        }
+    )
+    return doc
+
+
+def write_report(plan: CoveragePlan, checks: PlanChecks, path: Path) -> dict[str, Any]:
+    doc = report_document(plan, checks)
+    write_json_atomic(path, doc)
+    return doc
