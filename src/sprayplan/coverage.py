@@ -25,7 +25,6 @@ from sprayplan.decompose import Decomposition, convex_partition
 from sprayplan.errors import PlanningError
 from sprayplan.mission.model import MissionSpec
 from sprayplan.regions import (
-    DUST_AREA_M2,
     Targets,
     Unsprayable,
     as_multipolygon,
@@ -111,7 +110,7 @@ def plan_coverage(spec: MissionSpec, progress: Progress | None = None) -> Covera
     residual = [s.residual for p in pieces for s in p.strips if not s.covered]
     missed: BaseGeometry = shapely.union_all(residual) if residual else Polygon()
     unsprayable = list(targets.unsprayable)
-    if missed.area > DUST_AREA_M2:
+    if missed.area > 0:  # strip residuals are already free of dust
         unsprayable.append(
             Unsprayable(
                 "unreachable",

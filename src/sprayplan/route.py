@@ -6,10 +6,11 @@ the vehicle enters and leaves it. The tour from home through every piece and bac
 
 1. distances between every piece's possible entry/exit points and home are shortest
    paths in the transit space (:mod:`sprayplan.transit`), not straight lines;
-2. nearest neighbour from home gives a first tour;
-3. 2-opt (reversing a run of pieces also reverses how each is flown) and an exact choice
-   of the four ways for the current order (a Viterbi pass) alternate until neither
-   improves.
+2. up to :data:`EXACT_TOUR_PIECES` pieces, the optimal tour (Held-Karp dynamic program
+   over subsets of pieces and their four ways);
+3. beyond, nearest neighbour from home, then 2-opt (reversing a run of pieces also
+   reverses how each is flown), or-opt (moving one piece) and an exact choice of the
+   four ways for the current order (a Viterbi pass), repeated until none improves.
 
 Every leg is tagged SPRAY (a strip's path) or TRANSIT (turns between strips and flights
 between pieces, home and back) and carries its corridor: the rectangle of half-width c
@@ -32,6 +33,9 @@ from sprayplan.transit import Paths, TransitGraph
 FloatArray = npt.NDArray[np.float64]
 LegKind = Literal["SPRAY", "TRANSIT"]
 
+#: Up to this many pieces the tour is solved exactly (Held-Karp over pieces x variants:
+#: 2^n * (4n)^2 work, about 0.1 s at 10).
+EXACT_TOUR_PIECES = 10
 #: Variants of flying a piece: (strips in reverse order, first strip flown backwards).
 VARIANTS: tuple[tuple[bool, bool], ...] = (
     (False, False),
@@ -225,15 +229,77 @@ class _Tour:
                     improved = True
         return order, var, improved
 
+    def or_opt(self, order: list[int], var: list[int]) -> tuple[list[int], list[int], bool]:
+        """Move single pieces to their best other place (variants re-chosen exactly)."""
+        best = self.cost(order, var)
+        improved = False
+        k = 0
+        while k < len(order):
+            rest = order[:k] + order[k + 1 :]
+            trials = [[*rest[:j], order[k], *rest[j:]] for j in range(len(order)) if j != k]
+            for trial in trials:
+                tv = self.best_variants(trial)
+                cost = self.cost(trial, tv)
+                if cost < best - 1e-9:
+                    order, var, best, improved = trial, tv, cost, True
+                    break
+            k += 1
+        return order, var, improved
+
+    def held_karp(self) -> tuple[list[int], list[int]]:
+        """The optimal tour by dynamic programming over subsets (pieces x variants)."""
+        m = len(self.ends)
+        states = np.arange(4 * m)
+        piece, variant = states // 4, states % 4
+        entry = np.array([self.entry(int(s) // 4, int(s) % 4) for s in states])
+        exit_ = np.array([self.exit(int(s) // 4, int(s) % 4) for s in states])
+        step = self.dist[exit_[:, None], entry[None, :]] + self.turns.reshape(-1)[None, :]
+        full = (1 << m) - 1
+        dp = np.full((1 << m, 4 * m), np.inf)
+        parent = np.full((1 << m, 4 * m), -1, dtype=np.int64)
+        for p in range(m):
+            dp[1 << p, 4 * p : 4 * p + 4] = self.dist[0, entry[4 * p : 4 * p + 4]] + self.turns[p]
+        for subset in range(1, full):
+            cur = dp[subset]
+            if not np.isfinite(cur).any():
+                continue
+            total = cur[:, None] + step  # (from state, to state)
+            arg = np.argmin(total, axis=0)
+            val = total[arg, states]
+            for q in range(m):
+                if subset >> q & 1:
+                    continue
+                nxt = subset | (1 << q)
+                sl = slice(4 * q, 4 * q + 4)
+                better = val[sl] < dp[nxt, sl]
+                dp[nxt, sl] = np.where(better, val[sl], dp[nxt, sl])
+                parent[nxt, sl] = np.where(better, arg[sl], parent[nxt, sl])
+        last = int(np.argmin(dp[full] + self.dist[exit_, 0]))
+        seq = []
+        subset = full
+        while last >= 0:
+            seq.append(last)
+            prev = int(parent[subset, last])
+            subset &= ~(1 << int(piece[last]))
+            last = prev
+        seq.reverse()
+        return [int(piece[s]) for s in seq], [int(variant[s]) for s in seq]
+
     def solve(self) -> tuple[list[int], list[int]]:
-        order, var = self.nearest_neighbour()
+        """Optimal for up to :data:`EXACT_TOUR_PIECES` pieces, else the heuristics."""
+        if len(self.ends) <= EXACT_TOUR_PIECES:
+            return self.held_karp()
+        return self.improve(*self.nearest_neighbour())
+
+    def improve(self, order: list[int], var: list[int]) -> tuple[list[int], list[int]]:
+        """2-opt, or-opt and exact variants, repeated until none improves."""
         best = self.cost(order, var)
         for _ in range(50):
-            order, var, moved = self.two_opt(order, var)
+            order, var, _ = self.two_opt(order, var)
             var = self.best_variants(order)
+            order, var, _ = self.or_opt(order, var)
             cost = self.cost(order, var)
-            if not moved or cost >= best - 1e-9:
-                best = min(best, cost)
+            if cost >= best - 1e-9:
                 break
             best = cost
         return order, var

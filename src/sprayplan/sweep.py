@@ -51,8 +51,9 @@ FOOTPRINT_QUAD_SEGS = 16
 INSCRIBED_FRACTION = math.cos(math.pi / (4 * FOOTPRINT_QUAD_SEGS))
 #: At most this many bends per strip.
 MAX_BENDS = 6
-#: Uncovered areas below this (m^2) are numerical dust.
-DUST_AREA_M2 = 1e-6
+#: Uncovered areas below this (m^2) are numerical dust (set operations on geometry that
+#: touches exactly leave ~1e-12); anything larger is a real gap and gets a bend.
+DUST_AREA_M2 = 1e-9
 #: Containment of legs in the allowed space is tested with this slack (m).
 CONTAIN_TOL_M = 1e-7
 

@@ -1,0 +1,102 @@
+"""``sprayplan plan``: the files it writes, their stability and their formats."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from shapely.geometry import LinearRing
+
+from sprayplan.cli import main
+from tests.conftest import MISSIONS
+from tests.mission.test_load import BASE
+
+REPORT_KEYS = {
+    "target_area_m2",
+    "unsprayable_area_m2",
+    "unsprayable",
+    "pieces",
+    "strips",
+    "path_length_m",
+    "spray_length_m",
+    "transit_length_m",
+    "spray_length_lower_bound_m",
+    "coverage_ratio",
+    "obstacle_min_clearance_m",
+    "planning_time_s",
+}
+
+
+@pytest.fixture(scope="module")
+def demo_out(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("demo")
+    assert main(["plan", str(MISSIONS / "demo.yaml"), "--out", str(out)]) == 0
+    return out
+
+
+def test_plan_writes_every_file_and_the_report_keys(demo_out: Path) -> None:
+    for name in ("plan.json", "plan.geojson", "report.json", "plan.png"):
+        assert (demo_out / name).stat().st_size > 0
+    assert (demo_out / "plan.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    report = json.loads((demo_out / "report.json").read_text())
+    assert report.keys() >= REPORT_KEYS
+    assert report["coverage_ratio"] >= 1 - 1e-6
+    assert report["corridors_outside_free_space"] == 0
+    assert report["obstacle_min_clearance_m"] >= 1.0 - 1e-6  # the mission's clearance
+    plan = json.loads((demo_out / "plan.json").read_text())
+    assert plan["format"] == "sprayplan-plan" and plan["version"] == 1
+    kinds = {leg["kind"] for leg in plan["legs"]}
+    assert kinds == {"SPRAY", "TRANSIT"}
+    assert len(plan["legs"]) == report["legs"]
+    assert sum(leg["length_m"] for leg in plan["legs"]) == pytest.approx(
+        report["path_length_m"], rel=1e-6
+    )
+
+
+def test_same_mission_gives_identical_bytes(demo_out: Path, tmp_path: Path) -> None:
+    assert main(["plan", str(MISSIONS / "demo.yaml"), "--out", str(tmp_path), "--no-plot"]) == 0
+    for name in ("plan.json", "plan.geojson"):
+        assert (tmp_path / name).read_bytes() == (demo_out / name).read_bytes()
+
+
+def test_geojson_is_rfc7946(demo_out: Path) -> None:
+    doc = json.loads((demo_out / "plan.geojson").read_text())
+    assert doc["type"] == "FeatureCollection"
+    kinds = {f["properties"]["kind"] for f in doc["features"]}
+    assert {"field", "obstacle", "piece", "leg", "home", "region"} <= kinds
+    for feature in doc["features"]:
+        geom = feature["geometry"]
+        polys = (
+            [geom["coordinates"]]
+            if geom["type"] == "Polygon"
+            else geom["coordinates"]
+            if geom["type"] == "MultiPolygon"
+            else []
+        )
+        for rings in polys:
+            assert LinearRing(rings[0]).is_ccw  # exterior counter-clockwise
+            assert all(not LinearRing(r).is_ccw for r in rings[1:])  # holes clockwise
+            pts = np.vstack([np.asarray(r) for r in rings])
+            # longitude first, near the demo's origin (105.78 E, 21.04 N)
+            assert np.all(np.abs(pts[:, 0] - 105.7822) < 0.01)
+            assert np.all(np.abs(pts[:, 1] - 21.0381) < 0.01)
+
+
+def test_json_format_prints_the_report(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    mission = MISSIONS / "geodetic.yaml"
+    assert main(["plan", str(mission), "--out", str(tmp_path), "--format", "json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report.keys() >= REPORT_KEYS
+
+
+def test_planning_error_is_one_line_and_exit_1(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    mission = tmp_path / "m.yaml"
+    mission.write_text(BASE.replace("home: [5, 5]", "home: [39.5, 40]"))
+    assert main(["plan", str(mission), "--out", str(tmp_path / "out")]) == 1
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith("sprayplan: error: home [39.5, 40.0] is too close")
+    assert not (tmp_path / "out" / "plan.json").exists()
