@@ -3,16 +3,18 @@
 
 Usage: scripts/bench.py [--only NAME] [--runs N] [--json FILE]
 
-Each benchmark reports the median, min and max wall time of N runs, the peak resident
-memory of the process after it, its target, whether the median meets it, and its ratio to
-a baseline measured in the same run (the machine is shared, so ratios travel better than
-seconds).
+Each benchmark runs in its own fresh interpreter and reports the median, min and max wall
+time of N runs, the peak resident memory of that interpreter, its target, whether the
+median meets it, and its ratio to a baseline measured in the same run (the machine is
+shared, so ratios travel better than seconds).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import multiprocessing
 import resource
 import statistics
 import sys
@@ -22,14 +24,18 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+import shapely
 from scipy.spatial import Delaunay
 from shapely.geometry import Polygon
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "src"))
 
+from sprayplan.coverage import plan_coverage  # noqa: E402
 from sprayplan.decompose import convex_partition, hertel_mehlhorn  # noqa: E402
-from sprayplan.regions import cluster_points  # noqa: E402
+from sprayplan.mission import MissionSpec, load_mission  # noqa: E402
+from sprayplan.mission.model import Area  # noqa: E402
+from sprayplan.regions import build_targets, cluster_points  # noqa: E402
 
 
 @dataclass(frozen=True, slots=True)
@@ -111,10 +117,112 @@ def bench_decompose_150(runs: int) -> Record:
     )
 
 
+def _ell(x: float, y: float, a: float, b: float, t: float, turn: float) -> Polygon:
+    """An L-shaped obstacle of arms a x b and thickness t, rotated by ``turn`` radians."""
+    pts = np.array([(0, 0), (a, 0), (a, t), (t, t), (t, b), (0, b)], dtype=float)
+    c, s = np.cos(turn), np.sin(turn)
+    return Polygon(pts @ np.array([[c, s], [-s, c]]) + [x, y])
+
+
+def scene(
+    seed: int, size_m: float, field_vertices: int, clusters: int, points: int
+) -> MissionSpec:
+    """A field of ``field_vertices`` vertices, 6 non-convex obstacles, infected clusters."""
+    rng = np.random.default_rng(seed)
+    ang = np.linspace(0, 2 * np.pi, field_vertices, endpoint=False)
+    rad = 0.5 * size_m * (1 + 0.08 * np.sin(5 * ang) + 0.04 * rng.uniform(-1, 1, field_vertices))
+    centre = np.array([0.5 * size_m, 0.5 * size_m])
+    field = Polygon(centre + np.column_stack([rad * np.cos(ang), rad * np.sin(ang)]))
+    obstacles = []
+    for k in range(6):
+        a = 2 * np.pi * k / 6
+        x, y = centre + 0.28 * size_m * np.array([np.cos(a), np.sin(a)])
+        obstacles.append(_ell(x, y, 0.06 * size_m, 0.05 * size_m, 0.015 * size_m, a))
+    spots = []
+    for k in range(clusters):
+        if k % 2 == 0:  # half the clusters against an obstacle's corner
+            ob = obstacles[k // 2 % 6]
+            spot = np.asarray(ob.exterior.coords[2]) + rng.normal(0, 0.01 * size_m, 2)
+        else:
+            r, a = 0.4 * size_m * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
+            spot = centre + r * np.array([np.cos(a), np.sin(a)])
+        spots.append(spot)
+    per = points // clusters
+    pts = np.vstack([rng.normal(p, 0.012 * size_m + 2.0, (per, 2)) for p in spots])
+    keep = shapely.contains_xy(field.buffer(-1.0), pts[:, 0], pts[:, 1])
+    keep &= ~shapely.intersects_xy(shapely.union_all(obstacles), pts[:, 0], pts[:, 1])
+    template = load_mission(ROOT / "missions" / "demo.yaml")
+    return dataclasses.replace(
+        template,
+        name=f"bench-{seed}",
+        field=field,
+        obstacles=tuple(Area(f"ob{k}", p) for k, p in enumerate(obstacles)),
+        no_spray_zones=(),
+        infected_points_m=pts[keep],
+        home_m=(float(centre[0]), float(centre[1])),
+        warnings=(),
+    )
+
+
+def bench_plan_50_vertices(runs: int) -> Record:
+    spec = scene(1, 300.0, 50, 20, 2000)
+    base = statistics.median(timed(lambda: build_targets(spec), runs))
+    targets = build_targets(spec)
+    plan = plan_coverage(spec, targets=targets)
+    whole = statistics.median(timed(lambda: plan_coverage(spec), runs))
+    t = timed(lambda: plan_coverage(spec, targets=targets), runs)
+    med = statistics.median(t)
+    return Record(
+        "plan_50_vertex_field_6_obstacles_20_clusters",
+        runs,
+        med,
+        min(t),
+        max(t),
+        peak_rss_mb(),
+        0.2,
+        med <= 0.2,
+        "regions and target alone",
+        med / base,
+        f"decomposition + strips + route (whole plan {whole:.3f} s): {len(plan.pieces)} "
+        f"pieces, {plan.strip_count} strips, {len(plan.route.legs)} legs",
+    )
+
+
+def bench_plan_100ha(runs: int) -> Record:
+    spec = scene(2, 1000.0, 50, 40, 100_000)
+    base = statistics.median(timed(lambda: cluster_points(spec.infected_points_m, 8.0), runs))
+    plan = plan_coverage(spec)
+    t = timed(lambda: plan_coverage(spec), runs)
+    med = statistics.median(t)
+    rss = peak_rss_mb()
+    return Record(
+        "plan_100ha_100k_points",
+        runs,
+        med,
+        min(t),
+        max(t),
+        rss,
+        2.0,
+        med <= 2.0 and rss < 1024.0,
+        "clustering the same points",
+        med / base,
+        f"{len(spec.infected_points_m)} points, {len(plan.pieces)} pieces, "
+        f"{plan.strip_count} strips; target also < 1024 MB peak",
+    )
+
+
 BENCHMARKS: dict[str, Callable[[int], Record]] = {
     "cluster_100k_points": bench_cluster_100k,
     "exact_decomposition_150_vertices": bench_decompose_150,
+    "plan_50_vertex_field_6_obstacles_20_clusters": bench_plan_50_vertices,
+    "plan_100ha_100k_points": bench_plan_100ha,
 }
+
+
+def _run_isolated(name: str, runs: int) -> Record:
+    """Run one benchmark in a fresh interpreter, so its peak memory is its own."""
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        return pool.apply(BENCHMARKS[name], (runs,))
 
 
 def main() -> int:
@@ -124,7 +232,7 @@ def main() -> int:
     parser.add_argument("--json", type=Path, default=ROOT / "bench.json")
     args = parser.parse_args()
     names = args.only or list(BENCHMARKS)
-    records = [BENCHMARKS[name](args.runs) for name in names]
+    records = [_run_isolated(name, args.runs) for name in names]
     print(
         f"{'benchmark':36} {'median_s':>9} {'min_s':>8} {'max_s':>8} {'rss_mb':>7} "
         f"{'target':>7} {'met':>5} {'x base':>7}  note"

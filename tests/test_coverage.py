@@ -138,7 +138,7 @@ def scenes(draw: st.DrawFn) -> MissionSpec:
         _x0, y0, x1, _y1 = obstacles[0].bounds
         obstacles.append(box(x1, y0, x1 + 3, y0 + 3))
     merged = shapely.union_all(obstacles) if obstacles else Polygon()
-    obstacles = [p for p in shapely.get_parts(merged) if isinstance(p, Polygon)]
+    obstacles = [p for p in shapely.get_parts(merged) if isinstance(p, Polygon) and not p.is_empty]
     rng = np.random.default_rng(draw(st.integers(0, 2**31)))
     pts = []
     for _ in range(draw(st.integers(1, 5))):

@@ -108,7 +108,9 @@ def extended_chords(
     return ext
 
 
-def minimum_convex_diagonals(xy: FloatArray, valid: npt.NDArray[np.bool_]) -> list[tuple[int, int]]:
+def minimum_convex_diagonals(
+    xy: FloatArray, valid: npt.NDArray[np.bool_]
+) -> list[tuple[int, int]] | None:
     """Cuts of a minimum convex partition (diagonals, possibly through straight vertices).
 
     ``xy`` (n, 2) is the counter-clockwise ring without its closing point and without
@@ -209,6 +211,8 @@ def minimum_convex_diagonals(xy: FloatArray, valid: npt.NDArray[np.bool_]) -> li
                 merge_b[i, j, q] = ok.any(axis=1)
                 k_b[i, j, q] = np.argmax(np.where(ok, alpha[None, :], -np.inf), axis=1)
 
+    if (0, n - 1) not in pairs:
+        return None  # only on degenerate input (a bridged ring the cuts cannot close)
     return _reconstruct(n, pairs)
 
 

@@ -31,11 +31,13 @@ from sprayplan.regions import (
     build_targets,
 )
 from sprayplan.route import Route, plan_route
-from sprayplan.sweep import StripPath, footprint, sweep_piece
+from sprayplan.sweep import LegSpace, StripPath, footprint, sweep_piece
 from sprayplan.transit import TransitGraph
 
-#: Time limit per target part for proving a minimum partition when it has holes (s).
-DECOMPOSE_TIME_LIMIT_S = 1.0
+#: Time limit per target part with holes for proving a minimum partition (s). Holes make
+#: the problem NP-hard; past this the best of the hole cuts and Hertel-Mehlhorn is kept,
+#: with a note in the report.
+DECOMPOSE_TIME_LIMIT_S = 0.2
 
 Progress = Callable[[str], None]
 
@@ -74,14 +76,19 @@ def sweep_angle_rad(bearing_deg: float) -> float:
     return math.radians(90.0 - bearing_deg) % math.pi
 
 
-def plan_coverage(spec: MissionSpec, progress: Progress | None = None) -> CoveragePlan:
-    """The geometric plan for a validated mission (see the module docstring)."""
+def plan_coverage(
+    spec: MissionSpec, progress: Progress | None = None, targets: Targets | None = None
+) -> CoveragePlan:
+    """The geometric plan for a validated mission (see the module docstring).
+
+    ``targets`` reuses :func:`~sprayplan.regions.build_targets` output for this spec.
+    """
     say = progress or (lambda _: None)
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
 
     say("regions")
-    targets = build_targets(spec)
+    targets = targets if targets is not None else build_targets(spec)
     timings["regions_s"] = time.perf_counter() - t0
     if targets.target.is_empty:
         reasons = ", ".join(sorted({u.reason for u in targets.unsprayable})) or "no regions"
@@ -103,9 +110,10 @@ def plan_coverage(spec: MissionSpec, progress: Progress | None = None) -> Covera
     fixed = spec.planning.sweep_angle_deg
     angle = None if fixed == "auto" else sweep_angle_rad(float(fixed))
     pieces: list[Piece] = []
+    leg_space = LegSpace(targets.spray_leg_space)
     for part, dec in enumerate(decompositions):
         for poly in dec.pieces:
-            strips = sweep_piece(poly, r_m, targets.spray_leg_space, angle)
+            strips = sweep_piece(poly, r_m, leg_space, angle)
             pieces.append(Piece(len(pieces), poly, part, strips[0].angle_rad, tuple(strips)))
     residual = [s.residual for p in pieces for s in p.strips if not s.covered]
     missed: BaseGeometry = shapely.union_all(residual) if residual else Polygon()

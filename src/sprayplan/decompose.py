@@ -5,7 +5,8 @@ Keil's algorithms (cuts that run straight through collinear vertices included).
 
 **Hole-free polygons: exact.** Keil's dynamic program over diagonals
 (:mod:`sprayplan.convex_dp`), O(n^3), proven minimal; up to :data:`DP_MAX_VERTICES`
-vertices (about a second), past which the fast method is used with a note.
+vertices (about a second), past which the fast method is used with a note. With a few
+reflex corners the 0/1 program below proves the minimum faster and is tried first.
 
 **Polygons with holes** (an obstacle inside a region; NP-hard): three candidates, the
 fewest pieces kept (ties: the proven one):
@@ -61,6 +62,12 @@ DP_MAX_VERTICES = 260
 #: The 0/1 program is tried on polygons with holes up to this many vertices (beyond,
 #: its relaxation is too weak to prove anything within a second).
 MILP_MAX_VERTICES = 40
+
+#: Hole-free polygons with at most this many reflex corners try the 0/1 program first
+#: (a few variables, proven in milliseconds; the dynamic program is O(n^3) in all
+#: vertices), for at most MILP_FIRST_TIME_S before the dynamic program takes over.
+MILP_FIRST_REFLEX = 4
+MILP_FIRST_TIME_S = 0.05
 
 Method = Literal["exact", "hole_cuts", "hertel_mehlhorn"]
 
@@ -274,12 +281,19 @@ def exact_partition(poly: Polygon, time_limit_s: float = 1.0) -> Decomposition |
     if not reflex.any():
         return Decomposition((poly,), "exact", True, time.perf_counter() - t0)
     if not poly.interiors:
+        if reflex.sum() <= MILP_FIRST_REFLEX:
+            # few reflex corners: the 0/1 program is tiny and proves in milliseconds
+            quick = integer_program_partition(poly, MILP_FIRST_TIME_S)
+            if quick is not None:
+                return quick
         if len(verts.xy) > DP_MAX_VERTICES:
             return None
         every = _candidate_diagonals(verts, poly, None)
         valid = np.zeros((len(verts.xy), len(verts.xy)), dtype=bool)
         valid[every[:, 0], every[:, 1]] = True
         chosen = minimum_convex_diagonals(verts.xy, valid)
+        if chosen is None:
+            return None
         return Decomposition(_faces(poly, verts, chosen), "exact", True, time.perf_counter() - t0)
     return integer_program_partition(poly, time_limit_s)
 
@@ -293,6 +307,8 @@ def integer_program_partition(poly: Polygon, time_limit_s: float) -> Decompositi
     if not reflex.any():
         return Decomposition((poly,), "exact", True, time.perf_counter() - t0)
     diagonals = _candidate_diagonals(verts, poly, reflex)
+    if len(diagonals) == 0:
+        return None  # degenerate input (no diagonal resolves a reflex corner)
     a, lb = _angle_rows(verts, diagonals, np.flatnonzero(reflex))
     constraints = [LinearConstraint(a, lb, np.inf)]
     m = len(diagonals)
@@ -392,6 +408,8 @@ def _hole_cut_partition(poly: Polygon) -> Decomposition | None:
         valid = np.zeros((n, n), dtype=bool)
         valid[every[:, 0], every[:, 1]] = True
         chosen = minimum_convex_diagonals(ring, valid)
+        if chosen is None:
+            continue
         extra = [LineString(b) for b in bridges]
         pieces = _faces(poly, verts, chosen, extra)
         if _is_partition(poly, pieces) and (best is None or len(pieces) < len(best)):
@@ -413,14 +431,12 @@ def _is_partition(poly: Polygon, pieces: tuple[Polygon, ...]) -> bool:
 def convex_partition(poly: Polygon, time_limit_s: float = 1.0) -> Decomposition:
     """Fewest convex pieces found (see the module docstring for the methods)."""
     t0 = time.perf_counter()
-    fast = hertel_mehlhorn(poly)
-    if len(fast.pieces) == 1:
-        return Decomposition(fast.pieces, "exact", True, fast.solve_time_s)
     n = _vertex_count(poly)
     if not poly.interiors:
         exact = exact_partition(poly, time_limit_s)
         if exact is not None:
             return exact
+        fast = hertel_mehlhorn(poly)
         return Decomposition(
             fast.pieces,
             "hertel_mehlhorn",
@@ -429,6 +445,7 @@ def convex_partition(poly: Polygon, time_limit_s: float = 1.0) -> Decomposition:
             note=f"{n} vertices are more than the exact method's {DP_MAX_VERTICES}; "
             "Hertel-Mehlhorn used",
         )
+    fast = hertel_mehlhorn(poly)
     found = [fast]
     cut = _hole_cut_partition(poly)
     if cut is not None:

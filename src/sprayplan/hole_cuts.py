@@ -21,8 +21,11 @@ from sprayplan.segments import segments_cross
 
 FloatArray = npt.NDArray[np.float64]
 
-#: Bridge sets tried (the k-th shortest bridge of every hole, k < this).
+#: Bridge sets tried (the k-th shortest bridge of every hole, k < this) on polygons up to
+#: SMALL_RING vertices; larger ones try the shortest bridges only (each try is an O(n^3)
+#: exact partition).
 BRIDGE_VARIANTS = 3
+SMALL_RING = 32
 
 
 def _bridges_from(
@@ -39,6 +42,8 @@ def _bridges_from(
     ok &= shapely.covers(poly, lines) & shapely.relate_pattern(lines, poly.boundary, "F********")
     for p, q in taken:
         ok &= ~segments_cross(a, b, p[None, :], q[None, :])
+        # one bridge per point: a point visited three times confuses the angle bookkeeping
+        ok &= ~np.all(b == p, axis=1) & ~np.all(b == q, axis=1)
     idx = np.flatnonzero(ok)
     order = idx[np.lexsort((ri[idx], hi[idx], length[idx]))]
     return [(float(length[k]), int(hi[k]), int(ri[k])) for k in order]
@@ -52,7 +57,8 @@ def bridged_rings(poly: Polygon) -> list[tuple[FloatArray, list[tuple[FloatArray
         key=lambda h: (-Polygon(h).area, h[0, 0], h[0, 1]),
     )
     out: list[tuple[FloatArray, list[tuple[FloatArray, FloatArray]]]] = []
-    for variant in range(BRIDGE_VARIANTS):
+    size = len(poly.exterior.coords) + sum(len(r.coords) + 1 for r in poly.interiors)
+    for variant in range(BRIDGE_VARIANTS if size <= SMALL_RING else 1):
         ring = np.asarray(poly.exterior.coords)[:-1]
         taken: list[tuple[FloatArray, FloatArray]] = []
         ok = True

@@ -231,6 +231,14 @@ def _grow(poly: Polygon, distance_m: float) -> BaseGeometry:
     return poly.buffer(distance_m, join_style="mitre", mitre_limit=MITRE_LIMIT)
 
 
+def _shrink(area: BaseGeometry, distance_m: float) -> BaseGeometry:
+    """``area`` inset by at least ``distance_m`` everywhere (mitred: a subset of the round
+    inset, since a mitre or its clip at MITRE_LIMIT >= 1 lies farther from the corner)."""
+    if distance_m <= 0:
+        return area
+    return area.buffer(-distance_m, join_style="mitre", mitre_limit=MITRE_LIMIT)
+
+
 def build_targets(spec: MissionSpec) -> Targets:
     """Clusters, regions, free space, spray-leg space, the target and what is left out."""
     vehicle, planning = spec.vehicle, spec.planning
@@ -248,9 +256,7 @@ def build_targets(spec: MissionSpec) -> Targets:
     )
     obstacles = shapely.union_all([a.polygon for a in spec.obstacles])
     grown_obstacles = shapely.union_all([_grow(a.polygon, keep_m) for a in spec.obstacles])
-    free = shapely.make_valid(spec.field.buffer(-keep_m, quad_segs=QUAD_SEGS)).difference(
-        grown_obstacles
-    )
+    free = shapely.make_valid(_shrink(spec.field, keep_m)).difference(grown_obstacles)
 
     def zones_grown_by(extra_m: float) -> BaseGeometry:
         """Every no-spray zone grown by its buffer, the footprint radius, e and extra_m."""
@@ -264,7 +270,7 @@ def build_targets(spec: MissionSpec) -> Targets:
     rho = corridor_reach_m(c)
     zone_target_keepout = zones_grown_by(0.0)
     zone_leg_keepout = zones_grown_by(rho)
-    transit = shapely.make_valid(free.buffer(-rho, quad_segs=QUAD_SEGS)) if rho > 0 else free
+    transit = shapely.make_valid(_shrink(free, rho))
     leg_space = transit.difference(zone_leg_keepout)
     reach = leg_space.buffer(r_m, quad_segs=QUAD_SEGS)
 

@@ -135,51 +135,61 @@ def _variant_ends(strips: tuple[StripPath, ...]) -> tuple[list[tuple[int, int]],
 
 
 class _Tour:
-    """Order and variants of the pieces, with the cost model of the module docstring."""
+    """Order and variants of the pieces, with the cost model of the module docstring.
+
+    Points: 0 is home, 1 + 4 p + corner are piece p's corners. A tour is an order of the
+    pieces and a variant per piece; its cost is every transit plus every piece's turns.
+    """
 
     def __init__(self, dist: FloatArray, ends: list[list[tuple[int, int]]], turns: FloatArray):
-        self.dist = dist  # over points: 0 = home, 1 + 4 p + corner
-        self.ends = ends
-        self.turns = turns  # (P, 4)
+        self.dist = dist
+        m = len(ends)
+        base = 1 + 4 * np.arange(m)[:, None]
+        self.entry_id = base + np.array([[e for e, _ in v] for v in ends], dtype=np.int64).reshape(
+            m, 4
+        )
+        self.exit_id = base + np.array([[x for _, x in v] for v in ends], dtype=np.int64).reshape(
+            m, 4
+        )
+        self.turns = np.asarray(turns, dtype=np.float64).reshape(m, 4)
+        # the variant flying the same path backwards (entry and exit swapped)
+        self.reverse = np.tile(np.arange(4), (m, 1))
+        for p in range(m):
+            for v in range(4):
+                for w in range(4):
+                    if (
+                        self.entry_id[p, w] == self.exit_id[p, v]
+                        and self.exit_id[p, w] == self.entry_id[p, v]
+                        and abs(self.turns[p, w] - self.turns[p, v]) < 1e-9
+                    ):
+                        self.reverse[p, v] = w
+                        break
 
-    def entry(self, p: int, v: int) -> int:
-        return 1 + 4 * p + self.ends[p][v][0]
-
-    def exit(self, p: int, v: int) -> int:
-        return 1 + 4 * p + self.ends[p][v][1]
-
-    def reverse_of(self, p: int, v: int) -> int:
-        """The variant flying the same path backwards."""
-        want = (self.ends[p][v][1], self.ends[p][v][0])
-        for w in range(4):
-            if self.ends[p][w] == want and abs(self.turns[p, w] - self.turns[p, v]) < 1e-9:
-                return w
-        return v
+    @property
+    def size(self) -> int:
+        return len(self.turns)
 
     def cost(self, order: list[int], var: list[int]) -> float:
-        pts = [0]
-        total = 0.0
-        for p, v in zip(order, var, strict=True):
-            pts += [self.entry(p, v), self.exit(p, v)]
-            total += self.turns[p, v]
-        pts.append(0)
-        legs = np.asarray(pts)
-        return total + float(np.sum(self.dist[legs[0::2], legs[1::2]]))
+        if not order:
+            return 0.0
+        o, v = np.asarray(order), np.asarray(var)
+        starts = np.r_[0, self.exit_id[o, v]]
+        ends = np.r_[self.entry_id[o, v], 0]
+        return float(self.dist[starts, ends].sum() + self.turns[o, v].sum())
 
     def nearest_neighbour(self) -> tuple[list[int], list[int]]:
-        left = set(range(len(self.ends)))
+        left = np.ones(self.size, dtype=bool)
         order: list[int] = []
         var: list[int] = []
         at = 0
-        while left:
-            p, v = min(
-                ((p, v) for p in sorted(left) for v in range(4)),
-                key=lambda pv: (self.dist[at, self.entry(*pv)] + self.turns[pv[0], pv[1]], pv),
-            )
-            order.append(p)
-            var.append(v)
-            left.remove(p)
-            at = self.exit(p, v)
+        for _ in range(self.size):
+            cost = self.dist[at, self.entry_id] + self.turns
+            cost[~left] = np.inf
+            p, v = np.unravel_index(int(np.argmin(cost)), cost.shape)
+            order.append(int(p))
+            var.append(int(v))
+            left[p] = False
+            at = int(self.exit_id[p, v])
         return order, var
 
     def best_variants(self, order: list[int]) -> list[int]:
@@ -187,72 +197,80 @@ class _Tour:
         m = len(order)
         if m == 0:
             return []
-        cost = np.array(
-            [self.dist[0, self.entry(order[0], v)] + self.turns[order[0], v] for v in range(4)]
-        )
+        first = order[0]
+        cost = self.dist[0, self.entry_id[first]] + self.turns[first]
         back = np.zeros((m, 4), dtype=np.int64)
         for k in range(1, m):
             p, q = order[k - 1], order[k]
-            step = np.array(
-                [[self.dist[self.exit(p, u), self.entry(q, v)] for v in range(4)] for u in range(4)]
-            )
-            total = cost[:, None] + step
+            total = cost[:, None] + self.dist[self.exit_id[p][:, None], self.entry_id[q][None, :]]
             back[k] = np.argmin(total, axis=0)
             cost = total[back[k], np.arange(4)] + self.turns[q]
-        cost = cost + np.array([self.dist[self.exit(order[-1], v), 0] for v in range(4)])
+        cost = cost + self.dist[self.exit_id[order[-1]], 0]
         var = [int(np.argmin(cost))]
         for k in range(m - 1, 0, -1):
             var.append(int(back[k, var[-1]]))
         return var[::-1]
 
     def two_opt(self, order: list[int], var: list[int]) -> tuple[list[int], list[int], bool]:
-        """One pass of first-improvement 2-opt; True if anything improved."""
+        """One pass of 2-opt, all second cut points of a first cut at once."""
         improved = False
         m = len(order)
         d = self.dist
         for i in range(m - 1):
-            for j in range(i + 1, m):
-                before = self.exit(order[i - 1], var[i - 1]) if i > 0 else 0
-                after = self.entry(order[j + 1], var[j + 1]) if j + 1 < m else 0
-                old = (
-                    d[before, self.entry(order[i], var[i])] + d[self.exit(order[j], var[j]), after]
-                )
-                new = (
-                    d[before, self.exit(order[j], var[j])] + d[self.entry(order[i], var[i]), after]
-                )
-                if new < old - 1e-9:
-                    seg = list(range(i, j + 1))[::-1]
-                    order[i : j + 1] = [order[k] for k in seg]
-                    var[i : j + 1] = [
-                        self.reverse_of(order[i + n], var[k]) for n, k in enumerate(seg)
-                    ]
-                    improved = True
+            o, v = np.asarray(order), np.asarray(var)
+            entry, exit_ = self.entry_id[o, v], self.exit_id[o, v]
+            before = exit_[i - 1] if i > 0 else 0
+            j = np.arange(i + 1, m)
+            after = np.where(j + 1 < m, entry[np.minimum(j + 1, m - 1)], 0)
+            old = d[before, entry[i]] + d[exit_[j], after]
+            new = d[before, exit_[j]] + d[entry[i], after]
+            gain = old - new
+            k = int(np.argmax(gain))
+            if gain[k] > 1e-9:
+                jj = int(j[k])
+                seg = list(range(i, jj + 1))[::-1]
+                order[i : jj + 1] = [int(o[s]) for s in seg]
+                var[i : jj + 1] = [int(self.reverse[o[s], v[s]]) for s in seg]
+                improved = True
         return order, var, improved
 
     def or_opt(self, order: list[int], var: list[int]) -> tuple[list[int], list[int], bool]:
-        """Move single pieces to their best other place (variants re-chosen exactly)."""
-        best = self.cost(order, var)
+        """Move single pieces to their best other gap and variant (one pass)."""
         improved = False
+        d = self.dist
         k = 0
         while k < len(order):
-            rest = order[:k] + order[k + 1 :]
-            trials = [[*rest[:j], order[k], *rest[j:]] for j in range(len(order)) if j != k]
-            for trial in trials:
-                tv = self.best_variants(trial)
-                cost = self.cost(trial, tv)
-                if cost < best - 1e-9:
-                    order, var, best, improved = trial, tv, cost, True
-                    break
+            m = len(order)
+            o, v = np.asarray(order), np.asarray(var)
+            entry, exit_ = self.entry_id[o, v], self.exit_id[o, v]
+            p = int(o[k])
+            prev = exit_[k - 1] if k > 0 else 0
+            nxt = entry[k + 1] if k + 1 < m else 0
+            gain = d[prev, entry[k]] + self.turns[p, v[k]] + d[exit_[k], nxt] - d[prev, nxt]
+            keep = np.r_[0:k, k + 1 : m]
+            a = np.r_[0, exit_[keep]]  # gap g runs from a[g] to b[g]
+            b = np.r_[entry[keep], 0]
+            ins = (
+                d[a[:, None], self.entry_id[p][None, :]]
+                + self.turns[p][None, :]
+                + d[self.exit_id[p][None, :], b[:, None]]
+                - d[a, b][:, None]
+            )
+            g, w = np.unravel_index(int(np.argmin(ins)), ins.shape)
+            if ins[g, w] < gain - 1e-9:
+                rest_o, rest_v = [order[i] for i in keep], [var[i] for i in keep]
+                order = [*rest_o[:g], p, *rest_o[g:]]
+                var = [*rest_v[:g], int(w), *rest_v[g:]]
+                improved = True
             k += 1
         return order, var, improved
 
     def held_karp(self) -> tuple[list[int], list[int]]:
         """The optimal tour by dynamic programming over subsets (pieces x variants)."""
-        m = len(self.ends)
+        m = self.size
         states = np.arange(4 * m)
         piece, variant = states // 4, states % 4
-        entry = np.array([self.entry(int(s) // 4, int(s) % 4) for s in states])
-        exit_ = np.array([self.exit(int(s) // 4, int(s) % 4) for s in states])
+        entry, exit_ = self.entry_id.reshape(-1), self.exit_id.reshape(-1)
         step = self.dist[exit_[:, None], entry[None, :]] + self.turns.reshape(-1)[None, :]
         full = (1 << m) - 1
         dp = np.full((1 << m, 4 * m), np.inf)
@@ -287,7 +305,7 @@ class _Tour:
 
     def solve(self) -> tuple[list[int], list[int]]:
         """Optimal for up to :data:`EXACT_TOUR_PIECES` pieces, else the heuristics."""
-        if len(self.ends) <= EXACT_TOUR_PIECES:
+        if self.size <= EXACT_TOUR_PIECES:
             return self.held_karp()
         return self.improve(*self.nearest_neighbour())
 
@@ -296,8 +314,8 @@ class _Tour:
         best = self.cost(order, var)
         for _ in range(50):
             order, var, _ = self.two_opt(order, var)
-            var = self.best_variants(order)
             order, var, _ = self.or_opt(order, var)
+            var = self.best_variants(order)
             cost = self.cost(order, var)
             if cost >= best - 1e-9:
                 break

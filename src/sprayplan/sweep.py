@@ -111,12 +111,13 @@ def best_sweep_angle(piece: Polygon, r_m: float) -> float:
     """Edge direction giving the fewest strips; ties go to the smallest width."""
     xy = np.asarray(orient(piece, 1.0).exterior.coords)
     d = np.diff(xy, axis=0)
-    angles = np.mod(np.arctan2(d[:, 1], d[:, 0]), math.pi)
-    best = min(
-        (strip_count(piece, float(a), r_m), width_at(piece, float(a)), round(float(a), 12))
-        for a in angles
-    )
-    return best[2]
+    angles = np.round(np.mod(np.arctan2(d[:, 1], d[:, 0]), math.pi), 12)
+    # width across each edge direction, all at once: extent of -x sin(a) + y cos(a)
+    across = -np.outer(np.sin(angles), xy[:, 0]) + np.outer(np.cos(angles), xy[:, 1])
+    widths = across.max(axis=1) - across.min(axis=1)
+    counts = np.maximum(1, np.ceil(widths / (2.0 * r_m) - 1e-9))
+    best = np.lexsort((angles, widths, counts))[0]
+    return float(angles[best])
 
 
 def covering_leg(strip_uv: Polygon, centre_v: float, r_m: float) -> FloatArray:
@@ -167,25 +168,55 @@ def cut_strips(piece: Polygon, angle_rad: float, r_m: float) -> list[tuple[Polyg
     return out
 
 
-class AllowedSpace:
-    """Where a piece's legs may run: the piece and the spray-leg space, with a tolerance."""
+class LegSpace:
+    """The spray-leg space L, prepared once for fast containment tests."""
 
-    def __init__(self, piece: Polygon, leg_space: BaseGeometry) -> None:
-        self.geometry = piece.intersection(leg_space)
-        self._slack = self.geometry.buffer(CONTAIN_TOL_M, quad_segs=2)
+    def __init__(self, geometry: BaseGeometry) -> None:
+        self.geometry = geometry
+        self._slack = geometry.buffer(CONTAIN_TOL_M, quad_segs=2)
         shapely.prepare(self._slack)
+
+    def holds(self, geom: BaseGeometry) -> bool:
+        return bool(self._slack.covers(geom))
+
+
+class AllowedSpace:
+    """Where a piece's legs may run: the (convex) piece and the spray-leg space."""
+
+    def __init__(self, piece: Polygon, leg_space: LegSpace) -> None:
+        self.piece = orient(piece, 1.0)
+        self.leg_space = leg_space
+        ring = np.asarray(self.piece.exterior.coords)
+        self._edge_start, self._edge_dir = ring[:-1], np.diff(ring, axis=0)
+        self._edge_len = np.hypot(*self._edge_dir.T)
+        self._geometry: BaseGeometry | None = None
         self._graph: TransitGraph | None = None
+
+    @property
+    def geometry(self) -> BaseGeometry:
+        """piece ∩ L (computed only when a leg needs clipping or bending)."""
+        if self._geometry is None:
+            self._geometry = self.piece.intersection(self.leg_space.geometry)
+        return self._geometry
+
+    def _in_piece(self, pts: FloatArray) -> bool:
+        """Convex piece: inside iff left of (or within tolerance of) every edge."""
+        rel = pts[:, None, :] - self._edge_start[None, :, :]
+        cross = self._edge_dir[None, :, 0] * rel[..., 1] - self._edge_dir[None, :, 1] * rel[..., 0]
+        return bool(np.all(cross >= -CONTAIN_TOL_M * self._edge_len[None, :]))
+
+    def holds(self, a: FloatArray, b: FloatArray) -> bool:
+        """Whether segment a-b (or point a) lies in the allowed space."""
+        if not self._in_piece(np.vstack([a, b])):
+            return False
+        geom = Point(a) if np.array_equal(a, b) else LineString([a, b])
+        return self.leg_space.holds(geom)
 
     def route(self, a: FloatArray, b: FloatArray) -> FloatArray | None:
         """Shortest path a -> b inside the allowed space (K, 2), or None."""
         if self._graph is None:
             self._graph = TransitGraph(self.geometry)
         return self._graph.path(a, b)
-
-    def holds(self, a: FloatArray, b: FloatArray) -> bool:
-        """Whether segment a-b (or point a) lies in the allowed space."""
-        geom = Point(a) if np.array_equal(a, b) else LineString([a, b])
-        return bool(self._slack.covers(geom))
 
     def nearest(self, p: FloatArray) -> FloatArray | None:
         if self.geometry.is_empty:
@@ -245,6 +276,10 @@ def strip_path(
 ) -> StripPath:
     """Clip the covering leg to the allowed space and bend its ends until the strip is covered."""
     r_in = r_m * INSCRIBED_FRACTION
+    if allowed.holds(leg[0], leg[1]):
+        # the exact covering leg fits: covered by construction (module docstring)
+        path = leg[:1].copy() if np.array_equal(leg[0], leg[1]) else leg.copy()
+        return StripPath(polygon, angle_rad, path, Polygon())
     path = _clip(leg, allowed)
     given_up: list[BaseGeometry] = []
     if path is None:
@@ -283,11 +318,15 @@ def _drop_dust(geom: BaseGeometry) -> BaseGeometry:
 
 
 def sweep_piece(
-    piece: Polygon, r_m: float, leg_space: BaseGeometry, angle_rad: float | None = None
+    piece: Polygon,
+    r_m: float,
+    leg_space: LegSpace | BaseGeometry,
+    angle_rad: float | None = None,
 ) -> list[StripPath]:
     """Strips and their paths for one convex piece, at the best angle unless one is given."""
     angle = best_sweep_angle(piece, r_m) if angle_rad is None else angle_rad
-    allowed = AllowedSpace(piece, leg_space)
+    space = leg_space if isinstance(leg_space, LegSpace) else LegSpace(leg_space)
+    allowed = AllowedSpace(piece, space)
     return [
         strip_path(poly, angle, leg, r_m, allowed) for poly, leg in cut_strips(piece, angle, r_m)
     ]

@@ -143,7 +143,9 @@ class PlanningConfig:
         description="Kept from obstacles and the field edge beyond the tracking tolerance.",
     )
     sweep_angle_deg: Number | Literal["auto"] = Field(
-        default="auto", description="'auto' (fewest strips per piece) or a fixed sweep direction."
+        default="auto",
+        description="'auto' (fewest strips per piece) or the spray legs' bearing in degrees "
+        "clockwise from north (0: legs run north-south).",
     )
     trajectory: Literal["continuous", "stop_at_waypoints"] = Field(
         default="continuous",
