@@ -124,9 +124,7 @@ def _ell(x: float, y: float, a: float, b: float, t: float, turn: float) -> Polyg
     return Polygon(pts @ np.array([[c, s], [-s, c]]) + [x, y])
 
 
-def scene(
-    seed: int, size_m: float, field_vertices: int, clusters: int, points: int
-) -> MissionSpec:
+def scene(seed: int, size_m: float, field_vertices: int, clusters: int, points: int) -> MissionSpec:
     """A field of ``field_vertices`` vertices, 6 non-convex obstacles, infected clusters."""
     rng = np.random.default_rng(seed)
     ang = np.linspace(0, 2 * np.pi, field_vertices, endpoint=False)
