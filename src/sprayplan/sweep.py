@@ -278,15 +278,16 @@ def strip_path(
     r_in = r_m * INSCRIBED_FRACTION
     if allowed.holds(leg[0], leg[1]):
         # the exact covering leg fits: covered by construction (module docstring)
-        path = leg[:1].copy() if np.array_equal(leg[0], leg[1]) else leg.copy()
-        return StripPath(polygon, angle_rad, path, Polygon())
-    path = _clip(leg, allowed)
+        whole = leg[:1].copy() if np.array_equal(leg[0], leg[1]) else leg.copy()
+        return StripPath(polygon, angle_rad, whole, Polygon())
+    clipped = _clip(leg, allowed)
     given_up: list[BaseGeometry] = []
-    if path is None:
+    if clipped is None:
         start = allowed.nearest(np.asarray(polygon.representative_point().coords[0]))
         if start is None or not polygon.buffer(r_in).contains(Point(start)):
             return StripPath(polygon, angle_rad, np.zeros((0, 2)), polygon)
-        path = start[None, :]
+        clipped = start[None, :]
+    path: FloatArray = clipped
     for _ in range(MAX_BENDS + 1):
         residual = polygon.difference(footprint(path, r_m))
         for g in given_up:
