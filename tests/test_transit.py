@@ -69,8 +69,11 @@ def test_piece_variants_fly_every_strip_once_boustrophedon() -> None:
             assert np.dot(p[-1] - p[0], q[-1] - q[0]) < 0
 
 
-def random_tour(rng: np.random.Generator, m: int) -> _Tour:
-    pts = rng.uniform(0, 100, (1 + 4 * m, 2))
+def random_tour(rng: np.random.Generator, m: int, piece_m: float = 100.0) -> _Tour:
+    """Pieces of about ``piece_m`` across (their 4 corners) in a 100 m field."""
+    centres = rng.uniform(0, 100, (m, 2))
+    corners = centres[:, None, :] + rng.uniform(-piece_m / 2, piece_m / 2, (m, 4, 2))
+    pts = np.vstack([rng.uniform(0, 100, (1, 2)), corners.reshape(-1, 2)])
     dist = np.hypot(*(pts[:, None] - pts[None, :]).transpose(2, 0, 1))
     # as for real pieces: variants come in pairs flying the same path backwards
     ends = [[(0, 3), (1, 2), (2, 1), (3, 0)] for _ in range(m)]
@@ -98,12 +101,12 @@ def test_small_tours_are_optimal(m: int) -> None:
 def test_large_tour_heuristics_improve_on_nearest_neighbour() -> None:
     rng = np.random.default_rng(7)
     ratios = []
-    for _ in range(6):
-        tour = random_tour(rng, 7)
+    for _ in range(8):
+        tour = random_tour(rng, 7, piece_m=15.0)  # pieces small against the field
         nn = tour.nearest_neighbour()
         order, var = tour.improve(*nn)
         assert sorted(order) == list(range(7))
         got = tour.cost(order, var)
         assert got <= tour.cost(*nn) + 1e-9
         ratios.append(got / brute_force(tour, 7))
-    assert float(np.median(ratios)) <= 1.05 and max(ratios) <= 1.25
+    assert float(np.median(ratios)) <= 1.05 and max(ratios) <= 1.2
