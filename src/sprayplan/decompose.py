@@ -268,6 +268,22 @@ def _faces(
     return tuple(sorted(faces, key=lambda f: (round(f.bounds[0], 9), round(f.bounds[1], 9))))
 
 
+def _prepared(poly: Polygon) -> tuple[Polygon, _Vertices, npt.NDArray[np.bool_]]:
+    """The cleaned polygon, its vertices and which of them are reflex."""
+    poly = _clean(poly)
+    verts = _Vertices.of(poly)
+    return poly, verts, verts.interior_angle() > np.pi + ANGLE_EPS_RAD
+
+
+def _dynamic_program(verts: _Vertices, poly: Polygon) -> list[tuple[int, int]] | None:
+    """Keil's program over every diagonal of a (possibly bridged) single ring."""
+    n = len(verts.xy)
+    every = _candidate_diagonals(verts, poly, None)
+    valid = np.zeros((n, n), dtype=bool)
+    valid[every[:, 0], every[:, 1]] = True
+    return minimum_convex_diagonals(verts.xy, valid)
+
+
 def exact_partition(poly: Polygon, time_limit_s: float = 1.0) -> Decomposition | None:
     """Minimum convex partition; None if it cannot be proven in time.
 
@@ -275,9 +291,7 @@ def exact_partition(poly: Polygon, time_limit_s: float = 1.0) -> Decomposition |
     :data:`DP_MAX_VERTICES`. Polygons with holes: the 0/1 program, under ``time_limit_s``.
     """
     t0 = time.perf_counter()
-    poly = _clean(poly)
-    verts = _Vertices.of(poly)
-    reflex = verts.interior_angle() > np.pi + ANGLE_EPS_RAD
+    poly, verts, reflex = _prepared(poly)
     if not reflex.any():
         return Decomposition((poly,), "exact", True, time.perf_counter() - t0)
     if not poly.interiors:
@@ -288,10 +302,7 @@ def exact_partition(poly: Polygon, time_limit_s: float = 1.0) -> Decomposition |
                 return quick
         if len(verts.xy) > DP_MAX_VERTICES:
             return None
-        every = _candidate_diagonals(verts, poly, None)
-        valid = np.zeros((len(verts.xy), len(verts.xy)), dtype=bool)
-        valid[every[:, 0], every[:, 1]] = True
-        chosen = minimum_convex_diagonals(verts.xy, valid)
+        chosen = _dynamic_program(verts, poly)
         if chosen is None:
             return None
         return Decomposition(_faces(poly, verts, chosen), "exact", True, time.perf_counter() - t0)
@@ -301,9 +312,7 @@ def exact_partition(poly: Polygon, time_limit_s: float = 1.0) -> Decomposition |
 def integer_program_partition(poly: Polygon, time_limit_s: float) -> Decomposition | None:
     """Minimum convex partition by the 0/1 program (holes allowed); None if not proven."""
     t0 = time.perf_counter()
-    poly = _clean(poly)
-    verts = _Vertices.of(poly)
-    reflex = verts.interior_angle() > np.pi + ANGLE_EPS_RAD
+    poly, verts, reflex = _prepared(poly)
     if not reflex.any():
         return Decomposition((poly,), "exact", True, time.perf_counter() - t0)
     diagonals = _candidate_diagonals(verts, poly, reflex)
@@ -404,10 +413,7 @@ def _hole_cut_partition(poly: Polygon) -> Decomposition | None:
             continue
         idx = np.arange(n)
         verts = _Vertices(ring, (idx - 1) % n, (idx + 1) % n)
-        every = _candidate_diagonals(verts, poly, None)
-        valid = np.zeros((n, n), dtype=bool)
-        valid[every[:, 0], every[:, 1]] = True
-        chosen = minimum_convex_diagonals(ring, valid)
+        chosen = _dynamic_program(verts, poly)
         if chosen is None:
             continue
         extra = [LineString(b) for b in bridges]
