@@ -40,7 +40,7 @@ from shapely.geometry.base import BaseGeometry
 from shapely.geometry.polygon import orient
 from shapely.ops import nearest_points
 
-from sprayplan.transit import TransitGraph
+from sprayplan.transit import CONTAIN_TOL_M, TransitGraph
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -54,8 +54,6 @@ MAX_BENDS = 6
 #: Uncovered areas below this (m^2) are numerical dust (set operations on geometry that
 #: touches exactly leave ~1e-12); anything larger is a real gap and gets a bend.
 DUST_AREA_M2 = 1e-9
-#: Containment of legs in the allowed space is tested with this slack (m).
-CONTAIN_TOL_M = 1e-7
 
 
 @dataclass(frozen=True, slots=True, eq=False)
