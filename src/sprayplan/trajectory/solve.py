@@ -1,0 +1,272 @@
+"""The two solvers: the exact banded solve, and the corridor QP (qpsolvers + piqp).
+
+**Banded.** With fixed waypoints and durations, one degree-7 piece per leg, continuity of
+derivatives 1-6 at every waypoint and rest (velocity, acceleration, jerk zero) at both
+ends, there are exactly as many equations as unknowns, and the solution is the
+unconstrained minimum-snap trajectory (its optimality conditions are those continuities).
+The control points are ordered piece by piece and the rows knot by knot, which makes the
+matrix banded (10 below, 3 above the diagonal): one LAPACK banded solve for both axes.
+
+**QP.** With corridors, each piece's control points are the variables, in its leg's frame
+(u along the leg, n across), so a leg-aligned corridor rectangle is a box: simple bounds.
+Equalities: the waypoints, rest at both ends, continuity of derivatives 0-4 (up to snap)
+at every knot (across legs through the two frames' rotations). Cost: the exact snap
+integral. Rows are normalised and the cost is scaled to order one; piqp solves it sparse.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import qpsolvers
+import scipy.linalg
+from scipy.sparse import coo_matrix, csc_matrix
+from scipy.sparse.linalg import splu
+
+from sprayplan.trajectory import bernstein as bz
+from sprayplan.trajectory.pieces import LegFrame
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+#: Continuity enforced by the QP at every knot (0 position ... 4 snap).
+QP_CONTINUITY = 4
+#: piqp tolerances (the problem is scaled to order one) and iteration cap (a solve that
+#: converges takes 10-30).
+QP_EPS = 1e-9
+QP_MAX_ITER = 120
+#: A non-converged iterate is accepted when its (normalised) equality rows hold to this.
+FEASIBLE_RESIDUAL = 1e-10
+
+
+def _continuity_scales(t_a: FloatArray, t_b: FloatArray, r: int) -> tuple[FloatArray, FloatArray]:
+    """Row factors (m / T_a)^r, (m / T_b)^r with m = min(T_a, T_b): entries stay <= 1."""
+    m = np.minimum(t_a, t_b)
+    return (m / t_a) ** r, (m / t_b) ** r
+
+
+def banded_min_snap(waypoints_m: FloatArray, durations_s: FloatArray) -> FloatArray:
+    """(N, 8, 2) control points of the unconstrained minimum-snap trajectory (rest to rest)."""
+    w = np.asarray(waypoints_m, dtype=np.float64)
+    t = np.asarray(durations_s, dtype=np.float64)
+    p = len(t)
+    n = 8 * p
+    rows: list[IntArray] = []
+    cols: list[IntArray] = []
+    vals: list[FloatArray] = []
+    rhs = np.zeros((n, 2))
+
+    def put(r: npt.ArrayLike, c: npt.ArrayLike, v: npt.ArrayLike) -> None:
+        rows.append(np.asarray(r, dtype=np.int64).ravel())
+        cols.append(np.asarray(c, dtype=np.int64).ravel())
+        vals.append(np.asarray(v, dtype=np.float64).ravel())
+
+    # start: position, then derivatives 1..3 zero (rows 0..3)
+    put([0], [0], [1.0])
+    rhs[0] = w[0]
+    for r in range(1, 4):
+        put(np.full(8, r), np.arange(8), bz.start_row(r))
+    # knots k = 1..p-1 between pieces k-1 and k: 8 rows from 4 + 8 (k - 1)
+    if p > 1:
+        k = np.arange(1, p)
+        base = 4 + 8 * (k - 1)
+        put(base, 8 * (k - 1) + 7, np.ones(p - 1))
+        rhs[base] = w[k]
+        put(base + 1, 8 * k, np.ones(p - 1))
+        rhs[base + 1] = w[k]
+        for r in range(1, 7):
+            sa, sb = _continuity_scales(t[k - 1], t[k], r)
+            row = np.repeat(base + 1 + r, 16)
+            col = np.concatenate(
+                [8 * (k - 1)[:, None] + np.arange(8), 8 * k[:, None] + np.arange(8)], axis=1
+            )
+            val = np.concatenate(
+                [sa[:, None] * bz.end_row(r)[None, :], -sb[:, None] * bz.start_row(r)[None, :]],
+                axis=1,
+            )
+            put(row, col, val)
+    # end: position, derivatives 1..3 zero (last 4 rows)
+    last = 8 * (p - 1)
+    put([n - 4], [last + 7], [1.0])
+    rhs[n - 4] = w[p]
+    for r in range(1, 4):
+        put(np.full(8, n - 4 + r), last + np.arange(8), bz.end_row(r))
+    r_all, c_all, v_all = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+    keep = v_all != 0
+    r_all, c_all, v_all = r_all[keep], c_all[keep], v_all[keep]
+    lower = int(np.max(r_all - c_all))
+    upper = int(np.max(c_all - r_all))
+    ab = np.zeros((lower + upper + 1, n))
+    np.add.at(ab, (upper + r_all - c_all, c_all), v_all)
+    x = scipy.linalg.solve_banded((lower, upper), ab, rhs, check_finite=False)
+    return np.asarray(x.reshape(p, 8, 2))
+
+
+@dataclass(frozen=True, slots=True)
+class QPResult:
+    control_points_m: FloatArray | None  # (P, 8, 2) world frame; None if not solved
+    status: str
+    iterations: int
+    build_time_s: float
+    solve_time_s: float
+    equality_residual: float
+    active: npt.NDArray[np.bool_]  # (P,) pieces with a control point on a corridor side
+
+
+def corridor_qp(
+    frames: LegFrame, leg: IntArray, durations_s: FloatArray, continuity: int = QP_CONTINUITY
+) -> QPResult:
+    """Minimum-snap control points with every control point in its leg's corridor box."""
+    t0 = time.perf_counter()
+    t = np.asarray(durations_s, dtype=np.float64)
+    leg = np.asarray(leg, dtype=np.int64)
+    p = len(t)
+    nv = 16 * p
+
+    def var(piece: IntArray | int, j: IntArray | int, axis: int) -> IntArray:
+        return np.asarray(16 * np.asarray(piece) + 2 * np.asarray(j) + axis, dtype=np.int64)
+
+    # cost: block-diagonal snap Hessian per piece and axis, scaled to order one
+    h = bz.snap_hessian_unit()
+    t_ref = float(np.median(t))
+    weight = (t_ref / t) ** 7 / float(np.abs(h).max())
+    jj, kk = np.meshgrid(np.arange(8), np.arange(8), indexing="ij")
+    pp = np.arange(p)[:, None, None, None]
+    ax = np.arange(2)[None, None, None, :]
+    hr = var(pp, jj[None, :, :, None], 0) + ax
+    hc = var(pp, kk[None, :, :, None], 0) + ax
+    hv = np.broadcast_to(weight[:, None, None, None] * h[None, :, :, None], hr.shape)
+    hess = csc_matrix((hv.ravel(), (hr.ravel(), hc.ravel())), shape=(nv, nv))
+
+    rows: list[IntArray] = []
+    cols: list[IntArray] = []
+    vals: list[FloatArray] = []
+    rhs: list[FloatArray] = []
+    count = 0
+
+    def add(r_cols: IntArray, r_vals: FloatArray, b: FloatArray) -> None:
+        """Rows given as (R, K) columns and values, right-hand sides (R,), normalised."""
+        nonlocal count
+        r_cols = np.atleast_2d(r_cols)
+        r_vals = np.atleast_2d(r_vals)
+        b = np.atleast_1d(np.asarray(b, dtype=np.float64))
+        norm = np.max(np.abs(r_vals), axis=1)
+        norm[norm == 0] = 1.0
+        ids = count + np.arange(len(b))
+        rows.append(np.repeat(ids, r_cols.shape[1]))
+        cols.append(r_cols.ravel())
+        vals.append((r_vals / norm[:, None]).ravel())
+        rhs.append(b / norm)
+        count += len(b)
+
+    length = frames.length_m
+    first = np.r_[True, leg[1:] != leg[:-1]]
+    last = np.r_[leg[1:] != leg[:-1], True]
+    # waypoints: each leg's first piece starts at (0, 0), its last ends at (L, 0)
+    fp, lp = np.flatnonzero(first), np.flatnonzero(last)
+    for axis in (0, 1):
+        add(var(fp, 0, axis)[:, None], np.ones((len(fp), 1)), np.zeros(len(fp)))
+        goal = length[leg[lp]] if axis == 0 else np.zeros(len(lp))
+        add(var(lp, 7, axis)[:, None], np.ones((len(lp), 1)), goal)
+    # rest at both ends: derivatives 1..3 zero
+    for r in range(1, 4):
+        for axis in (0, 1):
+            add(var(0, np.arange(8), axis)[None, :], bz.start_row(r)[None, :], np.zeros(1))
+            add(var(p - 1, np.arange(8), axis)[None, :], bz.end_row(r)[None, :], np.zeros(1))
+    # knots
+    a = np.arange(p - 1)
+    b = a + 1
+    same = leg[a] == leg[b]
+    r_start = 0
+    for r in range(r_start, continuity + 1):
+        sa, sb = _continuity_scales(t[a], t[b], r)
+        e_row, s_row = bz.end_row(r), bz.start_row(r)
+        # within a leg: one frame, axis by axis (position too)
+        ins = np.flatnonzero(same)
+        if len(ins):
+            for axis in (0, 1):
+                c = np.concatenate(
+                    [var(a[ins, None], np.arange(8), axis), var(b[ins, None], np.arange(8), axis)],
+                    axis=1,
+                )
+                v = np.concatenate([sa[ins, None] * e_row, -sb[ins, None] * s_row], axis=1)
+                add(c, v, np.zeros(len(ins)))
+        # across a waypoint: positions are fixed above; derivatives 1..continuity in world
+        cross = np.flatnonzero(~same)
+        if r >= 1 and len(cross):
+            ra, rb = frames.rotation[leg[a[cross]]], frames.rotation[leg[b[cross]]]
+            for w_axis in (0, 1):
+                blocks_c, blocks_v = [], []
+                for piece, rot, row, scale, sign in (
+                    (a, ra, e_row, sa, 1.0),
+                    (b, rb, s_row, sb, -1.0),
+                ):
+                    for axis in (0, 1):
+                        blocks_c.append(var(piece[cross, None], np.arange(8), axis))
+                        blocks_v.append(
+                            sign * scale[cross, None] * rot[:, w_axis, axis, None] * row[None, :]
+                        )
+                add(
+                    np.concatenate(blocks_c, axis=1),
+                    np.concatenate(blocks_v, axis=1),
+                    np.zeros(len(cross)),
+                )
+    r_all, c_all, v_all = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+    keep = v_all != 0
+    a_eq = csc_matrix(coo_matrix((v_all[keep], (r_all[keep], c_all[keep])), shape=(count, nv)))
+    b_eq = np.concatenate(rhs)
+    # bounds: the corridor box of each piece's leg
+    lb = np.empty(nv)
+    ub = np.empty(nv)
+    lb[0::2] = np.repeat(frames.u_bounds[leg, 0], 8)
+    ub[0::2] = np.repeat(frames.u_bounds[leg, 1], 8)
+    lb[1::2] = np.repeat(frames.n_bounds[leg, 0], 8)
+    ub[1::2] = np.repeat(frames.n_bounds[leg, 1], 8)
+    build = time.perf_counter() - t0
+    problem = qpsolvers.Problem(hess, np.zeros(nv), None, None, a_eq, b_eq, lb, ub)
+    solution = qpsolvers.solve_problem(
+        problem,
+        solver="piqp",
+        eps_abs=QP_EPS,
+        eps_rel=QP_EPS,
+        max_iter=QP_MAX_ITER,
+        # the rows and the cost are scaled here already; piqp's own Ruiz equilibration
+        # on top made split problems stall (dual residual stuck near 1)
+        preconditioner_iter=0,
+    )
+    info = solution.extras.get("info") if solution.extras else None
+    iterations = int(getattr(info, "iter", -1)) if info is not None else -1
+    solve = solution.solve_time if solution.solve_time is not None else 0.0
+    if solution.x is None:
+        return QPResult(None, "no solution", iterations, build, solve, np.inf, np.zeros(p, bool))
+    x = np.asarray(solution.x)
+    if count:
+        # polish: the least-norm correction onto the equality rows (continuity to ~1e-14)
+        r = a_eq @ x - b_eq
+        x = x - a_eq.T @ splu(csc_matrix(a_eq @ a_eq.T)).solve(r)
+    residual = float(np.max(np.abs(a_eq @ x - b_eq))) if count else 0.0
+    in_box = bool(np.all(x >= lb - 1e-7) and np.all(x <= ub + 1e-7))
+    status = "solved"
+    if not solution.found:
+        # An interior-point iterate that meets every constraint is a valid trajectory,
+        # only not proven optimal; everything is verified exactly afterwards anyway.
+        if residual > FEASIBLE_RESIDUAL or not in_box:
+            return QPResult(
+                None,
+                "infeasible or not converged",
+                iterations,
+                build,
+                solve,
+                residual,
+                np.zeros(p, bool),
+            )
+        status = "feasible, not proven optimal"
+    local = x.reshape(p, 8, 2)
+    span = np.maximum(ub - lb, 1e-12)
+    on_side = np.minimum(x - lb, ub - x) <= 1e-7 * span
+    active = on_side.reshape(p, 16).any(axis=1)
+    world = frames.to_world(leg, local)
+    return QPResult(world, status, iterations, build, solve, residual, active)
