@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -158,7 +159,7 @@ def test_limits_hold_on_dense_sampling_and_continuous_is_faster() -> None:
     rng = np.random.default_rng(11)
     w = random_route(rng, 12)
     c = 0.3
-    corridors = [corridor(a, b, c) for a, b in zip(w[:-1], w[1:], strict=True)]
+    corridors = [corridor(a, b, c) for a, b in itertools.pairwise(w)]
     durations = {}
     for mode in ("continuous", "stop_at_waypoints"):
         traj, report = min_snap(
@@ -180,7 +181,7 @@ def test_stop_mode_rests_at_every_waypoint_and_follows_the_legs() -> None:
     knots = np.r_[traj.start_s, traj.duration_s]
     for r in (1, 2, 3):
         assert np.allclose(traj.evaluate(knots, r), 0.0, atol=1e-9)
-    kv, ka = stop_profile_factors()
+    kv, _ka = stop_profile_factors()
     assert kv == pytest.approx(35 / 16, rel=1e-6)
     assert (
         report.worst_corridor_margin_m == pytest.approx(np.inf)
