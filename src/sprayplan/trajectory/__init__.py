@@ -63,6 +63,9 @@ Mode = Literal["continuous", "stop_at_waypoints"]
 
 #: Rounds of splitting the pieces whose corridor constraints bind.
 SPLIT_ROUNDS = 2
+#: Rounds of per-leg re-timing, and the most a round may shorten a leg (factor).
+RETIME_ROUNDS = 3
+RETIME_SHORTEST = 0.7
 #: Shortest piece duration (s).
 MIN_DURATION_S = 0.05
 #: Waypoints closer than this (m) to the previous one are the same waypoint.
@@ -181,6 +184,26 @@ class _Solved:
     splits: int
 
 
+def _relaid(frames: LegFrame, like: Trajectory, durations: FloatArray) -> _Solved | None:
+    """One QP with ``like``'s pieces (each the same share of its leg), new leg durations."""
+    per_leg = np.zeros(len(durations))
+    np.add.at(per_leg, like.leg, like.durations_s)
+    piece_t = durations[like.leg] * like.durations_s / per_leg[like.leg]
+    result = corridor_qp(frames, like.leg, piece_t)
+    if result.control_points_m is None:
+        return None
+    return _Solved(
+        Trajectory(result.control_points_m, piece_t, like.leg),
+        "piqp",
+        result.status,
+        max(result.iterations, 0),
+        result.build_time_s,
+        result.solve_time_s,
+        result.equality_residual,
+        0,
+    )
+
+
 def _solve_continuous(frames: LegFrame, waypoints: FloatArray, durations: FloatArray) -> _Solved:
     """Banded optimum when it is certified inside; else the QP with splitting."""
     t0 = time.perf_counter()
@@ -250,6 +273,63 @@ def _stop_trajectory(waypoints: FloatArray, durations: FloatArray) -> _Solved:
     )
 
 
+def _limit_ratio(traj: Trajectory, max_speed_m_s: float, max_accel_m_s2: float) -> float:
+    """The uniform time scale (>= 1) that brings the trajectory within both limits."""
+    top_speed = float(traj.max_norm(1).max())
+    top_accel = float(traj.max_norm(2).max())
+    return max(1.0, top_speed / max_speed_m_s, math.sqrt(top_accel / max_accel_m_s2))
+
+
+def _retime(
+    solved: _Solved,
+    frames: LegFrame,
+    waypoints: FloatArray,
+    durations: FloatArray,
+    parent: IntArray,
+    speed: FloatArray,
+    max_speed_m_s: float,
+    max_accel_m_s2: float,
+) -> _Solved:
+    """Stretch the legs that break a limit and shorten transits with slack, then re-solve.
+
+    Kept only while the flight, once uniformly scaled to the limits, gets shorter.
+    """
+    n_legs = int(parent.max()) + 1
+
+    def flight_time(s: _Solved) -> float:
+        return s.traj.duration_s * _limit_ratio(s.traj, max_speed_m_s, max_accel_m_s2)
+
+    best, best_time = solved, flight_time(solved)
+    cruise_leg = speed < max_speed_m_s  # spray legs: never faster than their own speed
+    for _ in range(RETIME_ROUNDS):
+        leg_of_piece = parent[best.traj.leg]
+        v = np.zeros(n_legs)
+        a = np.zeros(n_legs)
+        np.maximum.at(v, leg_of_piece, best.traj.max_norm(1))
+        np.maximum.at(a, leg_of_piece, best.traj.max_norm(2))
+        ratio = np.maximum(v / max_speed_m_s, np.sqrt(a / max_accel_m_s2))
+        factor = np.where(ratio > 1.0, ratio, np.maximum(np.sqrt(ratio), RETIME_SHORTEST))
+        factor = np.where(cruise_leg, np.maximum(factor, 1.0), factor)
+        if np.all(np.abs(factor - 1.0) < 0.01):
+            break
+        durations = np.maximum(durations * factor[parent], MIN_DURATION_S)
+        # same pieces, new times: one QP (the split pattern carries over)
+        relaid = _relaid(frames, best.traj, durations) if best.solver == "piqp" else None
+        trial = relaid if relaid is not None else _solve_continuous(frames, waypoints, durations)
+        trial = replace(
+            trial,
+            iterations=best.iterations + trial.iterations,
+            build_s=best.build_s + trial.build_s,
+            solve_s=best.solve_s + trial.solve_s,
+            splits=max(best.splits, trial.splits),
+        )
+        trial_time = flight_time(trial)
+        if trial_time >= best_time * (1.0 - 1e-3):
+            break
+        best, best_time = trial, trial_time
+    return best
+
+
 def min_snap(
     waypoints_m: npt.ArrayLike,
     durations_s: npt.ArrayLike | None = None,
@@ -312,11 +392,13 @@ def min_snap(
         sub = None if corridors is None else [corridors[k] for k in parent]
         dense_frames = LegFrame.of(dense, sub, np.inf)
         solved = _solve_continuous(dense_frames, dense, durations)
+        if durations_s is None and max_speed_m_s is not None and max_accel_m_s2 is not None:
+            solved = _retime(
+                solved, dense_frames, dense, durations, parent, speed, max_speed_m_s, max_accel_m_s2
+            )
     scale = 1.0
     if max_speed_m_s is not None and max_accel_m_s2 is not None:
-        top_speed = float(solved.traj.max_norm(1).max())
-        top_accel = float(solved.traj.max_norm(2).max())
-        scale = max(1.0, top_speed / max_speed_m_s, math.sqrt(top_accel / max_accel_m_s2))
+        scale = _limit_ratio(solved.traj, max_speed_m_s, max_accel_m_s2)
         if scale > 1.0:
             # uniform scaling keeps the optimal shape: the same control points, longer times
             scale *= 1.0 + 1e-9

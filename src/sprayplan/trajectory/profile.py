@@ -30,10 +30,16 @@ IntArray = npt.NDArray[np.int64]
 
 #: Longest piece the profile asks for (s): sets how many intermediate waypoints a leg gets.
 MAX_PIECE_S = 3.0
+#: Shortest piece the profile gives (s): a leg of a few centimetres between two corners
+#: is flown slowly rather than in a blink, which keeps neighbouring durations within a
+#: factor of about ten (badly mixed durations stall the QP).
+MIN_PIECE_S = 0.5
 #: At most this many pieces per leg.
 MAX_PIECES_PER_LEG = 8
-#: Share of the acceleration limit the profiles plan with.
-ACCEL_SHARE = 0.5
+#: Shares of the acceleration and speed limits the profiles plan with (room for the
+#: smoothing, which overshoots a little).
+ACCEL_SHARE = 0.8
+SPEED_SHARE = 1.0
 
 
 def corner_speeds(
@@ -99,6 +105,7 @@ def densify(
     """Waypoints with the intermediate points added, durations per sub-leg, parent legs."""
     w = np.asarray(waypoints_m, dtype=np.float64)
     a = ACCEL_SHARE * max_accel_m_s2
+    leg_speed_m_s = SPEED_SHARE * np.asarray(leg_speed_m_s, dtype=np.float64)
     v = corner_speeds(w, leg_speed_m_s, a, half_width_m)
     points = [w[0]]
     durations: list[float] = []
@@ -114,6 +121,6 @@ def densify(
         for frac in s:
             points.append(w[k] + frac * d)
         points.append(w[k + 1])
-        durations += [total / parts] * parts
+        durations += [max(total / parts, MIN_PIECE_S)] * parts
         parent += [k] * parts
     return np.asarray(points), np.asarray(durations), np.asarray(parent, dtype=np.int64)

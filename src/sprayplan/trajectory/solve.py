@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -38,6 +39,15 @@ QP_CONTINUITY = 4
 #: converges takes 10-30).
 QP_EPS = 1e-9
 QP_MAX_ITER = 120
+#: piqp settings tried in turn until one converges. The rows and the cost are scaled here
+#: already, and piqp's own Ruiz equilibration on top made split problems stall; the sparse
+#: LDL^T loses the dual residual on routes mixing very short and long pieces unless it
+#: refines every step; a few problems want the equilibration back, or more regularisation.
+SOLVER_LADDER: tuple[dict[str, Any], ...] = (
+    {"preconditioner_iter": 0, "iterative_refinement_always_enabled": True},
+    {"preconditioner_iter": 10},
+    {"preconditioner_iter": 0, "reg_lower_limit": 1e-8},
+)
 #: A non-converged iterate is accepted when its (normalised) equality rows hold to this.
 FEASIBLE_RESIDUAL = 1e-10
 
@@ -227,19 +237,17 @@ def corridor_qp(
     ub[1::2] = np.repeat(frames.n_bounds[leg, 1], 8)
     build = time.perf_counter() - t0
     problem = qpsolvers.Problem(hess, np.zeros(nv), None, None, a_eq, b_eq, lb, ub)
-    solution = qpsolvers.solve_problem(
-        problem,
-        solver="piqp",
-        eps_abs=QP_EPS,
-        eps_rel=QP_EPS,
-        max_iter=QP_MAX_ITER,
-        # the rows and the cost are scaled here already; piqp's own Ruiz equilibration
-        # on top made split problems stall (dual residual stuck near 1)
-        preconditioner_iter=0,
-    )
-    info = solution.extras.get("info") if solution.extras else None
-    iterations = int(getattr(info, "iter", -1)) if info is not None else -1
-    solve = solution.solve_time if solution.solve_time is not None else 0.0
+    iterations = 0
+    solve = 0.0
+    for settings in SOLVER_LADDER:
+        solution = qpsolvers.solve_problem(
+            problem, solver="piqp", eps_abs=QP_EPS, eps_rel=QP_EPS, max_iter=QP_MAX_ITER, **settings
+        )
+        info = solution.extras.get("info") if solution.extras else None
+        iterations += int(getattr(info, "iter", 0)) if info is not None else 0
+        solve += solution.solve_time if solution.solve_time is not None else 0.0
+        if solution.found:
+            break
     if solution.x is None:
         return QPResult(None, "no solution", iterations, build, solve, np.inf, np.zeros(p, bool))
     x = np.asarray(solution.x)

@@ -1,0 +1,61 @@
+"""The route as a minimum-snap trajectory, with what the report says about it.
+
+Waypoints are home and every leg's end; corridors are the legs' own; spray legs cruise at
+``spray_speed_m_s``, transits at up to ``max_speed_m_s``; ``planning.trajectory`` picks the
+mode. The paper's rest-to-rest flight of the same legs is also timed (closed form, cheap)
+so the report can say how much the continuous flight saves.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from sprayplan.coverage import CoveragePlan
+from sprayplan.trajectory import SolveReport, Trajectory, min_snap
+
+BoolArray = npt.NDArray[np.bool_]
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class FlightPath:
+    """The trajectory of a plan and its checks."""
+
+    trajectory: Trajectory
+    report: SolveReport
+    mode: str
+    spray: BoolArray  # (P,) piece p lies on a SPRAY leg
+    stop_duration_s: float  # the same legs flown rest to rest (the paper's way)
+
+    @property
+    def saving_vs_stop(self) -> float:
+        """Share of the rest-to-rest flight time the chosen mode saves (0.4 = 40 % less)."""
+        return 1.0 - self.trajectory.duration_s / self.stop_duration_s
+
+
+def plan_flight_path(plan: CoveragePlan) -> FlightPath:
+    spec = plan.spec
+    v = spec.vehicle
+    legs = plan.route.legs
+    waypoints = plan.route.waypoints_m
+    corridors = [leg.corridor_m for leg in legs]
+    speed = np.array(
+        [v.spray_speed_m_s if leg.kind == "SPRAY" else v.max_speed_m_s for leg in legs]
+    )
+    common = {
+        "corridors_m": corridors,
+        "max_speed_m_s": v.max_speed_m_s,
+        "max_accel_m_s2": v.max_accel_m_s2,
+        "leg_speed_m_s": speed,
+    }
+    mode = spec.planning.trajectory
+    traj, report = min_snap(waypoints, mode=mode, **common)  # type: ignore[arg-type]
+    if mode == "stop_at_waypoints":
+        stop_s = traj.duration_s
+    else:
+        stop, _ = min_snap(waypoints, mode="stop_at_waypoints", **common)  # type: ignore[arg-type]
+        stop_s = stop.duration_s
+    spray = np.array([legs[k].kind == "SPRAY" for k in traj.leg], dtype=bool)
+    return FlightPath(traj, report, mode, spray, stop_s)
