@@ -55,6 +55,26 @@ def test_plan_writes_every_file_and_the_report_keys(demo_out: Path) -> None:
     )
 
 
+def test_plan_flies_a_verified_trajectory_faster_than_rest_to_rest(demo_out: Path) -> None:
+    report = json.loads((demo_out / "report.json").read_text())
+    tr = report["trajectory"]
+    assert tr["mode"] == "continuous"
+    assert tr["worst_corridor_margin_m"] >= -1e-6
+    assert tr["max_speed_m_s"] <= 8.0 + 1e-6 and tr["max_accel_m_s2"] <= 2.5 + 1e-6
+    # the same legs (the same coverage) flown through the waypoints: at least 30 % sooner
+    assert tr["saving_vs_rest_to_rest"] >= 0.30
+    assert report["flight_time_s"] == pytest.approx(tr["duration_s"])
+    plan = json.loads((demo_out / "plan.json").read_text())
+    pieces = plan["trajectory"]["pieces"]
+    assert len(pieces) == tr["pieces"]
+    assert sum(p["duration_s"] for p in pieces) == pytest.approx(tr["duration_s"], rel=1e-6)
+    # every spray leg is flown by trajectory pieces marked spray
+    spray_legs = {
+        leg["index"] for leg in plan["legs"] if leg["kind"] == "SPRAY" and leg["length_m"] > 0
+    }
+    assert spray_legs <= {p["leg"] for p in pieces if p["spray"]}
+
+
 def test_same_mission_gives_identical_bytes(demo_out: Path, tmp_path: Path) -> None:
     assert main(["plan", str(MISSIONS / "demo.yaml"), "--out", str(tmp_path), "--no-plot"]) == 0
     for name in ("plan.json", "plan.geojson"):

@@ -8,12 +8,14 @@ so the report can say how much the continuous flight saves.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
 from sprayplan.coverage import CoveragePlan
+from sprayplan.errors import PlanningError
 from sprayplan.trajectory import SolveReport, Trajectory, min_snap
 
 BoolArray = npt.NDArray[np.bool_]
@@ -28,6 +30,7 @@ class FlightPath:
     mode: str
     spray: BoolArray  # (P,) piece p lies on a SPRAY leg
     stop_duration_s: float  # the same legs flown rest to rest (the paper's way)
+    timings_s: float  # planning the trajectory (both modes)
 
     @property
     def saving_vs_stop(self) -> float:
@@ -50,6 +53,7 @@ def plan_flight_path(plan: CoveragePlan) -> FlightPath:
         "max_accel_m_s2": v.max_accel_m_s2,
         "leg_speed_m_s": speed,
     }
+    t0 = time.perf_counter()
     mode = spec.planning.trajectory
     traj, report = min_snap(waypoints, mode=mode, **common)  # type: ignore[arg-type]
     if mode == "stop_at_waypoints":
@@ -58,4 +62,28 @@ def plan_flight_path(plan: CoveragePlan) -> FlightPath:
         stop, _ = min_snap(waypoints, mode="stop_at_waypoints", **common)  # type: ignore[arg-type]
         stop_s = stop.duration_s
     spray = np.array([legs[k].kind == "SPRAY" for k in traj.leg], dtype=bool)
-    return FlightPath(traj, report, mode, spray, stop_s)
+    return FlightPath(traj, report, mode, spray, stop_s, time.perf_counter() - t0)
+
+
+#: The trajectory may touch its corridor's side to within this (m) for floating point.
+MARGIN_TOL_M = 1e-6
+
+
+def check_flight_path(plan: CoveragePlan, path: FlightPath) -> None:
+    """Raise PlanningError unless the trajectory keeps its promises (exact checks)."""
+    v = plan.spec.vehicle
+    r = path.report
+    problems = []
+    if r.worst_corridor_margin_m < -MARGIN_TOL_M:
+        problems.append(f"leaves a corridor by {-r.worst_corridor_margin_m:.3g} m")
+    if r.max_speed_m_s > v.max_speed_m_s * (1 + 1e-6):
+        problems.append(f"reaches {r.max_speed_m_s:.3f} m/s over the {v.max_speed_m_s} m/s limit")
+    if r.max_accel_m_s2 > v.max_accel_m_s2 * (1 + 1e-6):
+        problems.append(f"reaches {r.max_accel_m_s2:.3f} m/s^2 over the {v.max_accel_m_s2} limit")
+    if r.waypoint_error_m > 1e-6:
+        problems.append(f"misses a waypoint by {r.waypoint_error_m:.3g} m")
+    if problems:
+        raise PlanningError(
+            "the trajectory failed its checks (" + "; ".join(problems) + "); nothing written: "
+            "please report this mission"
+        )

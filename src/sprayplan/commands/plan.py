@@ -3,7 +3,8 @@
 Writes plan.json (byte-stable), plan.geojson, report.json and plan.png into DIR (default
 ``out/<mission file stem>``), then prints a summary table, or the report with
 ``--format json``. Exits 1 without writing a plan when the plan's own checks fail
-(coverage below 1, a corridor leaving free space): such a plan must never be flown.
+(coverage below 1, a corridor leaving free space, a trajectory outside its corridors or
+over a limit): such a plan must never be flown.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from rich.table import Table
 
 from sprayplan.coverage import CoveragePlan, check_plan, plan_coverage
 from sprayplan.errors import PlanningError
+from sprayplan.flight_path import FlightPath, check_flight_path, plan_flight_path
 from sprayplan.mission import load_mission
 from sprayplan.output.geojson import write_plan_geojson
 from sprayplan.output.plan_json import write_plan_json
@@ -53,8 +55,10 @@ def make_plan(mission: Path, quiet: bool = False) -> CoveragePlan:
         return plan_coverage(spec, lambda stage: status.update(f"planning: {stage}"))
 
 
-def write_outputs(plan: CoveragePlan, out: Path, plot: bool = True) -> dict[str, Any]:
-    """Check the plan, then write every file; return the report."""
+def write_outputs(
+    plan: CoveragePlan, path: FlightPath, out: Path, plot: bool = True
+) -> dict[str, Any]:
+    """Check the plan and its trajectory, then write every file; return the report."""
     checks = check_plan(plan)
     if not checks.ok:
         raise PlanningError(
@@ -63,15 +67,17 @@ def write_outputs(plan: CoveragePlan, out: Path, plot: bool = True) -> dict[str,
             f"{checks.spray_legs_outside_leg_space} spray legs outside the spray-leg space); "
             "nothing written: please report this mission"
         )
-    write_plan_json(plan, out / "plan.json")
+    check_flight_path(plan, path)
+    write_plan_json(plan, out / "plan.json", path)
     write_plan_geojson(plan, out / "plan.geojson")
-    report = write_report(plan, checks, out / "report.json")
+    report = write_report(plan, checks, out / "report.json", path)
     if plot:
-        write_plan_png(plan, out / "plan.png")
+        write_plan_png(plan, out / "plan.png", path)
     return report
 
 
 def summary_table(report: dict[str, Any], out: Path) -> Table:
+    tr = report["trajectory"]
     table = Table(title=f"{report['mission']}: plan written to {out}", show_header=False)
     table.add_column(style="bold")
     table.add_column(justify="right")
@@ -86,6 +92,9 @@ def summary_table(report: dict[str, Any], out: Path) -> Table:
         ("spray length", f"{report['spray_length_m']:.1f} m"),
         ("transit length", f"{report['transit_length_m']:.1f} m"),
         ("coverage", f"{report['coverage_ratio']:.6f}"),
+        ("flight time", f"{tr['duration_s']:.0f} s ({tr['mode']})"),
+        ("vs rest-to-rest", f"{100 * tr['saving_vs_rest_to_rest']:.0f} % shorter"),
+        ("corridor margin", f"{100 * tr['worst_corridor_margin_m']:.1f} cm (whole curve)"),
         ("min clearance (vehicle)", f"{report['obstacle_min_clearance_m']:.2f} m"),
         ("planning time", f"{report['planning_time_s']:.2f} s"),
     ]
@@ -99,7 +108,8 @@ def summary_table(report: dict[str, Any], out: Path) -> Table:
 def run(args: argparse.Namespace) -> int:
     out = args.out or default_out(args.mission)
     plan = make_plan(args.mission, quiet=args.format == "json")
-    report = write_outputs(plan, out, plot=not args.no_plot)
+    path = plan_flight_path(plan)
+    report = write_outputs(plan, path, out, plot=not args.no_plot)
     if args.format == "json":
         print(json.dumps(report, indent=2, sort_keys=True))
     else:

@@ -18,6 +18,7 @@ from shapely.geometry.base import BaseGeometry
 
 from sprayplan import __version__
 from sprayplan.coverage import CoveragePlan
+from sprayplan.flight_path import FlightPath
 from sprayplan.io import write_json_atomic
 from sprayplan.output.numbers import num, xy
 from sprayplan.regions import corridor_reach_m
@@ -40,7 +41,26 @@ def bearing_deg(angle_rad: float) -> float:
     return (90.0 - math.degrees(angle_rad)) % 180.0
 
 
-def plan_document(plan: CoveragePlan) -> dict[str, Any]:
+def trajectory_document(path: FlightPath) -> dict[str, Any]:
+    traj = path.trajectory
+    return {
+        "mode": path.mode,
+        "duration_s": num(traj.duration_s),
+        "basis": "Bernstein degree 7 per piece, tau = (t - start_s) / duration_s in [0, 1]",
+        "pieces": [
+            {
+                "leg": int(traj.leg[k]),
+                "spray": bool(path.spray[k]),
+                "start_s": num(float(traj.start_s[k])),
+                "duration_s": num(float(traj.durations_s[k])),
+                "control_points_m": xy(traj.control_points_m[k]),
+            }
+            for k in range(traj.piece_count)
+        ],
+    }
+
+
+def plan_document(plan: CoveragePlan, path: FlightPath | None = None) -> dict[str, Any]:
     spec = plan.spec
     v = spec.vehicle
     return {
@@ -114,8 +134,9 @@ def plan_document(plan: CoveragePlan) -> dict[str, Any]:
             }
             for u in plan.unsprayable
         ],
+        "trajectory": trajectory_document(path) if path is not None else None,
     }
 
 
-def write_plan_json(plan: CoveragePlan, path: Path) -> None:
-    write_json_atomic(path, plan_document(plan))
+def write_plan_json(plan: CoveragePlan, file: Path, path: FlightPath | None = None) -> None:
+    write_json_atomic(file, plan_document(plan, path))

@@ -9,14 +9,17 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+import numpy as np
 import shapely
 from matplotlib.axes import Axes
+from matplotlib.collections import LineCollection
 from matplotlib.patches import PathPatch
 from matplotlib.path import Path as MplPath
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
 from sprayplan.coverage import CoveragePlan
+from sprayplan.flight_path import FlightPath
 from sprayplan.io import write_bytes_atomic
 
 
@@ -33,7 +36,7 @@ def _patch(ax: Axes, geom: BaseGeometry, **style: object) -> None:
         ax.add_patch(PathPatch(MplPath(verts, codes), **style))
 
 
-def plan_figure_png(plan: CoveragePlan) -> bytes:
+def plan_figure_png(plan: CoveragePlan, path: FlightPath | None = None) -> bytes:
     spec = plan.spec
     fig, ax = plt.subplots(figsize=(10, 8), dpi=110)
     _patch(ax, spec.field, facecolor="#f4f1e8", edgecolor="#6b5d3f", lw=1.2)
@@ -54,12 +57,27 @@ def plan_figure_png(plan: CoveragePlan) -> bytes:
         _patch(ax, p.polygon, facecolor="#cde8c4", edgecolor="#4c8a3f", lw=0.6, alpha=0.9)
     for u in plan.unsprayable:
         _patch(ax, u.geometry, facecolor="#f2b8b5", edgecolor="#b3261e", lw=0.5, hatch="///")
-    for leg in plan.route.legs:
-        (x0, y0), (x1, y1) = leg.start_m, leg.end_m
-        if leg.kind == "SPRAY":
-            ax.plot([x0, x1], [y0, y1], color="#1b5e20", lw=1.6, solid_capstyle="round")
-        else:
-            ax.plot([x0, x1], [y0, y1], color="#7d7d7d", lw=0.8, ls="--")
+    if path is None:
+        for leg in plan.route.legs:
+            (x0, y0), (x1, y1) = leg.start_m, leg.end_m
+            spray = leg.kind == "SPRAY"
+            ax.plot(
+                [x0, x1],
+                [y0, y1],
+                color="#1b5e20" if spray else "#7d7d7d",
+                lw=1.6 if spray else 0.8,
+                ls="-" if spray else "--",
+            )
+    else:
+        # the trajectory itself, sampled densely, spray pieces green
+        traj = path.trajectory
+        tau = np.linspace(0.0, 1.0, 24)
+        t = (traj.start_s[:, None] + tau[None, :] * traj.durations_s[:, None]).ravel()
+        xy = traj.evaluate(t).reshape(traj.piece_count, len(tau), 2)
+        spray_lines = LineCollection(list(xy[path.spray]), colors="#1b5e20", linewidths=1.6)
+        transit_lines = LineCollection(list(xy[~path.spray]), colors="#7d7d7d", linewidths=0.8)
+        ax.add_collection(transit_lines)
+        ax.add_collection(spray_lines)
     pts = spec.infected_points_m
     if len(pts) and len(pts) <= 20_000:
         ax.scatter(pts[:, 0], pts[:, 1], s=3, color="#c62828", zorder=5, linewidths=0)
@@ -69,9 +87,10 @@ def plan_figure_png(plan: CoveragePlan) -> bytes:
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")
     spray_m, transit_m = plan.route.length_m("SPRAY"), plan.route.length_m("TRANSIT")
+    flight = f", flight {path.trajectory.duration_s:.0f} s" if path is not None else ""
     ax.set_title(
         f"{spec.name}: {len(plan.pieces)} pieces, {plan.strip_count} strips, "
-        f"spray {spray_m:.0f} m, transit {transit_m:.0f} m"
+        f"spray {spray_m:.0f} m, transit {transit_m:.0f} m{flight}"
     )
     buf = io.BytesIO()
     fig.tight_layout()
@@ -80,5 +99,5 @@ def plan_figure_png(plan: CoveragePlan) -> bytes:
     return buf.getvalue()
 
 
-def write_plan_png(plan: CoveragePlan, path: Path) -> None:
-    write_bytes_atomic(path, plan_figure_png(plan))
+def write_plan_png(plan: CoveragePlan, file: Path, path: FlightPath | None = None) -> None:
+    write_bytes_atomic(file, plan_figure_png(plan, path))

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from sprayplan.coverage import CoveragePlan, PlanChecks
+from sprayplan.flight_path import FlightPath
 from sprayplan.io import write_json_atomic
 from sprayplan.output.numbers import clean
 from sprayplan.output.plan_json import polygons
@@ -21,7 +22,34 @@ def spray_length_lower_bound_m(area_m2: float, r_m: float, stretches: int) -> fl
     return max(0.0, (area_m2 - stretches * math.pi * r_m * r_m) / (2.0 * r_m))
 
 
-def report_document(plan: CoveragePlan, checks: PlanChecks) -> dict[str, Any]:
+def trajectory_summary(path: FlightPath) -> dict[str, Any]:
+    r = path.report
+    return {
+        "mode": path.mode,
+        "duration_s": path.trajectory.duration_s,
+        "rest_to_rest_duration_s": path.stop_duration_s,
+        "saving_vs_rest_to_rest": path.saving_vs_stop,
+        "solver": r.solver,
+        "status": r.status,
+        "pieces": r.pieces,
+        "splits": r.splits,
+        "iterations": r.iterations,
+        "build_time_s": r.build_time_s,
+        "solve_time_s": r.solve_time_s,
+        "verify_time_s": r.verify_time_s,
+        "worst_corridor_margin_m": r.worst_corridor_margin_m,
+        "max_speed_m_s": r.max_speed_m_s,
+        "max_accel_m_s2": r.max_accel_m_s2,
+        "continuity_residual": r.continuity_residual,
+        "waypoint_error_m": r.waypoint_error_m,
+        "equality_residual": r.equality_residual,
+        "time_scale": r.time_scale,
+    }
+
+
+def report_document(
+    plan: CoveragePlan, checks: PlanChecks, path: FlightPath | None = None
+) -> dict[str, Any]:
     spec = plan.spec
     r_m = spec.sweep_half_width_m
     route = plan.route
@@ -77,14 +105,22 @@ def report_document(plan: CoveragePlan, checks: PlanChecks) -> dict[str, Any]:
             "spray_legs_outside_leg_space": checks.spray_legs_outside_leg_space,
             "path_min_clearance_m": checks.path_min_clearance_m,
             "obstacle_min_clearance_m": vehicle_clearance,
-            "planning_time_s": plan.timings_s.get("planning_s", 0.0),
-            "timings_s": plan.timings_s,
+            "flight_time_s": path.trajectory.duration_s if path is not None else None,
+            "trajectory": trajectory_summary(path) if path is not None else None,
+            "planning_time_s": plan.timings_s.get("planning_s", 0.0)
+            + (path.timings_s if path is not None else 0.0),
+            "timings_s": {
+                **plan.timings_s,
+                **({"trajectory_s": path.timings_s} if path is not None else {}),
+            },
         }
     )
     return doc
 
 
-def write_report(plan: CoveragePlan, checks: PlanChecks, path: Path) -> dict[str, Any]:
-    doc = report_document(plan, checks)
-    write_json_atomic(path, doc)
+def write_report(
+    plan: CoveragePlan, checks: PlanChecks, file: Path, path: FlightPath | None = None
+) -> dict[str, Any]:
+    doc = report_document(plan, checks, path)
+    write_json_atomic(file, doc)
     return doc
