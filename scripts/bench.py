@@ -18,6 +18,7 @@ import multiprocessing
 import resource
 import statistics
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -31,11 +32,15 @@ from shapely.geometry import Polygon
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "src"))
 
+from sprayplan.commands.plan import write_outputs  # noqa: E402
 from sprayplan.coverage import plan_coverage  # noqa: E402
 from sprayplan.decompose import convex_partition, hertel_mehlhorn  # noqa: E402
+from sprayplan.flight_path import plan_flight_path  # noqa: E402
 from sprayplan.mission import MissionSpec, load_mission  # noqa: E402
 from sprayplan.mission.model import Area  # noqa: E402
 from sprayplan.regions import build_targets, cluster_points  # noqa: E402
+from sprayplan.trajectory import min_snap  # noqa: E402
+from sprayplan.trajectory.solve import banded_min_snap  # noqa: E402
 
 
 @dataclass(frozen=True, slots=True)
@@ -209,11 +214,116 @@ def bench_plan_100ha(runs: int) -> Record:
     )
 
 
+def lawnmower(legs: int, length_m: float = 30.0, gap_m: float = 4.8) -> np.ndarray:
+    """Back-and-forth legs with U-turns (two right angles each)."""
+    pts = [(0.0, 0.0)]
+    x = y = 0.0
+    while len(pts) < legs + 1:
+        x = length_m if x == 0.0 else 0.0
+        pts.append((x, y))
+        if len(pts) < legs + 1:
+            y += gap_m
+            pts.append((x, y))
+    return np.array(pts[: legs + 1])
+
+
+def _durations(w: np.ndarray) -> np.ndarray:
+    return np.hypot(*np.diff(w, axis=0).T) / 3.0 + 1.0
+
+
+def bench_unconstrained_1000(runs: int) -> Record:
+    rng = np.random.default_rng(0)
+    w = np.cumsum(rng.uniform(-10, 10, (1001, 2)), axis=0)
+    t_s = rng.uniform(1.0, 3.0, 1000)
+    banded_min_snap(w, t_s)
+    t = timed(lambda: banded_min_snap(w, t_s), max(runs, 20))
+    med = statistics.median(t)
+    return Record(
+        "trajectory_unconstrained_1000_pieces",
+        len(t),
+        med,
+        min(t),
+        max(t),
+        peak_rss_mb(),
+        0.005,
+        med <= 0.005,
+        "itself",
+        1.0,
+        "banded solve, both axes, continuity to the 6th derivative",
+    )
+
+
+def _bench_lawnmower(name: str, legs: int, target_s: float, runs: int) -> Record:
+    w = lawnmower(legs)
+    t_s = _durations(w)
+    base = statistics.median(timed(lambda: banded_min_snap(w, t_s), max(runs, 5)))
+    traj, report = min_snap(w, t_s, corridor_half_width_m=0.3)
+    t = timed(lambda: min_snap(w, t_s, corridor_half_width_m=0.3), runs)
+    med = statistics.median(t)
+    rss = peak_rss_mb()
+    return Record(
+        name,
+        runs,
+        med,
+        min(t),
+        max(t),
+        rss,
+        target_s,
+        med <= target_s and rss < 1024.0,
+        "unconstrained banded solve of the same waypoints",
+        med / base,
+        f"{legs} legs -> {traj.piece_count} pieces ({report.splits} splits, "
+        f"{report.iterations} iterations), corridor 0.3 m, worst margin "
+        f"{report.worst_corridor_margin_m:.1e} m; build+solve+verify",
+    )
+
+
+def bench_lawnmower_1000(runs: int) -> Record:
+    return _bench_lawnmower("trajectory_lawnmower_1000_pieces", 250, 0.15, runs)
+
+
+def bench_lawnmower_10000(runs: int) -> Record:
+    return _bench_lawnmower("trajectory_lawnmower_10000_pieces", 2500, 2.0, min(runs, 3))
+
+
+def bench_plan_demo(runs: int) -> Record:
+    spec = load_mission(ROOT / "missions" / "demo.yaml")
+    out = Path(tempfile.mkdtemp(prefix="sprayplan-bench-"))
+
+    def whole() -> None:
+        plan = plan_coverage(spec)
+        path = plan_flight_path(plan)
+        write_outputs(plan, path, out, plot=False)
+
+    base = statistics.median(timed(lambda: plan_coverage(spec), runs))
+    whole()
+    t = timed(whole, runs)
+    med = statistics.median(t)
+    return Record(
+        "plan_demo_mission_with_trajectory",
+        runs,
+        med,
+        min(t),
+        max(t),
+        peak_rss_mb(),
+        1.0,
+        med <= 1.0,
+        "the geometric plan alone",
+        med / base,
+        "geometric plan, trajectory (and its rest-to-rest comparison), checks, files "
+        "without the plot",
+    )
+
+
 BENCHMARKS: dict[str, Callable[[int], Record]] = {
     "cluster_100k_points": bench_cluster_100k,
     "exact_decomposition_150_vertices": bench_decompose_150,
     "plan_50_vertex_field_6_obstacles_20_clusters": bench_plan_50_vertices,
     "plan_100ha_100k_points": bench_plan_100ha,
+    "trajectory_unconstrained_1000_pieces": bench_unconstrained_1000,
+    "trajectory_lawnmower_1000_pieces": bench_lawnmower_1000,
+    "trajectory_lawnmower_10000_pieces": bench_lawnmower_10000,
+    "plan_demo_mission_with_trajectory": bench_plan_demo,
 }
 
 

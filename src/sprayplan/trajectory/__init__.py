@@ -62,7 +62,11 @@ IntArray = npt.NDArray[np.int64]
 Mode = Literal["continuous", "stop_at_waypoints"]
 
 #: Rounds of splitting the pieces whose corridor constraints bind.
-SPLIT_ROUNDS = 2
+SPLIT_ROUNDS = 1
+#: A binding piece is split into this many.
+SPLIT_INTO = 2
+#: Pieces per leg of the first QP, more if it is infeasible.
+FIRST_PARTS = (2, 3, 4)
 #: Rounds of per-leg re-timing, and the most a round may shorten a leg (factor).
 RETIME_ROUNDS = 3
 RETIME_SHORTEST = 0.7
@@ -221,7 +225,7 @@ def _solve_continuous(frames: LegFrame, waypoints: FloatArray, durations: FloatA
     result = None
     # one piece per leg is rarely feasible once continuity up to snap meets tight corners
     # (a lawnmower's corners already are not); two usually are, three always were here
-    for parts in (2, 3, 4):
+    for parts in FIRST_PARTS:
         leg = np.repeat(legs, parts)
         piece_t = np.repeat(durations / parts, parts)
         result = corridor_qp(frames, leg, piece_t)
@@ -242,10 +246,10 @@ def _solve_continuous(frames: LegFrame, waypoints: FloatArray, durations: FloatA
     for _ in range(SPLIT_ROUNDS):
         if not result.active.any():
             break
-        factor = np.where(result.active, 2, 1)
+        factor = np.where(result.active, SPLIT_INTO, 1)
         new_leg = np.repeat(best.leg, factor)
         new_t = np.repeat(best.durations_s / factor, factor)
-        trial = corridor_qp(frames, new_leg, new_t)
+        trial = corridor_qp(frames, new_leg, new_t, retry=False)
         build += trial.build_time_s
         solve += trial.solve_time_s
         iterations += max(trial.iterations, 0)
@@ -275,8 +279,8 @@ def _stop_trajectory(waypoints: FloatArray, durations: FloatArray) -> _Solved:
 
 def _limit_ratio(traj: Trajectory, max_speed_m_s: float, max_accel_m_s2: float) -> float:
     """The uniform time scale (>= 1) that brings the trajectory within both limits."""
-    top_speed = float(traj.max_norm(1).max())
-    top_accel = float(traj.max_norm(2).max())
+    top_speed = traj.max_norm_overall(1)
+    top_accel = traj.max_norm_overall(2)
     return max(1.0, top_speed / max_speed_m_s, math.sqrt(top_accel / max_accel_m_s2))
 
 
@@ -421,7 +425,7 @@ def _verify(
     local_traj = traj
     order = 3 if mode == "stop_at_waypoints" else QP_CONTINUITY if solved.solver == "piqp" else 6
     cont = traj.continuity_residuals(order)
-    margins = local_traj.corridor_margins(frames)
+    worst = local_traj.worst_corridor_margin(frames)
     cp = traj.control_points_m
     first = np.r_[True, local_traj.leg[1:] != local_traj.leg[:-1]]
     last = np.r_[local_traj.leg[1:] != local_traj.leg[:-1], True]
@@ -436,9 +440,9 @@ def _verify(
         equality_residual=solved.residual,
         continuity_residual=float(cont.max()) if cont.size else 0.0,
         waypoint_error_m=float(np.hypot(*hit.T).max()),
-        worst_corridor_margin_m=float(margins.min()),
-        max_speed_m_s=float(traj.max_norm(1).max()),
-        max_accel_m_s2=float(traj.max_norm(2).max()),
+        worst_corridor_margin_m=worst,
+        max_speed_m_s=traj.max_norm_overall(1),
+        max_accel_m_s2=traj.max_norm_overall(2),
         pieces=traj.piece_count,
         splits=solved.splits,
         time_scale=float(scale),

@@ -9,6 +9,7 @@ reported here holds for the whole curve.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -129,6 +130,45 @@ class Trajectory:
         _, hi = bz.extremes(bz.squared_norm_poly(pts))
         return np.asarray(np.sqrt(np.maximum(hi, 0.0)))
 
+    def max_norm_overall(self, derivative: int) -> float:
+        """Exact maximum of |d^r x / dt^r| over the whole trajectory, computed only where
+        it can be attained: a piece whose control-point bound (its derivative control
+        points' largest norm, >= the curve's) is below the best exact value found cannot
+        hold the maximum."""
+        pts = bz.derivative_points(self.control_points_m, self.durations_s, derivative)
+        bound = np.sqrt(np.max(np.sum(pts * pts, axis=2), axis=1))
+        return _pruned(bound, lambda idx: self._max_norm_of(pts[idx]), larger=True)
+
+    def _max_norm_of(self, pts: FloatArray) -> FloatArray:
+        _, hi = bz.extremes(bz.squared_norm_poly(pts))
+        return np.asarray(np.sqrt(np.maximum(hi, 0.0)))
+
+    def worst_corridor_margin(self, frames: LegFrame) -> float:
+        """Exact smallest corridor margin over the whole trajectory (pruned as above: the
+        control points' margin is a lower bound of the curve's)."""
+        local = frames.to_local(self.leg, self.control_points_m)
+        ub, nb = frames.u_bounds[self.leg], frames.n_bounds[self.leg]
+        bound = np.minimum.reduce(
+            [
+                local[..., 0].min(axis=1) - ub[:, 0],
+                ub[:, 1] - local[..., 0].max(axis=1),
+                local[..., 1].min(axis=1) - nb[:, 0],
+                nb[:, 1] - local[..., 1].max(axis=1),
+            ]
+        )
+        return _pruned(
+            bound, lambda idx: self._margins_of(local[idx], ub[idx], nb[idx]), larger=False
+        )
+
+    @staticmethod
+    def _margins_of(local: FloatArray, ub: FloatArray, nb: FloatArray) -> FloatArray:
+        mono = np.einsum("kj,pjd->pkd", bz.to_monomial(), local)
+        u_lo, u_hi = bz.extremes(mono[:, :, 0])
+        n_lo, n_hi = bz.extremes(mono[:, :, 1])
+        return np.asarray(
+            np.minimum.reduce([u_lo - ub[:, 0], ub[:, 1] - u_hi, n_lo - nb[:, 0], nb[:, 1] - n_hi])
+        )
+
     def corridor_margins(self, frames: LegFrame) -> FloatArray:
         """(P,) exact smallest distance from each piece to its corridor's sides (< 0: outside)."""
         local = frames.to_local(self.leg, self.control_points_m)
@@ -159,3 +199,31 @@ class Trajectory:
             scale = np.maximum.reduce([terms, np.hypot(*end.T), np.hypot(*start.T)])
             out[:, r] = np.hypot(*(end - start).T) / scale
         return out
+
+
+#: Pieces checked exactly per round of :func:`_pruned`.
+PRUNE_BATCH = 64
+
+
+def _pruned(bound: FloatArray, exact: Callable[[IntArray], FloatArray], larger: bool) -> float:
+    """The exact extreme over pieces, evaluating ``exact`` only where ``bound`` allows it.
+
+    ``bound[p]`` bounds piece p's exact value from above (``larger``: we want the maximum)
+    or from below (we want the minimum).
+    """
+    if len(bound) == 0:
+        return -np.inf if larger else np.inf
+    key = -bound if larger else bound
+    order = np.argsort(key, kind="stable")
+    best = -np.inf if larger else np.inf
+    done = 0
+    while done < len(order):
+        batch = order[done : done + PRUNE_BATCH]
+        values = exact(batch)
+        best = max(best, float(values.max())) if larger else min(best, float(values.min()))
+        done += len(batch)
+        if done < len(order):
+            nxt = bound[order[done]]
+            if (larger and nxt <= best) or (not larger and nxt >= best):
+                break
+    return best

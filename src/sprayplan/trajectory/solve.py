@@ -39,6 +39,8 @@ QP_CONTINUITY = 4
 #: converges takes 10-30).
 QP_EPS = 1e-9
 QP_MAX_ITER = 120
+#: Iteration cap for optional refinements (splits): a failure must stay cheap.
+QP_MAX_ITER_OPTIONAL = 40
 #: piqp settings tried in turn until one converges. The rows and the cost are scaled here
 #: already, and piqp's own Ruiz equilibration on top made split problems stall; the sparse
 #: LDL^T loses the dual residual on routes mixing very short and long pieces unless it
@@ -105,14 +107,20 @@ def banded_min_snap(waypoints_m: FloatArray, durations_s: FloatArray) -> FloatAr
     for r in range(1, 4):
         put(np.full(8, n - 4 + r), last + np.arange(8), bz.end_row(r))
     r_all, c_all, v_all = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
-    keep = v_all != 0
+    keep = v_all != 0  # the derivative rows carry zeros outside their few columns
     r_all, c_all, v_all = r_all[keep], c_all[keep], v_all[keep]
-    lower = int(np.max(r_all - c_all))
-    upper = int(np.max(c_all - r_all))
+    # every (row, column) appears once, so the band is filled by plain assignment
+    lower, upper = BANDED_LOWER, BANDED_UPPER
     ab = np.zeros((lower + upper + 1, n))
-    np.add.at(ab, (upper + r_all - c_all, c_all), v_all)
-    x = scipy.linalg.solve_banded((lower, upper), ab, rhs, check_finite=False)
+    ab[upper + r_all - c_all, c_all] = v_all
+    x = scipy.linalg.solve_banded((lower, upper), ab, rhs, overwrite_ab=True, check_finite=False)
     return np.asarray(x.reshape(p, 8, 2))
+
+
+#: Band of the banded system with the row order above (continuity of order r at knot k
+#: spans columns 8k-1-r .. 8k+r from row 8k-3+r).
+BANDED_LOWER = 10
+BANDED_UPPER = 3
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,9 +135,17 @@ class QPResult:
 
 
 def corridor_qp(
-    frames: LegFrame, leg: IntArray, durations_s: FloatArray, continuity: int = QP_CONTINUITY
+    frames: LegFrame,
+    leg: IntArray,
+    durations_s: FloatArray,
+    continuity: int = QP_CONTINUITY,
+    retry: bool = True,
 ) -> QPResult:
-    """Minimum-snap control points with every control point in its leg's corridor box."""
+    """Minimum-snap control points with every control point in its leg's corridor box.
+
+    ``retry``: on failure, try the other solver settings (for the QP that must succeed;
+    optional refinements fail fast instead).
+    """
     t0 = time.perf_counter()
     t = np.asarray(durations_s, dtype=np.float64)
     leg = np.asarray(leg, dtype=np.int64)
@@ -239,9 +255,14 @@ def corridor_qp(
     problem = qpsolvers.Problem(hess, np.zeros(nv), None, None, a_eq, b_eq, lb, ub)
     iterations = 0
     solve = 0.0
-    for settings in SOLVER_LADDER:
+    for settings in SOLVER_LADDER if retry else SOLVER_LADDER[:1]:
         solution = qpsolvers.solve_problem(
-            problem, solver="piqp", eps_abs=QP_EPS, eps_rel=QP_EPS, max_iter=QP_MAX_ITER, **settings
+            problem,
+            solver="piqp",
+            eps_abs=QP_EPS,
+            eps_rel=QP_EPS,
+            max_iter=QP_MAX_ITER if retry else QP_MAX_ITER_OPTIONAL,
+            **settings,
         )
         info = solution.extras.get("info") if solution.extras else None
         iterations += int(getattr(info, "iter", 0)) if info is not None else 0
