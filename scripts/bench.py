@@ -228,7 +228,7 @@ def lawnmower(legs: int, length_m: float = 30.0, gap_m: float = 4.8) -> np.ndarr
 
 
 def _durations(w: np.ndarray) -> np.ndarray:
-    return np.hypot(*np.diff(w, axis=0).T) / 3.0 + 1.0
+    return np.asarray(np.hypot(*np.diff(w, axis=0).T) / 3.0 + 1.0)
 
 
 def bench_unconstrained_1000(runs: int) -> Record:
