@@ -63,7 +63,13 @@ def test_plan_flies_a_verified_trajectory_faster_than_rest_to_rest(demo_out: Pat
     assert tr["max_speed_m_s"] <= 8.0 + 1e-6 and tr["max_accel_m_s2"] <= 2.5 + 1e-6
     # the same legs (the same coverage) flown through the waypoints: at least 30 % sooner
     assert tr["saving_vs_rest_to_rest"] >= 0.30
-    assert report["flight_time_s"] == pytest.approx(tr["duration_s"])
+    assert report["flight_time_s"] == pytest.approx(
+        report["takeoff_s"] + tr["duration_s"], abs=1e-5
+    )
+    assert report["coverage_ratio"] >= 1 - 1e-6  # by the trajectory's own footprint
+    assert report["no_spray_intrusion_m2"] == 0.0
+    header = (demo_out / "setpoints.csv").read_text().splitlines()[0]
+    assert header.startswith("t_s,north_m,east_m,down_m")
     plan = json.loads((demo_out / "plan.json").read_text())
     pieces = plan["trajectory"]["pieces"]
     assert len(pieces) == tr["pieces"]

@@ -16,6 +16,7 @@ import numpy.typing as npt
 
 from sprayplan.coverage import CoveragePlan
 from sprayplan.errors import PlanningError
+from sprayplan.regions import corridor_reach_m
 from sprayplan.trajectory import SolveReport, Trajectory, min_snap
 
 BoolArray = npt.NDArray[np.bool_]
@@ -31,6 +32,10 @@ class FlightPath:
     spray: BoolArray  # (P,) piece p lies on a SPRAY leg
     stop_duration_s: float  # the same legs flown rest to rest (the paper's way)
     timings_s: float  # planning the trajectory (both modes)
+    # a strip so short that one point covers it is a zero-length SPRAY leg: the spray is
+    # pulsed for +-point_spray_half_s around the time the trajectory passes that point
+    point_spray_s: npt.NDArray[np.float64]
+    point_spray_half_s: float
 
     @property
     def saving_vs_stop(self) -> float:
@@ -62,7 +67,18 @@ def plan_flight_path(plan: CoveragePlan) -> FlightPath:
         stop, _ = min_snap(waypoints, mode="stop_at_waypoints", **common)  # type: ignore[arg-type]
         stop_s = stop.duration_s
     spray = np.array([legs[k].kind == "SPRAY" for k in traj.leg], dtype=bool)
-    return FlightPath(traj, report, mode, spray, stop_s, time.perf_counter() - t0)
+    end = traj.start_s + traj.durations_s
+    points = [
+        float(end[traj.leg < k][-1]) if np.any(traj.leg < k) else 0.0
+        for k, leg in enumerate(legs)
+        if leg.kind == "SPRAY" and leg.length_m == 0.0
+    ]
+    # within the pulse the vehicle stays within the corridor reach of the point, where the
+    # spray-leg space guarantees the footprint keeps out of every no-spray buffer
+    half = min(0.5, corridor_reach_m(v.corridor_half_width_m) / v.max_speed_m_s)
+    return FlightPath(
+        traj, report, mode, spray, stop_s, time.perf_counter() - t0, np.asarray(points), half
+    )
 
 
 #: The trajectory may touch its corridor's side to within this (m) for floating point.

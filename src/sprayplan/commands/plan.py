@@ -1,6 +1,7 @@
 """``sprayplan plan MISSION [--out DIR]``: plan a mission and write its files.
 
-Writes plan.json (byte-stable), plan.geojson, report.json and plan.png into DIR (default
+Writes plan.json (byte-stable), plan.geojson, setpoints.csv, report.json and plan.png into
+DIR (default
 ``out/<mission file stem>``), then prints a summary table, or the report with
 ``--format json``. Exits 1 without writing a plan when the plan's own checks fail
 (coverage below 1, a corridor leaving free space, a trajectory outside its corridors or
@@ -21,11 +22,13 @@ from rich.table import Table
 from sprayplan.coverage import CoveragePlan, check_plan, plan_coverage
 from sprayplan.errors import PlanningError
 from sprayplan.flight_path import FlightPath, check_flight_path, plan_flight_path
+from sprayplan.footprint import check_footprint, flight_summary, footprint_figures
 from sprayplan.mission import load_mission
 from sprayplan.output.geojson import write_plan_geojson
 from sprayplan.output.plan_json import write_plan_json
 from sprayplan.output.plot import write_plan_png
 from sprayplan.output.report import write_report
+from sprayplan.setpoints import build_schedule, spray_intervals
 
 HELP = "plan a mission: convex pieces, strips, route; write plan.json, report.json, maps"
 
@@ -68,9 +71,15 @@ def write_outputs(
             "nothing written: please report this mission"
         )
     check_flight_path(plan, path)
-    write_plan_json(plan, out / "plan.json", path)
+    spec = plan.spec
+    schedule = build_schedule(spec, path)
+    figures = footprint_figures(spec, plan.sprayable, path.trajectory, spray_intervals(path))
+    check_footprint(figures)
+    flight = flight_summary(spec, path, schedule, figures)
+    write_plan_json(plan, out / "plan.json", path, schedule)
     write_plan_geojson(plan, out / "plan.geojson")
-    report = write_report(plan, checks, out / "report.json", path)
+    schedule.write_csv(out / "setpoints.csv")
+    report = write_report(plan, checks, out / "report.json", path, flight)
     if plot:
         write_plan_png(plan, out / "plan.png", path)
     return report

@@ -112,6 +112,11 @@ class SprayConfig:
         le=100.0,
         description="Pump flow when on (L/min); enables rate figures.",
     )
+    flow_mode: Literal["constant", "speed"] = Field(
+        default="constant",
+        description="'constant' flow, or flow proportional to ground speed (steady L/ha "
+        "through slow-downs; full flow at the spray speed).",
+    )
 
 
 @dataclass(frozen=True, slots=True, config=_SECTION)

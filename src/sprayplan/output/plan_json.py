@@ -12,6 +12,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import shapely
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
@@ -22,6 +23,7 @@ from sprayplan.flight_path import FlightPath
 from sprayplan.io import write_json_atomic
 from sprayplan.output.numbers import num, xy
 from sprayplan.regions import corridor_reach_m
+from sprayplan.setpoints import CSV_HEADER, FlightSchedule
 
 FORMAT = "sprayplan-plan"
 VERSION = 1
@@ -60,7 +62,31 @@ def trajectory_document(path: FlightPath) -> dict[str, Any]:
     }
 
 
-def plan_document(plan: CoveragePlan, path: FlightPath | None = None) -> dict[str, Any]:
+def setpoints_document(schedule: FlightSchedule, rate_hz: float) -> dict[str, Any]:
+    data = np.column_stack(
+        [
+            schedule.t_s,
+            schedule.position_ned_m,
+            schedule.velocity_ned_m_s,
+            schedule.accel_ned_m_s2,
+            schedule.yaw_deg,
+            schedule.spray,
+        ]
+    )
+    return {
+        "frame": "local NED metres about the origin",
+        "rate_hz": rate_hz,
+        "columns": CSV_HEADER.split(","),
+        "rows": np.round(data, 6).tolist(),
+        "spray_commands": [
+            {"t_s": num(c.t_s), "fraction": num(c.fraction)} for c in schedule.commands
+        ],
+    }
+
+
+def plan_document(
+    plan: CoveragePlan, path: FlightPath | None = None, schedule: FlightSchedule | None = None
+) -> dict[str, Any]:
     spec = plan.spec
     v = spec.vehicle
     return {
@@ -135,8 +161,18 @@ def plan_document(plan: CoveragePlan, path: FlightPath | None = None) -> dict[st
             for u in plan.unsprayable
         ],
         "trajectory": trajectory_document(path) if path is not None else None,
+        "setpoints": (
+            setpoints_document(schedule, plan.spec.planning.setpoint_rate_hz)
+            if schedule is not None
+            else None
+        ),
     }
 
 
-def write_plan_json(plan: CoveragePlan, file: Path, path: FlightPath | None = None) -> None:
-    write_json_atomic(file, plan_document(plan, path))
+def write_plan_json(
+    plan: CoveragePlan,
+    file: Path,
+    path: FlightPath | None = None,
+    schedule: FlightSchedule | None = None,
+) -> None:
+    write_json_atomic(file, plan_document(plan, path, schedule))

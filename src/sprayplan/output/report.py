@@ -48,8 +48,12 @@ def trajectory_summary(path: FlightPath) -> dict[str, Any]:
 
 
 def report_document(
-    plan: CoveragePlan, checks: PlanChecks, path: FlightPath | None = None
+    plan: CoveragePlan,
+    checks: PlanChecks,
+    path: FlightPath | None = None,
+    flight: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
+    """report.json; with ``flight`` (the flown footprint), its figures take precedence."""
     spec = plan.spec
     r_m = spec.sweep_half_width_m
     route = plan.route
@@ -100,6 +104,7 @@ def report_document(
                 plan.sprayable.area, r_m, stretches
             ),
             "coverage_ratio": checks.coverage_ratio,
+            "legs_coverage_ratio": checks.coverage_ratio,
             "uncovered_area_m2": checks.uncovered_area_m2,
             "corridors_outside_free_space": checks.corridors_outside_free_space,
             "spray_legs_outside_leg_space": checks.spray_legs_outside_leg_space,
@@ -113,14 +118,19 @@ def report_document(
                 **plan.timings_s,
                 **({"trajectory_s": path.timings_s} if path is not None else {}),
             },
+            **(flight or {}),
         }
     )
     return doc
 
 
 def write_report(
-    plan: CoveragePlan, checks: PlanChecks, file: Path, path: FlightPath | None = None
+    plan: CoveragePlan,
+    checks: PlanChecks,
+    file: Path,
+    path: FlightPath | None = None,
+    flight: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    doc = report_document(plan, checks, path)
+    doc = report_document(plan, checks, path, flight)
     write_json_atomic(file, doc)
     return doc
