@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -153,7 +154,7 @@ def check_footprint(figures: FootprintFigures) -> None:
 
 def flight_summary(
     spec: MissionSpec, path: FlightPath, schedule: FlightSchedule, figures: FootprintFigures
-) -> dict[str, object]:
+) -> dict[str, Any]:
     """The flight figures of report.json."""
     flow = spec.spray.flow_l_min
     return {

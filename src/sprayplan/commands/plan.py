@@ -1,7 +1,7 @@
 """``sprayplan plan MISSION [--out DIR]``: plan a mission and write its files.
 
-Writes plan.json (byte-stable), plan.geojson, setpoints.csv, report.json and plan.png into
-DIR (default
+Writes plan.json (byte-stable), plan.geojson, setpoints.csv, mission.plan,
+mission.waypoints, report.json and plan.png into DIR (default
 ``out/<mission file stem>``), then prints a summary table, or the report with
 ``--format json``. Exits 1 without writing a plan when the plan's own checks fail
 (coverage below 1, a corridor leaving free space, a trajectory outside its corridors or
@@ -24,7 +24,9 @@ from sprayplan.errors import PlanningError
 from sprayplan.flight_path import FlightPath, check_flight_path, plan_flight_path
 from sprayplan.footprint import check_footprint, flight_summary, footprint_figures
 from sprayplan.mission import load_mission
+from sprayplan.mission_items import mission_items
 from sprayplan.output.geojson import write_plan_geojson
+from sprayplan.output.mission_files import write_mission_files
 from sprayplan.output.plan_json import write_plan_json
 from sprayplan.output.plot import write_plan_png
 from sprayplan.output.report import write_report
@@ -79,10 +81,23 @@ def write_outputs(
     write_plan_json(plan, out / "plan.json", path, schedule)
     write_plan_geojson(plan, out / "plan.geojson")
     schedule.write_csv(out / "setpoints.csv")
+    flight["mission_export"] = export_mission(plan, out)
     report = write_report(plan, checks, out / "report.json", path, flight)
     if plot:
         write_plan_png(plan, out / "plan.png", path)
     return report
+
+
+def export_mission(plan: CoveragePlan, out: Path) -> dict[str, Any]:
+    """mission.plan and mission.waypoints; fatal only when the mission is what will fly."""
+    try:
+        mission = mission_items(plan)
+    except PlanningError as exc:
+        if plan.spec.flight.mode == "mission":
+            raise
+        return {"written": False, "why": str(exc)}
+    write_mission_files(plan, mission, out)
+    return {"written": True, "items": len(mission.items), "stored_items": mission.stored_items}
 
 
 def summary_table(report: dict[str, Any], out: Path) -> Table:

@@ -185,6 +185,13 @@ class FlightConfig:
     end: Literal["land", "rtl", "hold"] = Field(
         default="land", description="What the vehicle does after the last leg."
     )
+    mission_item_limit: int = Field(
+        default=500,
+        ge=10,
+        le=100_000,
+        strict=True,
+        description="Mission items the vehicle can store (PX4 boards commonly 500).",
+    )
 
     @field_validator("connection")
     @classmethod

@@ -1,0 +1,131 @@
+"""Mission exports: items per autopilot, item limits, and round trips through MAVSDK."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+
+from sprayplan.coverage import plan_coverage  # noqa: E402
+from sprayplan.errors import PlanningError  # noqa: E402
+from sprayplan.mission import load_mission  # noqa: E402
+from sprayplan.mission_items import (  # noqa: E402
+    DO_SET_ACTUATOR,
+    DO_SPRAYER,
+    NAV_LAND,
+    NAV_RETURN_TO_LAUNCH,
+    NAV_TAKEOFF,
+    MissionPlan,
+    mission_items,
+)
+from sprayplan.output.mission_files import write_mission_files  # noqa: E402
+from tests.conftest import MISSIONS  # noqa: E402
+
+
+class _Sink:
+    def write(self, data: bytes) -> None:  # pymavlink wants a file-like sink
+        pass
+
+
+@pytest.fixture(scope="module")
+def mission_raw() -> Iterator[Any]:
+    """MAVSDK's MissionRaw plugin on a raw:// link that saw one autopilot heartbeat."""
+    from mavsdk.component_type import ComponentType
+    from mavsdk.mavsdk import Configuration, Mavsdk
+    from mavsdk.plugins.mission_raw import MissionRaw
+
+    sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    sdk.add_any_connection("raw://")
+    mav = mavlink2.MAVLink(_Sink(), srcSystem=1, srcComponent=1)
+    beat = mav.heartbeat_encode(
+        mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_PX4, 0, 0, mavlink2.MAV_STATE_STANDBY
+    ).pack(mav)
+    system = None
+    for _ in range(40):
+        sdk.pass_received_raw_bytes(bytes(beat))
+        system = sdk.first_autopilot(0.05)
+        if system is not None:
+            break
+        time.sleep(0.05)
+    assert system is not None
+    yield MissionRaw(system)
+
+
+def same(a: float, b: float) -> bool:
+    return (math.isnan(a) and math.isnan(b)) or abs(a - b) <= 1e-6 * max(1.0, abs(a))
+
+
+def assert_items_match(mission: MissionPlan, imported: list[Any]) -> None:
+    assert len(imported) == len(mission.items)
+    for ours, theirs in zip(mission.items, imported, strict=True):
+        assert theirs.command == ours.command
+        assert theirs.frame == ours.frame
+        for p, q in zip(
+            ours.params, (theirs.param1, theirs.param2, theirs.param3, theirs.param4), strict=True
+        ):
+            assert same(p, q), (ours, theirs)
+        if ours.is_nav:  # degrees * 1e7 in integers: one unit is about a centimetre
+            assert abs(theirs.x - ours.lat_deg * 1e7) <= 1.0
+            assert abs(theirs.y - ours.lon_deg * 1e7) <= 1.0
+            assert theirs.z == pytest.approx(ours.alt_m, abs=1e-3)
+
+
+@pytest.mark.parametrize("name", ["demo", "geodetic"])
+def test_exports_round_trip_through_mavsdk(name: str, tmp_path: Path, mission_raw: Any) -> None:
+    plan = plan_coverage(load_mission(MISSIONS / f"{name}.yaml"))
+    mission = mission_items(plan)
+    write_mission_files(plan, mission, tmp_path)
+    qgc = mission_raw.import_qgroundcontrol_mission(str(tmp_path / "mission.plan"))
+    assert_items_match(mission, list(qgc.mission_items))
+    assert len(qgc.geofence_items) > 0  # the field and the obstacles as fences
+    wpl = mission_raw.import_mission_planner_mission(str(tmp_path / "mission.waypoints"))
+    items = list(wpl.mission_items)
+    # Mission Planner files carry home as item 0
+    if len(items) == len(mission.items) + 1:
+        items = items[1:]
+    assert_items_match(mission, items)
+    text = (tmp_path / "mission.waypoints").read_bytes()
+    assert b"\r\n" not in text and text.startswith(b"QGC WPL 110\n")
+
+
+def test_items_per_autopilot() -> None:
+    px4 = mission_items(plan_coverage(load_mission(MISSIONS / "demo.yaml")))
+    assert px4.items[0].command == NAV_TAKEOFF and px4.items[-1].command == NAV_LAND
+    sprays = [i for i in px4.items if i.command == DO_SET_ACTUATOR]
+    assert sprays and all(math.isnan(i.params[1]) for i in sprays)  # slot 1 used, 2-4 NaN
+    assert {i.params[0] for i in sprays} == {1.0, -1.0}
+    ardu = mission_items(plan_coverage(load_mission(MISSIONS / "geodetic.yaml")))
+    assert ardu.items[-1].command == NAV_RETURN_TO_LAUNCH
+    assert {i.params[0] for i in ardu.items if i.command == DO_SPRAYER} == {0.0, 1.0}
+    assert ardu.stored_items == len(ardu.items) + 1  # home is item 0 on ArduPilot
+    # spray on and off alternate, and the mission ends with the spray off
+    state = [i.params[0] == 1.0 for i in ardu.items if i.command == DO_SPRAYER]
+    assert state == [k % 2 == 0 for k in range(len(state))]
+
+
+def test_item_limit_is_enforced_with_a_clear_error() -> None:
+    spec = load_mission(MISSIONS / "demo.yaml")
+    small = dataclasses.replace(
+        spec, flight=dataclasses.replace(spec.flight, mission_item_limit=50)
+    )
+    with pytest.raises(
+        PlanningError, match=r"flight.mission_item_limit: the mission needs \d+ items"
+    ):
+        mission_items(plan_coverage(small))
+
+
+def test_px4_spray_actuator_beyond_slot_4_is_refused() -> None:
+    spec = load_mission(MISSIONS / "demo.yaml")
+    bad = dataclasses.replace(spec, spray=dataclasses.replace(spec.spray, actuator=5))
+    with pytest.raises(PlanningError, match="spray.actuator 5"):
+        mission_items(plan_coverage(bad))
