@@ -14,12 +14,12 @@ import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+from pymavlink.dialects.v20 import common as mavlink2
 
-from sprayplan.coverage import plan_coverage  # noqa: E402
-from sprayplan.errors import PlanningError  # noqa: E402
-from sprayplan.mission import load_mission  # noqa: E402
-from sprayplan.mission_items import (  # noqa: E402
+from sprayplan.coverage import plan_coverage
+from sprayplan.errors import PlanningError
+from sprayplan.mission import load_mission
+from sprayplan.mission_items import (
     DO_SET_ACTUATOR,
     DO_SPRAYER,
     NAV_LAND,
@@ -28,8 +28,8 @@ from sprayplan.mission_items import (  # noqa: E402
     MissionPlan,
     mission_items,
 )
-from sprayplan.output.mission_files import write_mission_files  # noqa: E402
-from tests.conftest import MISSIONS  # noqa: E402
+from sprayplan.output.mission_files import write_mission_files
+from tests.conftest import MISSIONS
 
 
 class _Sink:
@@ -127,5 +127,5 @@ def test_item_limit_is_enforced_with_a_clear_error() -> None:
 def test_px4_spray_actuator_beyond_slot_4_is_refused() -> None:
     spec = load_mission(MISSIONS / "demo.yaml")
     bad = dataclasses.replace(spec, spray=dataclasses.replace(spec.spray, actuator=5))
-    with pytest.raises(PlanningError, match="spray.actuator 5"):
+    with pytest.raises(PlanningError, match=r"spray\.actuator 5"):
         mission_items(plan_coverage(bad))
