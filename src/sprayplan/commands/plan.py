@@ -28,7 +28,7 @@ from sprayplan.mission_items import mission_items
 from sprayplan.output.geojson import write_plan_geojson
 from sprayplan.output.mission_files import write_mission_files
 from sprayplan.output.plan_json import write_plan_json
-from sprayplan.output.plot import write_plan_png
+from sprayplan.output.plot import write_plan_png, write_profile_png
 from sprayplan.output.report import write_report
 from sprayplan.setpoints import build_schedule, spray_intervals
 
@@ -79,12 +79,13 @@ def write_outputs(
     check_footprint(figures)
     flight = flight_summary(spec, path, schedule, figures)
     write_plan_json(plan, out / "plan.json", path, schedule)
-    write_plan_geojson(plan, out / "plan.geojson")
+    write_plan_geojson(plan, out / "plan.geojson", path)
     schedule.write_csv(out / "setpoints.csv")
     flight["mission_export"] = export_mission(plan, out)
     report = write_report(plan, checks, out / "report.json", path, flight)
     if plot:
         write_plan_png(plan, out / "plan.png", path)
+        write_profile_png(spec, schedule, out / "profile.png")
     return report
 
 

@@ -1,8 +1,9 @@
 """plan.geojson: the plan on a map (RFC 7946: WGS84 longitude/latitude, CCW exteriors).
 
 One FeatureCollection; every feature has a ``kind`` property (field, obstacle, no_spray,
-region, piece, unsprayable, leg, home) so a GIS or a web map can style it; legs also carry
-``leg_kind`` (SPRAY or TRANSIT), their index and length.
+region, piece, unsprayable, leg, home, trajectory) so a GIS or a web map can style it;
+legs also carry ``leg_kind`` (SPRAY or TRANSIT), their index and length; trajectory
+pieces carry ``spray`` and their mean ``speed_m_s``.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from shapely.geometry.base import BaseGeometry
 from shapely.geometry.polygon import orient
 
 from sprayplan.coverage import CoveragePlan
+from sprayplan.flight_path import FlightPath
 from sprayplan.geo import LocalFrame
 from sprayplan.io import write_json_atomic
 from sprayplan.output.numbers import DEGREE_DECIMALS, num, xy
@@ -46,7 +48,30 @@ def _feature(geometry: dict[str, Any] | None, **props: Any) -> dict[str, Any] | 
     return {"type": "Feature", "geometry": geometry, "properties": props}
 
 
-def plan_geojson(plan: CoveragePlan) -> dict[str, Any]:
+def _trajectory_features(frame: LocalFrame, path: FlightPath) -> list[dict[str, Any] | None]:
+    """One LineString per trajectory piece, with its spray state and mean speed."""
+    traj = path.trajectory
+    tau = np.linspace(0.0, 1.0, 9)
+    t = traj.start_s[:, None] + tau[None, :] * traj.durations_s[:, None]
+    xy = traj.evaluate(t.ravel()).reshape(traj.piece_count, len(tau), 2)
+    out: list[dict[str, Any] | None] = []
+    for k in range(traj.piece_count):
+        length = float(np.sum(np.hypot(*np.diff(xy[k], axis=0).T)))
+        out.append(
+            _feature(
+                {"type": "LineString", "coordinates": _ll(frame, xy[k])},
+                kind="trajectory",
+                piece=k,
+                leg=int(traj.leg[k]),
+                spray=bool(path.spray[k]),
+                speed_m_s=num(length / float(traj.durations_s[k])),
+                start_s=num(float(traj.start_s[k])),
+            )
+        )
+    return out
+
+
+def plan_geojson(plan: CoveragePlan, path: FlightPath | None = None) -> dict[str, Any]:
     spec, frame = plan.spec, plan.spec.frame
     feats: list[dict[str, Any] | None] = [_feature(_polygon(frame, spec.field), kind="field")]
     feats += [
@@ -84,8 +109,10 @@ def plan_geojson(plan: CoveragePlan) -> dict[str, Any]:
     feats.append(
         _feature({"type": "Point", "coordinates": _ll(frame, [spec.home_m])[0]}, kind="home")
     )
+    if path is not None:
+        feats += _trajectory_features(frame, path)
     return {"type": "FeatureCollection", "features": [f for f in feats if f is not None]}
 
 
-def write_plan_geojson(plan: CoveragePlan, path: Path) -> None:
-    write_json_atomic(path, plan_geojson(plan))
+def write_plan_geojson(plan: CoveragePlan, file: Path, path: FlightPath | None = None) -> None:
+    write_json_atomic(file, plan_geojson(plan, path))

@@ -21,6 +21,8 @@ from shapely.geometry.base import BaseGeometry
 from sprayplan.coverage import CoveragePlan
 from sprayplan.flight_path import FlightPath
 from sprayplan.io import write_bytes_atomic
+from sprayplan.mission.model import MissionSpec
+from sprayplan.setpoints import FlightSchedule
 
 
 def _patch(ax: Axes, geom: BaseGeometry, **style: object) -> None:
@@ -101,3 +103,40 @@ def plan_figure_png(plan: CoveragePlan, path: FlightPath | None = None) -> bytes
 
 def write_plan_png(plan: CoveragePlan, file: Path, path: FlightPath | None = None) -> None:
     write_bytes_atomic(file, plan_figure_png(plan, path))
+
+
+def profile_figure_png(spec: MissionSpec, schedule: FlightSchedule) -> bytes:
+    """Speed, acceleration and spray against time, with the limits drawn."""
+    v = spec.vehicle
+    t = schedule.t_s
+    speed = np.linalg.norm(schedule.velocity_ned_m_s, axis=1)
+    accel = np.linalg.norm(schedule.accel_ned_m_s2, axis=1)
+    fig, axes = plt.subplots(3, 1, figsize=(11, 7), dpi=100, sharex=True)
+    axes[0].plot(t, speed, color="#0d47a1", lw=0.8)
+    axes[0].axhline(v.max_speed_m_s, color="#b3261e", ls="--", lw=0.8, label="max speed")
+    axes[0].axhline(v.spray_speed_m_s, color="#1b5e20", ls=":", lw=0.8, label="spray speed")
+    axes[0].set_ylabel("speed (m/s)")
+    axes[0].legend(loc="upper right", fontsize=8)
+    axes[1].plot(t, accel, color="#6a1b9a", lw=0.8)
+    axes[1].axhline(v.max_accel_m_s2, color="#b3261e", ls="--", lw=0.8, label="max acceleration")
+    axes[1].set_ylabel("acceleration (m/s²)")
+    axes[1].legend(loc="upper right", fontsize=8)
+    axes[2].step(t, schedule.spray, where="post", color="#1b5e20", lw=0.8)
+    for a, b in schedule.spray_intervals_s:
+        axes[2].axvspan(a, b, color="#cde8c4", lw=0)
+    axes[2].set_ylabel("spray command")
+    axes[2].set_xlabel("time (s)")
+    axes[2].set_ylim(-0.05, 1.1)
+    axes[0].set_title(
+        f"{spec.name}: flight {schedule.duration_s:.0f} s, spraying {schedule.spray_time_s:.0f} s "
+        f"(shaded: liquid on the ground; the command leads by {spec.spray.latency_s:g} s)"
+    )
+    buf = io.BytesIO()
+    fig.tight_layout()
+    fig.savefig(buf, format="png", metadata={"Software": None})
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def write_profile_png(spec: MissionSpec, schedule: FlightSchedule, file: Path) -> None:
+    write_bytes_atomic(file, profile_figure_png(spec, schedule))

@@ -70,6 +70,8 @@ FIRST_PARTS = (2, 3, 4)
 #: Rounds of per-leg re-timing, and the most a round may shorten a leg (factor).
 RETIME_ROUNDS = 3
 RETIME_SHORTEST = 0.7
+#: Legs slower than the limit (spray legs) may exceed their own speed by this factor.
+CRUISE_TOLERANCE = 1.15
 #: Shortest piece duration (s).
 MIN_DURATION_S = 0.05
 #: Waypoints closer than this (m) to the previous one are the same waypoint.
@@ -311,7 +313,11 @@ def _retime(
         a = np.zeros(n_legs)
         np.maximum.at(v, leg_of_piece, best.traj.max_norm(1))
         np.maximum.at(a, leg_of_piece, best.traj.max_norm(2))
-        ratio = np.maximum(v / max_speed_m_s, np.sqrt(a / max_accel_m_s2))
+        # cruise legs (spray legs) are held near their own speed, the rest to the limit
+        cap = np.where(
+            cruise_leg, np.minimum(CRUISE_TOLERANCE * speed, max_speed_m_s), max_speed_m_s
+        )
+        ratio = np.maximum(v / cap, np.sqrt(a / max_accel_m_s2))
         factor = np.where(ratio > 1.0, ratio, np.maximum(np.sqrt(ratio), RETIME_SHORTEST))
         factor = np.where(cruise_leg, np.maximum(factor, 1.0), factor)
         if np.all(np.abs(factor - 1.0) < 0.01):
