@@ -17,13 +17,14 @@ from pathlib import Path
 from typing import Any
 
 from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from sprayplan.coverage import CoveragePlan, check_plan, plan_coverage
 from sprayplan.errors import PlanningError
 from sprayplan.flight_path import FlightPath, check_flight_path, plan_flight_path
 from sprayplan.footprint import check_footprint, flight_summary, footprint_figures
-from sprayplan.mission import load_mission
+from sprayplan.mission import MissionSpec, load_mission
 from sprayplan.mission_items import mission_items
 from sprayplan.output.geojson import write_plan_geojson
 from sprayplan.output.mission_files import write_mission_files
@@ -48,16 +49,45 @@ def default_out(mission: Path) -> Path:
     return Path("out") / mission.stem
 
 
-def make_plan(mission: Path, quiet: bool = False) -> CoveragePlan:
-    """Load and plan, with a status line on a terminal."""
+#: Stages the progress bar counts: the planner's four, then trajectory, checks, files.
+STAGES = ("regions", "decomposition", "strips", "route", "trajectory", "checks and files")
+
+
+class _Progress:
+    """A progress bar on a terminal (stderr); silent otherwise."""
+
+    def __init__(self, enabled: bool) -> None:
+        self._bar: Progress | None = None
+        if enabled:
+            self._bar = Progress(
+                TextColumn("planning: {task.description:<16}"),
+                BarColumn(),
+                TextColumn("{task.completed}/{task.total}"),
+                TimeElapsedColumn(),
+                console=Console(stderr=True),
+                transient=True,
+            )
+            self._task = self._bar.add_task("", total=len(STAGES))
+            self._bar.start()
+        self._done = 0
+
+    def stage(self, name: str) -> None:
+        if self._bar is not None:
+            self._done = STAGES.index(name) if name in STAGES else self._done
+            self._bar.update(self._task, completed=self._done, description=name)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.stop()
+
+
+def load(mission: Path) -> MissionSpec:
+    """Load a mission and show its warnings."""
     spec = load_mission(mission)
     console = Console(stderr=True)
     for warning in spec.warnings:
         console.print(warning.format(), style="yellow", markup=False, highlight=False)
-    if quiet or not console.is_terminal:
-        return plan_coverage(spec)
-    with console.status("planning") as status:
-        return plan_coverage(spec, lambda stage: status.update(f"planning: {stage}"))
+    return spec
 
 
 def write_outputs(
@@ -132,9 +162,16 @@ def summary_table(report: dict[str, Any], out: Path) -> Table:
 
 def run(args: argparse.Namespace) -> int:
     out = args.out or default_out(args.mission)
-    plan = make_plan(args.mission, quiet=args.format == "json")
-    path = plan_flight_path(plan)
-    report = write_outputs(plan, path, out, plot=not args.no_plot)
+    spec = load(args.mission)
+    progress = _Progress(args.format != "json" and Console(stderr=True).is_terminal)
+    try:
+        plan = plan_coverage(spec, progress.stage)
+        progress.stage("trajectory")
+        path = plan_flight_path(plan)
+        progress.stage("checks and files")
+        report = write_outputs(plan, path, out, plot=not args.no_plot)
+    finally:
+        progress.close()
     if args.format == "json":
         print(json.dumps(report, indent=2, sort_keys=True))
     else:

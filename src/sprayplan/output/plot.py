@@ -1,4 +1,6 @@
-"""plan.png: the field, obstacles, target pieces, unsprayable parts and the route."""
+"""plan.png (field, obstacles, pieces, unsprayable parts, the trajectory coloured by spray
+state and the area its footprint covers) and profile.png (speed, acceleration and spray
+against time, with the limits)."""
 
 from __future__ import annotations
 
@@ -20,9 +22,10 @@ from shapely.geometry.base import BaseGeometry
 
 from sprayplan.coverage import CoveragePlan
 from sprayplan.flight_path import FlightPath
+from sprayplan.footprint import footprint_of, track_pieces
 from sprayplan.io import write_bytes_atomic
 from sprayplan.mission.model import MissionSpec
-from sprayplan.setpoints import FlightSchedule
+from sprayplan.setpoints import FlightSchedule, spray_intervals
 
 
 def _patch(ax: Axes, geom: BaseGeometry, **style: object) -> None:
@@ -57,6 +60,10 @@ def plan_figure_png(plan: CoveragePlan, path: FlightPath | None = None) -> bytes
         _patch(ax, a.polygon, facecolor="#555555", edgecolor="#222222", lw=0.8)
     for p in plan.pieces:
         _patch(ax, p.polygon, facecolor="#cde8c4", edgecolor="#4c8a3f", lw=0.6, alpha=0.9)
+    if path is not None:  # what the flown footprint covers (radius spray_radius_m)
+        lines = track_pieces(path.trajectory, spray_intervals(path), spec.vehicle.max_speed_m_s)
+        covered = footprint_of(lines, spec.vehicle.spray_radius_m)
+        _patch(ax, covered, facecolor="#8fd3c8", edgecolor="none", alpha=0.35)
     for u in plan.unsprayable:
         _patch(ax, u.geometry, facecolor="#f2b8b5", edgecolor="#b3261e", lw=0.5, hatch="///")
     if path is None:
