@@ -114,7 +114,15 @@ def plan_coverage(
     for part, dec in enumerate(decompositions):
         for poly in dec.pieces:
             strips = sweep_piece(poly, r_m, leg_space, angle)
+            if not strips:  # too thin to cut: reported, not dropped
+                strips = [StripPath(poly, angle or 0.0, np.zeros((0, 2)), poly)]
             pieces.append(Piece(len(pieces), poly, part, strips[0].angle_rad, tuple(strips)))
+    if not any(len(s.path_m) for p in pieces for s in p.strips):
+        raise PlanningError(
+            "nothing can be sprayed: no spray leg fits anywhere in the target (clearances, "
+            "corridor and no-spray buffers leave no room); check obstacle_clearance_m and "
+            "corridor_half_width_m"
+        )
     residual = [s.residual for p in pieces for s in p.strips if not s.covered]
     missed: BaseGeometry = shapely.union_all(residual) if residual else Polygon()
     unsprayable = list(targets.unsprayable)

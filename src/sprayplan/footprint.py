@@ -31,13 +31,16 @@ from sprayplan.errors import PlanningError
 from sprayplan.flight_path import FlightPath
 from sprayplan.mission.model import MissionSpec
 from sprayplan.setpoints import FlightSchedule, spray_intervals
-from sprayplan.sweep import FOOTPRINT_QUAD_SEGS, INSCRIBED_FRACTION
 from sprayplan.trajectory import Trajectory
 
 FloatArray = npt.NDArray[np.float64]
 
 #: Track samples are at most this far apart (m) when a footprint is drawn.
 SAMPLE_SPACING_M = 0.05
+#: Segments per quarter circle of a track's footprint. Where the trajectory runs along a
+#: corridor side there is no slack left, and the polygon's chord error (R (1 - cos(pi/4q)),
+#: 0.2 mm here) is all that separates a real gap from none.
+TRACK_QUAD_SEGS = 64
 
 
 @dataclass(frozen=True, slots=True)
@@ -66,7 +69,7 @@ def footprint_of(lines: list[FloatArray], radius_m: float) -> BaseGeometry:
     geoms = [Point(p[0]) if np.all(p == p[0]) else LineString(p) for p in lines]
     if not geoms:
         return Polygon()
-    return shapely.union_all(shapely.buffer(geoms, radius_m, quad_segs=FOOTPRINT_QUAD_SEGS))
+    return shapely.union_all(shapely.buffer(geoms, radius_m, quad_segs=TRACK_QUAD_SEGS))
 
 
 def footprint_figures(
@@ -85,7 +88,8 @@ def footprint_figures(
     ratio = 1.0 - uncovered / target.area if target.area > 0 else 1.0
     nominal = footprint_of(lines, v.spray_radius_m)
     over = float(nominal.difference(target).area)
-    reach = (v.spray_radius_m + e) / INSCRIBED_FRACTION  # circumscribes the true disc
+    # grown so its polygon circumscribes the true disc
+    reach = (v.spray_radius_m + e) / math.cos(math.pi / (4 * TRACK_QUAD_SEGS))
     zones = [z.polygon.buffer(z.buffer_m) for z in spec.no_spray_zones]
     intrusion = (
         float(footprint_of(lines, reach).intersection(shapely.union_all(zones)).area)

@@ -268,6 +268,8 @@ class _Tour:
     def held_karp(self) -> tuple[list[int], list[int]]:
         """The optimal tour by dynamic programming over subsets (pieces x variants)."""
         m = self.size
+        if m == 0:
+            return [], []
         states = np.arange(4 * m)
         piece, variant = states // 4, states % 4
         entry, exit_ = self.entry_id.reshape(-1), self.exit_id.reshape(-1)

@@ -157,8 +157,13 @@ def cut_strips(piece: Polygon, angle_rad: float, r_m: float) -> list[tuple[Polyg
     edges = np.linspace(v0, v1, n + 1)
     out = []
     for k in range(n):
-        part = rotated.intersection(box(u0 - 1.0, edges[k], u1 + 1.0, edges[k + 1]))
-        if not isinstance(part, Polygon) or part.is_empty:
+        cut = rotated.intersection(box(u0 - 1.0, edges[k], u1 + 1.0, edges[k + 1]))
+        polys = [g for g in shapely.get_parts(cut) if isinstance(g, Polygon) and g.area > 0]
+        if not polys:
+            continue  # a numerically empty strip
+        # a strip of a convex piece is convex; slivers from rounding are folded back in
+        part = polys[0] if len(polys) == 1 else shapely.union_all(polys).convex_hull
+        if not isinstance(part, Polygon):
             continue
         leg_uv = covering_leg(part, 0.5 * (edges[k] + edges[k + 1]), r_m)
         polygon = orient(Polygon(_unrotate(np.asarray(part.exterior.coords), angle_rad)), 1.0)
