@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from sprayplan.coverage import plan_coverage
 from sprayplan.errors import PlanningError
 from sprayplan.flight_path import FlightPath, plan_flight_path
-from sprayplan.footprint import application_rate, footprint_figures
+from sprayplan.footprint import application_rate, check_footprint, footprint_figures
 from sprayplan.mission import MissionSpec, load_mission
 from sprayplan.setpoints import CSV_HEADER, FlightSchedule, build_schedule, spray_intervals
 from tests.conftest import MISSIONS
@@ -137,3 +137,17 @@ def test_csv_has_the_documented_header(
     assert len(lines) == len(sched.t_s) + 1
     row = np.array(lines[100].split(","), dtype=float)
     assert row[0] == pytest.approx(sched.t_s[99], abs=1e-6)
+
+
+def test_a_coverage_gap_is_refused_saying_where() -> None:
+    spec = load_mission(MISSIONS / "geodetic.yaml")
+    plan = plan_coverage(spec)
+    path = plan_flight_path(plan)
+    # a nozzle that stays shut over the first spray piece leaves that strip unsprayed
+    first = int(np.flatnonzero(path.spray)[0])
+    spray = path.spray.copy()
+    spray[first] = False
+    broken = dataclasses.replace(path, spray=spray)
+    figures = footprint_figures(spec, plan.sprayable, broken.trajectory, spray_intervals(broken))
+    with pytest.raises(PlanningError, match=r"covers only 0\.\d+ of the target .* near \["):
+        check_footprint(figures)
