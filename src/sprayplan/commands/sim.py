@@ -1,0 +1,64 @@
+"""``sprayplan sim``: run the simulated autopilot on a UDP link until Ctrl-C.
+
+By default it behaves like PX4 SITL: it sends to 127.0.0.1:14540, where MAVSDK listens
+with ``udpin://0.0.0.0:14540``. ``--truth FILE`` writes the true track and spray state on
+exit, Ctrl-C included. Faults: ``--faults refuse_arming=TEXT,loss_rx=0.1,loss_tx=0.1,
+outage=START:END,gps_loss_at=S,low_battery_at=S``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from sprayplan.errors import MissionError, Problem
+from sprayplan.vehicle.sim import Faults, SimAutopilot, SimConfig, udp_link
+
+HELP = "run the simulated autopilot (PX4 or ArduPilot flavour) on a MAVLink UDP link"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--flavor", choices=("px4", "ardupilot"), default="px4")
+    parser.add_argument(
+        "--mavlink", default="udpout:127.0.0.1:14540", help="pymavlink URL to send telemetry to"
+    )
+    parser.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per second")
+    parser.add_argument("--truth", type=Path, default=None, help="write truth.csv here on exit")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--faults", default="", help="comma-separated fault settings")
+
+
+def parse_faults(text: str) -> Faults:
+    faults = Faults()
+    for item in filter(None, (p.strip() for p in text.split(","))):
+        key, _, value = item.partition("=")
+        try:
+            if key == "refuse_arming":
+                faults.refuse_arming = value or "arming refused"
+            elif key in ("loss_rx", "loss_tx"):
+                setattr(faults, key, float(value))
+            elif key == "outage":
+                start, _, end = value.partition(":")
+                faults.outage_s = (float(start), float(end))
+            elif key in ("gps_loss_at", "low_battery_at"):
+                setattr(faults, f"{key}_s", float(value))
+            else:
+                raise ValueError(f"unknown fault {key!r}")
+        except ValueError as exc:
+            raise MissionError(
+                [Problem(None, None, "--faults", f"{item!r}: {exc}; see sprayplan sim --help")]
+            ) from exc
+    return faults
+
+
+def run(args: argparse.Namespace) -> int:
+    config = SimConfig(flavor=args.flavor, seed=args.seed, faults=parse_faults(args.faults))
+    sim = SimAutopilot(config, udp_link(args.mavlink))
+    print(f"sprayplan sim: {args.flavor} autopilot sending to {args.mavlink}", file=sys.stderr)
+    try:
+        sim.run(speedup=args.speedup)
+    finally:
+        if args.truth is not None:
+            sim.write_truth(args.truth)
+    return 0

@@ -1,0 +1,1 @@
+"""The vehicle edge: the simulated autopilot (``sim``) and, later, the MAVSDK driver."""

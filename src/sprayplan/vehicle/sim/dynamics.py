@@ -1,0 +1,88 @@
+"""A multicopter as a point mass under a position/velocity controller (local NED).
+
+The controller follows a target position, velocity feed-forward and acceleration
+feed-forward (what an offboard setpoint or an autopilot mode provides) with a PD law,
+limits the commanded acceleration and speed, and the vehicle's acceleration follows the
+command with a first-order lag: close enough to a tuned PX4 or ArduPilot position
+controller for tracking and timing tests, simple enough to run at 100 Hz in Python.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(slots=True)
+class DynamicsConfig:
+    max_speed_m_s: float = 10.0
+    max_climb_m_s: float = 3.0
+    max_accel_m_s2: float = 4.0
+    kp: float = 4.0  # 1/s^2 position gain
+    kd: float = 4.0  # 1/s velocity gain (critically damped)
+    lag_s: float = 0.08  # acceleration response lag
+    wind_m_s: tuple[float, float] = (0.0, 0.0)  # steady wind (north, east)
+    gust_m_s: float = 0.0  # gust strength (random walk)
+    noise_m: float = 0.0  # position-estimate noise (1 sigma)
+
+
+@dataclass(slots=True)
+class Target:
+    position_m: FloatArray | None = None  # (3,) NED
+    velocity_m_s: FloatArray | None = None  # (3,) feed-forward (or the command if no position)
+    accel_m_s2: FloatArray | None = None  # (3,) feed-forward
+
+
+@dataclass(slots=True)
+class PointMass:
+    config: DynamicsConfig
+    rng: np.random.Generator
+    position_m: FloatArray = field(default_factory=lambda: np.zeros(3))
+    velocity_m_s: FloatArray = field(default_factory=lambda: np.zeros(3))
+    accel_m_s2: FloatArray = field(default_factory=lambda: np.zeros(3))
+    gust: FloatArray = field(default_factory=lambda: np.zeros(3))
+
+    def step(self, dt: float, target: Target | None, on_ground: bool) -> None:
+        c = self.config
+        if on_ground or target is None:
+            self.velocity_m_s[:] = 0.0
+            self.accel_m_s2[:] = 0.0
+            if on_ground:
+                self.position_m[2] = 0.0
+            return
+        cmd = np.zeros(3) if target.accel_m_s2 is None else target.accel_m_s2.copy()
+        v_ref = np.zeros(3) if target.velocity_m_s is None else target.velocity_m_s
+        if target.position_m is not None:
+            cmd += c.kp * (target.position_m - self.position_m)
+        cmd += c.kd * (v_ref - self.velocity_m_s)
+        horizontal = math.hypot(cmd[0], cmd[1])
+        if horizontal > c.max_accel_m_s2:
+            cmd[:2] *= c.max_accel_m_s2 / horizontal
+        cmd[2] = float(np.clip(cmd[2], -c.max_accel_m_s2, c.max_accel_m_s2))
+        alpha = dt / (c.lag_s + dt)
+        self.accel_m_s2 += alpha * (cmd - self.accel_m_s2)
+        if c.gust_m_s > 0:
+            self.gust += self.rng.normal(0.0, c.gust_m_s * math.sqrt(dt), 3) - 0.5 * self.gust * dt
+            self.gust[2] = 0.0
+        v = self.velocity_m_s + self.accel_m_s2 * dt
+        speed = math.hypot(v[0], v[1])
+        if speed > c.max_speed_m_s:
+            v[:2] *= c.max_speed_m_s / speed
+        v[2] = float(np.clip(v[2], -c.max_climb_m_s, c.max_climb_m_s))
+        wind = np.array([c.wind_m_s[0], c.wind_m_s[1], 0.0]) + self.gust
+        # wind pushes the airframe; the controller sees it as a disturbance on velocity
+        self.position_m += (0.5 * (self.velocity_m_s + v) + 0.05 * wind) * dt
+        self.velocity_m_s = v
+        if self.position_m[2] > 0.0:  # the ground
+            self.position_m[2] = 0.0
+            self.velocity_m_s[2] = min(self.velocity_m_s[2], 0.0)
+
+    def estimate(self) -> tuple[FloatArray, FloatArray]:
+        """Position and velocity as the autopilot reports them (with estimate noise)."""
+        noise = self.rng.normal(0.0, self.config.noise_m, 3) if self.config.noise_m > 0 else 0.0
+        return self.position_m + noise, self.velocity_m_s.copy()

@@ -1,0 +1,232 @@
+"""The simulated autopilot: protocol behaviour (pymavlink level) and a MAVSDK flight."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import socket
+import threading
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from sprayplan.vehicle.sim import Faults, SimAutopilot, SimConfig, udp_link
+from sprayplan.vehicle.sim.autopilot import (
+    PX4_HOLD,
+    PX4_LAND,
+    PX4_OFFBOARD,
+    TRUTH_HEADER,
+    mav,
+)
+
+
+class FakeLink:
+    """Captures what the simulator sends; feeds it what a GCS would send."""
+
+    def __init__(self) -> None:
+        self.sent: list[Any] = []
+        self.inbox: list[Any] = []
+        self.mav = self
+
+    def send(self, msg: Any) -> None:
+        self.sent.append(msg)
+
+    def recv_msg(self) -> Any:
+        return self.inbox.pop(0) if self.inbox else None
+
+    def of(self, kind: str) -> list[Any]:
+        return [m for m in self.sent if m.get_type() == kind]
+
+
+def command(cmd: int, *params: float, target: int = 1) -> Any:
+    p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
+    msg = mav.MAVLink_command_long_message(target, 1, cmd, 0, *p)
+    msg._header = mav.MAVLink_header(msg.id, srcSystem=245, srcComponent=190)  # as MAVSDK
+    return msg
+
+
+def setpoint(x: float, y: float, z: float) -> Any:
+    return mav.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, mav.MAV_FRAME_LOCAL_NED, 0b110111111000, x, y, z, 0, 0, 0, 0, 0, 0, 0, 0
+    )
+
+
+def sim_with(faults: Faults | None = None) -> tuple[SimAutopilot, FakeLink]:
+    link = FakeLink()
+    return SimAutopilot(SimConfig(faults=faults or Faults()), link), link
+
+
+def run_for(sim: SimAutopilot, seconds: float) -> None:
+    for _ in range(int(seconds * sim.config.physics_hz)):
+        sim.step()
+
+
+def acks(link: FakeLink, cmd: int) -> list[int]:
+    return [m.result for m in link.of("COMMAND_ACK") if m.command == cmd]
+
+
+def test_telemetry_streams_at_their_rates_and_heartbeat_echoes_the_mode() -> None:
+    sim, link = sim_with()
+    run_for(sim, 10.0)
+    counts = {k: len(link.of(k)) for k in ("HEARTBEAT", "LOCAL_POSITION_NED", "SYS_STATUS")}
+    assert counts["HEARTBEAT"] == pytest.approx(10, abs=1)
+    assert counts["LOCAL_POSITION_NED"] == pytest.approx(100, abs=2)
+    beat = link.of("HEARTBEAT")[-1]
+    assert beat.autopilot == mav.MAV_AUTOPILOT_PX4
+    assert beat.custom_mode == (PX4_HOLD[0] << 16) | (PX4_HOLD[1] << 24)
+    status = link.of("SYS_STATUS")[-1]
+    assert status.onboard_control_sensors_health & mav.MAV_SYS_STATUS_PREARM_CHECK
+
+
+def test_message_interval_changes_a_rate() -> None:
+    sim, link = sim_with()
+    link.inbox.append(command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, 32, 1e6 / 50.0))  # LOCAL_POS
+    run_for(sim, 2.0)
+    assert acks(link, mav.MAV_CMD_SET_MESSAGE_INTERVAL) == [mav.MAV_RESULT_ACCEPTED]
+    assert len(link.of("LOCAL_POSITION_NED")) >= 95
+
+
+def test_offboard_needs_a_setpoint_stream_then_loss_triggers_the_failsafe() -> None:
+    sim, link = sim_with()
+    link.inbox += [command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1), command(mav.MAV_CMD_NAV_TAKEOFF)]
+    run_for(sim, 6.0)
+    assert sim.body.position_m[2] == pytest.approx(-sim.params["MIS_TAKEOFF_ALT"], abs=0.15)
+    link.inbox.append(command(mav.MAV_CMD_DO_SET_MODE, 129, 6, 0))
+    run_for(sim, 0.1)
+    assert acks(link, mav.MAV_CMD_DO_SET_MODE)[-1] == mav.MAV_RESULT_DENIED
+    assert any("Offboard denied" in m.text for m in link.of("STATUSTEXT"))
+    for _ in range(30):  # 1.5 s of setpoints at 20 Hz
+        link.inbox.append(setpoint(3.0, 1.0, -2.5))
+        run_for(sim, 0.05)
+    link.inbox.append(command(mav.MAV_CMD_DO_SET_MODE, 129, 6, 0))
+    run_for(sim, 0.1)
+    assert acks(link, mav.MAV_CMD_DO_SET_MODE)[-1] == mav.MAV_RESULT_ACCEPTED
+    assert sim.mode == PX4_OFFBOARD
+    for _ in range(60):
+        link.inbox.append(setpoint(3.0, 1.0, -2.5))
+        run_for(sim, 0.05)
+    assert np.allclose(sim.body.position_m, [3.0, 1.0, -2.5], atol=0.1)
+    run_for(sim, 1.5)  # the stream stops: after COM_OF_LOSS_T the vehicle holds
+    assert sim.mode == PX4_HOLD
+    assert any("offboard signal lost" in m.text for m in link.of("STATUSTEXT"))
+
+
+def test_arming_refusal_and_gps_loss_give_a_reason() -> None:
+    sim, link = sim_with(Faults(refuse_arming="battery too low"))
+    link.inbox.append(command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1))
+    run_for(sim, 0.1)
+    assert acks(link, mav.MAV_CMD_COMPONENT_ARM_DISARM) == [mav.MAV_RESULT_DENIED]
+    assert any("battery too low" in m.text for m in link.of("STATUSTEXT"))
+    sim, link = sim_with(Faults(gps_loss_at_s=0.5))
+    run_for(sim, 1.0)
+    link.inbox.append(command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1))
+    run_for(sim, 0.6)
+    assert acks(link, mav.MAV_CMD_COMPONENT_ARM_DISARM) == [mav.MAV_RESULT_DENIED]
+    assert link.of("GPS_RAW_INT")[-1].fix_type == 0
+
+
+def test_commands_for_another_system_are_ignored_and_unknown_ones_unsupported() -> None:
+    sim, link = sim_with()
+    link.inbox += [command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1, target=7), command(31000)]
+    run_for(sim, 0.1)
+    assert not sim.armed and acks(link, mav.MAV_CMD_COMPONENT_ARM_DISARM) == []
+    assert acks(link, 31000) == [mav.MAV_RESULT_UNSUPPORTED]
+
+
+def test_spray_reaches_the_ground_after_the_nozzle_latency_and_truth_logs_it(
+    tmp_path: Path,
+) -> None:
+    sim, link = sim_with()
+    run_for(sim, 1.0)
+    link.inbox.append(command(mav.MAV_CMD_DO_SET_ACTUATOR, 1.0, math.nan, math.nan, math.nan))
+    run_for(sim, 1.0)
+    on_at = sim.spray_events[-1].t_s
+    assert sim.spray_fraction(on_at + 0.29) == 0.0
+    assert sim.spray_fraction(on_at + 0.31) == 1.0
+    out = tmp_path / "truth.csv"
+    sim.write_truth(out)
+    lines = out.read_text().splitlines()
+    assert lines[0] == TRUTH_HEADER
+    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    first_on = data[np.argmax(data[:, 7] > 0), 0]
+    assert first_on == pytest.approx(on_at + 0.3, abs=0.06)  # one truth sample
+
+
+def test_land_then_disarm_after_touchdown() -> None:
+    sim, link = sim_with()
+    link.inbox += [command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1), command(mav.MAV_CMD_NAV_TAKEOFF)]
+    run_for(sim, 6.0)
+    link.inbox.append(command(mav.MAV_CMD_NAV_LAND))
+    run_for(sim, 8.0)
+    assert sim.mode == PX4_LAND and sim.landed and not sim.armed
+    assert link.of("EXTENDED_SYS_STATE")[-1].landed_state == mav.MAV_LANDED_STATE_ON_GROUND
+
+
+# --- through the real MAVSDK ----------------------------------------------------------
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.mark.timeout(90)
+def test_mavsdk_flies_the_simulator_offboard_with_spray() -> None:
+    import mavsdk
+    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+    from mavsdk.asyncio.plugins.action import ActionAsync
+    from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+    mavsdk.log_subscribe(lambda *_: True)  # keep MAVSDK's log out of the test output
+    port = free_port()
+    sim = SimAutopilot(SimConfig(), udp_link(f"udpout:127.0.0.1:{port}"))
+    stop = threading.Event()
+    thread = threading.Thread(target=sim.run, kwargs={"speedup": 2.0, "stop": stop}, daemon=True)
+    thread.start()
+
+    async def fly() -> None:
+        config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+        async with Mavsdk(config) as sdk:
+            await sdk.add_any_connection(f"udpin://0.0.0.0:{port}")
+            system = await sdk.first_autopilot(timeout_s=10)
+            assert system is not None
+            tel, act, off = TelemetryAsync(system), ActionAsync(system), OffboardAsync(system)
+            async for ok in tel.subscribe_health_all_ok():
+                if ok:
+                    break
+            await act.set_takeoff_altitude(3.0)
+            assert sim.params["MIS_TAKEOFF_ALT"] == pytest.approx(3.0)
+            await act.arm()
+            await act.takeoff()
+            async for pos in tel.subscribe_position():
+                if pos.relative_altitude_m > 2.8:
+                    break
+            await off.set_position_ned(PositionNedYaw(0.0, 0.0, -3.0, 0.0))
+            await off.start()
+            assert sim.mode == PX4_OFFBOARD
+            for _ in range(40):
+                await off.set_position_ned(PositionNedYaw(4.0, 2.0, -3.0, 0.0))
+                await asyncio.sleep(0.05)
+            await act.set_actuator(1, 1.0)
+            await asyncio.sleep(0.5)
+            await act.set_actuator(1, -1.0)
+            await off.stop()
+            await act.land()
+            for _ in range(100):
+                if not sim.armed:
+                    break
+                await asyncio.sleep(0.2)
+
+    try:
+        asyncio.run(asyncio.wait_for(fly(), 60))
+    finally:
+        stop.set()
+        thread.join(5)
+    values = [e.value for e in sim.spray_events]
+    assert values[-2:] == [1.0, 0.0]
+    assert sim.landed and not sim.armed
+    assert math.hypot(*sim.body.position_m[:2]) > 3.0  # it went where offboard sent it
