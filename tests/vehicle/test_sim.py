@@ -11,15 +11,10 @@ from typing import Any
 
 import numpy as np
 import pytest
+from pymavlink.dialects.v20 import common as mav
 
 from sprayplan.vehicle.sim import Faults, SimAutopilot, SimConfig, udp_link
-from sprayplan.vehicle.sim.autopilot import (
-    PX4_HOLD,
-    PX4_LAND,
-    PX4_OFFBOARD,
-    TRUTH_HEADER,
-    mav,
-)
+from sprayplan.vehicle.sim.autopilot import PX4_HOLD, PX4_LAND, PX4_OFFBOARD, TRUTH_HEADER
 
 
 class FakeLink:
