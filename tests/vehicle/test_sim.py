@@ -225,3 +225,130 @@ def test_mavsdk_flies_the_simulator_offboard_with_spray() -> None:
     assert values[-2:] == [1.0, 0.0]
     assert sim.landed and not sim.armed
     assert math.hypot(*sim.body.position_m[:2]) > 3.0  # it went where offboard sent it
+
+
+# --- missions ---------------------------------------------------------------------------
+
+
+def item(seq: int, cmd: int, p: tuple[float, ...], x: int = 0, y: int = 0, z: float = 0.0) -> Any:
+    frame = mav.MAV_FRAME_MISSION if cmd >= 176 else mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+    msg = mav.MAVLink_mission_item_int_message(1, 1, seq, frame, cmd, 0, 1, *p, x, y, z, 0)
+    msg._header = mav.MAVLink_header(msg.id, srcSystem=245, srcComponent=190)
+    return msg
+
+
+def count(n: int) -> Any:
+    msg = mav.MAVLink_mission_count_message(1, 1, n, 0)
+    msg._header = mav.MAVLink_header(msg.id, srcSystem=245, srcComponent=190)
+    return msg
+
+
+def test_mission_upload_beyond_the_limit_is_no_space() -> None:
+    sim, link = sim_with()
+    sim.params["MIS_ITEM_LIMIT"] = 10
+    link.inbox.append(count(11))
+    run_for(sim, 0.1)
+    assert link.of("MISSION_ACK")[-1].type == mav.MAV_MISSION_NO_SPACE
+
+
+def test_mission_upload_re_requests_a_lost_item() -> None:
+    sim, link = sim_with(Faults(drop_mission_items=(1,)))
+    items = [
+        item(k, mav.MAV_CMD_NAV_WAYPOINT, (0, 1, 0, 0), 473977420 + k, 85455940, 3.0)
+        for k in range(3)
+    ]
+    link.inbox.append(count(3))
+    for _ in range(40):
+        run_for(sim, 0.05)
+        asked = [m.seq for m in link.of("MISSION_REQUEST_INT")]
+        if link.of("MISSION_ACK"):
+            break
+        if asked:
+            seq = asked[-1]
+            link.sent = [m for m in link.sent if m.get_type() != "MISSION_REQUEST_INT"]
+            link.inbox.append(items[seq])
+    assert link.of("MISSION_ACK")[-1].type == mav.MAV_MISSION_ACCEPTED
+    assert [m.seq for m in sim.mission.items] == [0, 1, 2]
+
+
+@pytest.mark.timeout(120)
+def test_mavsdk_uploads_downloads_and_flies_a_mission_with_spray() -> None:
+    import mavsdk
+    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+    from mavsdk.asyncio.plugins.action import ActionAsync
+    from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+    mavsdk.log_subscribe(lambda *_: True)
+    port = free_port()
+    sim = SimAutopilot(SimConfig(), udp_link(f"udpout:127.0.0.1:{port}"))
+
+    def wp(
+        seq: int,
+        cmd: int,
+        p: tuple[float, float, float, float],
+        north: float = 0.0,
+        east: float = 0.0,
+        z: float = 3.0,
+    ) -> Any:
+        lon, lat = sim.frame.to_geodetic([[east, north]])[0]
+        frame = 2 if cmd >= 176 else 6
+        return MissionItem(
+            seq,
+            frame,
+            cmd,
+            int(seq == 0),
+            1,
+            *p,
+            round(lat * 1e7),
+            round(lon * 1e7),
+            z,
+            0,
+        )
+
+    nan = math.nan
+    items = [
+        wp(0, mav.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, nan), 0, 0, 3.0),
+        wp(1, mav.MAV_CMD_DO_CHANGE_SPEED, (1, 4.0, -1, 0)),
+        wp(2, mav.MAV_CMD_NAV_WAYPOINT, (0, 1, 0, nan), 10, 0),
+        wp(3, mav.MAV_CMD_DO_SET_ACTUATOR, (1.0, nan, nan, nan)),
+        wp(4, mav.MAV_CMD_NAV_WAYPOINT, (0, 1, 0, nan), 10, 10),
+        wp(5, mav.MAV_CMD_DO_SET_ACTUATOR, (-1.0, nan, nan, nan)),
+        wp(6, mav.MAV_CMD_NAV_LAND, (0, 0, 0, nan), 0, 0, 0.0),
+    ]
+    stop = threading.Event()
+    thread = threading.Thread(target=sim.run, kwargs={"speedup": 4.0, "stop": stop}, daemon=True)
+    thread.start()
+
+    async def fly() -> list[Any]:
+        config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+        async with Mavsdk(config) as sdk:
+            await sdk.add_any_connection(f"udpin://0.0.0.0:{port}")
+            system = await sdk.first_autopilot(timeout_s=10)
+            assert system is not None
+            tel, act, mis = TelemetryAsync(system), ActionAsync(system), MissionRawAsync(system)
+            async for ok in tel.subscribe_health_all_ok():
+                if ok:
+                    break
+            await mis.upload_mission(items)
+            back = await mis.download_mission()
+            await act.arm()
+            await mis.start_mission()
+            async for progress in mis.subscribe_mission_progress():
+                if progress.current >= progress.total:
+                    break
+            for _ in range(150):
+                if not sim.armed:
+                    break
+                await asyncio.sleep(0.2)
+            return list(back)
+
+    try:
+        back = asyncio.run(asyncio.wait_for(fly(), 90))
+    finally:
+        stop.set()
+        thread.join(5)
+    assert [(i.command, i.x, i.y) for i in back] == [(i.command, i.x, i.y) for i in items]
+    values = [e.value for e in sim.spray_events]
+    assert values[-2:] == [1.0, 0.0]
+    assert sim.landed and not sim.armed

@@ -32,12 +32,15 @@ from pymavlink.dialects.v20 import common as mav
 
 from sprayplan.geo import LocalFrame
 from sprayplan.io import atomic_open
+from sprayplan.vehicle.sim import missions
 from sprayplan.vehicle.sim.dynamics import DynamicsConfig, PointMass, Target
+from sprayplan.vehicle.sim.missions import MissionStore
 
 Flavor = Literal["px4", "ardupilot"]
 
 #: ArduPilot's sprayer command (in its dialect, not in common).
 MAV_CMD_DO_SPRAYER = 216
+SPRAY_COMMANDS = (mav.MAV_CMD_DO_SET_ACTUATOR, mav.MAV_CMD_DO_SET_SERVO, MAV_CMD_DO_SPRAYER)
 ACCEPTED: int = int(mav.MAV_RESULT_ACCEPTED)
 DENIED: int = int(mav.MAV_RESULT_DENIED)
 
@@ -116,6 +119,7 @@ class Faults:
     loss_rx: float = 0.0  # share of incoming packets dropped
     loss_tx: float = 0.0  # share of outgoing packets dropped
     outage_s: tuple[float, float] | None = None  # no traffic either way in [start, end)
+    drop_mission_items: tuple[int, ...] = ()  # upload items lost once (by seq)
 
 
 @dataclass(slots=True)
@@ -164,6 +168,7 @@ class SimAutopilot:
         self.next_send: dict[str, float] = dict.fromkeys(self.rates, 0.0)
         self.battery = 1.0
         self.landed_since: float | None = None
+        self.mission = MissionStore(drop_items=set(config.faults.drop_mission_items))
         self.truth: list[tuple[float, ...]] = []
         self._next_truth = 0.0
 
@@ -209,6 +214,7 @@ class SimAutopilot:
         """Receive, control, integrate one physics step, send what is due."""
         self._receive()
         dt = 1.0 / self.config.physics_hz
+        missions.tick(self, self.mission)
         self._control()
         self.body.step(dt, self.target, self.landed)
         self.t_s += dt
@@ -252,7 +258,9 @@ class SimAutopilot:
 
     def _control(self) -> None:
         p = self.body.position_m
-        if self.mode == PX4_OFFBOARD:
+        if self.mode == PX4_MISSION and self.armed:
+            missions.fly(self, self.mission)
+        elif self.mode == PX4_OFFBOARD:
             last = self.setpoint_times[-1] if self.setpoint_times else -math.inf
             if self.t_s - last > self.params["COM_OF_LOSS_T"]:
                 action = int(self.params["COM_OBL_RC_ACT"])
@@ -317,6 +325,8 @@ class SimAutopilot:
             self.handle(msg)
 
     def handle(self, msg: Any) -> None:
+        if missions.handle(self, self.mission, msg):
+            return
         kind = msg.get_type()
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             if msg.target_system not in (0, 1):
@@ -423,6 +433,14 @@ class SimAutopilot:
                 self.rates.pop(name, None)
             return self._ack(msg, ok)
         if c == mav.MAV_CMD_DO_CHANGE_SPEED:
+            if msg.param2 > 0:
+                self.mission.speed_m_s = float(msg.param2)
+            return self._ack(msg, ok)
+        if c == mav.MAV_CMD_MISSION_START:
+            if not self.mission.items:
+                self.say("Mission start denied: no mission")
+                return self._ack(msg, denied)
+            self.mode = PX4_MISSION
             return self._ack(msg, ok)
         return self._ack(msg, mav.MAV_RESULT_UNSUPPORTED)
 
@@ -443,6 +461,31 @@ class SimAutopilot:
             return ACCEPTED
         self._set_mode(wanted)
         return ACCEPTED
+
+    # --- what the mission runner asks of the vehicle ---------------------------------------
+
+    def mission_do(self, item: Any) -> None:
+        """A DO item: speed or spray, as if commanded."""
+        if item.command == mav.MAV_CMD_DO_CHANGE_SPEED and item.param2 > 0:
+            self.mission.speed_m_s = float(item.param2)
+        elif item.command in (
+            mav.MAV_CMD_DO_SET_ACTUATOR,
+            mav.MAV_CMD_DO_SET_SERVO,
+            MAV_CMD_DO_SPRAYER,
+        ):
+            cmd = _ItemCommand(item)
+            value = self._spray_value(cmd)
+            if value is not None:
+                self.spray_events.append(SprayEvent(self.t_s, value))
+
+    def mission_finished(self) -> None:
+        self._set_mode(PX4_HOLD)
+
+    def mission_land(self) -> None:
+        self._set_mode(PX4_LAND)
+
+    def mission_rtl(self) -> None:
+        self._set_mode(PX4_RTL)
 
     def _spray_value(self, msg: Any) -> float | None:
         cfg = self.config
@@ -598,6 +641,20 @@ class SimAutopilot:
                     caps, 0, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 1
                 )
             )
+
+
+@dataclass(slots=True)
+class _ItemCommand:
+    """A mission item seen as a command (DO_SET_ACTUATOR's slots 5-6 are its x and y)."""
+
+    item: Any
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "param5":
+            return float(self.item.x)
+        if name == "param6":
+            return float(self.item.y)
+        return getattr(self.item, name)
 
 
 def udp_link(url: str = "udpout:127.0.0.1:14540") -> Any:

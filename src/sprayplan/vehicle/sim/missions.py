@@ -1,0 +1,241 @@
+"""The simulator's mission microservice: upload, download, clear, and flying the items.
+
+Upload: MISSION_COUNT -> the vehicle asks MISSION_REQUEST_INT for each seq, re-asking after
+:data:`REQUEST_TIMEOUT_S` (up to :data:`REQUEST_RETRIES` times) -> MISSION_ITEM_INT ->
+MISSION_ACK; more items than the limit: MISSION_ACK NO_SPACE. Download: MISSION_REQUEST_LIST
+-> MISSION_COUNT -> the GCS asks for each item. Flying (mode AUTO.MISSION): take-off, pass
+through waypoints (within the acceptance radius, pass-through), speed changes and spray
+commands in order, land or return; MISSION_CURRENT on every change and at 1 Hz,
+MISSION_ITEM_REACHED for every navigation item reached. The ArduPilot flavour keeps home
+at seq 0 and starts at 1.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mav
+
+if TYPE_CHECKING:
+    from sprayplan.vehicle.sim.autopilot import SimAutopilot
+
+REQUEST_TIMEOUT_S = 0.5
+REQUEST_RETRIES = 5
+ACCEPTANCE_M = 1.0
+NAV = {
+    mav.MAV_CMD_NAV_WAYPOINT,
+    mav.MAV_CMD_NAV_TAKEOFF,
+    mav.MAV_CMD_NAV_LAND,
+    mav.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    mav.MAV_CMD_NAV_LOITER_UNLIM,
+}
+
+
+@dataclass
+class MissionStore:
+    items: list[Any] = field(default_factory=list)
+    current: int = 0
+    # an upload in progress
+    expected: int = 0
+    incoming: list[Any] = field(default_factory=list)
+    asked_at: float = -math.inf
+    retries: int = 0
+    peer: tuple[int, int] = (245, 190)
+    drop_items: set[int] = field(default_factory=set)  # fault: seqs lost once on upload
+    speed_m_s: float = 5.0
+    last_current_s: float = -math.inf
+
+
+def _request(sim: SimAutopilot, store: MissionStore, seq: int) -> None:
+    sysid, compid = store.peer
+    sim.send(
+        mav.MAVLink_mission_request_int_message(sysid, compid, seq, mav.MAV_MISSION_TYPE_MISSION)
+    )
+    store.asked_at = sim.t_s
+
+
+def _ack(sim: SimAutopilot, store: MissionStore, result: int) -> None:
+    sysid, compid = store.peer
+    sim.send(mav.MAVLink_mission_ack_message(sysid, compid, result, mav.MAV_MISSION_TYPE_MISSION))
+
+
+def handle(sim: SimAutopilot, store: MissionStore, msg: Any) -> bool:
+    """Mission protocol messages; True if ``msg`` was one."""
+    kind = msg.get_type()
+    mission_type = getattr(msg, "mission_type", 0)
+    if kind in ("MISSION_COUNT", "MISSION_REQUEST_LIST", "MISSION_CLEAR_ALL") and mission_type != 0:
+        store.peer = (msg.get_srcSystem(), msg.get_srcComponent())
+        _ack(
+            sim,
+            store,
+            mav.MAV_MISSION_ACCEPTED
+            if kind == "MISSION_CLEAR_ALL"
+            else mav.MAV_MISSION_UNSUPPORTED,
+        )
+        return True
+    if kind == "MISSION_COUNT":
+        store.peer = (msg.get_srcSystem(), msg.get_srcComponent())
+        if msg.count > int(sim.params["MIS_ITEM_LIMIT"]):
+            limit = int(sim.params["MIS_ITEM_LIMIT"])
+            sim.say(f"Mission rejected: {msg.count} items, storage holds {limit}")
+            _ack(sim, store, mav.MAV_MISSION_NO_SPACE)
+            return True
+        store.expected, store.incoming, store.retries = msg.count, [], 0
+        if msg.count == 0:
+            store.items, store.current = [], 0
+            _ack(sim, store, mav.MAV_MISSION_ACCEPTED)
+        else:
+            _request(sim, store, 0)
+        return True
+    if kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+        if store.expected == 0:
+            return True
+        if kind == "MISSION_ITEM":
+            _ack(sim, store, mav.MAV_MISSION_UNSUPPORTED)
+            return True
+        if msg.seq in store.drop_items:
+            store.drop_items.discard(msg.seq)  # lost on the link, once
+            return True
+        if msg.seq == len(store.incoming):
+            store.incoming.append(msg)
+            store.retries = 0
+            if len(store.incoming) == store.expected:
+                store.items, store.current, store.expected = store.incoming, 0, 0
+                store.current = (
+                    1 if sim.config.flavor == "ardupilot" and len(store.items) > 1 else 0
+                )
+                _ack(sim, store, mav.MAV_MISSION_ACCEPTED)
+                current_msg(sim, store)
+            else:
+                _request(sim, store, len(store.incoming))
+        return True
+    if kind == "MISSION_REQUEST_LIST":
+        store.peer = (msg.get_srcSystem(), msg.get_srcComponent())
+        sysid, compid = store.peer
+        sim.send(
+            mav.MAVLink_mission_count_message(
+                sysid, compid, len(store.items), mav.MAV_MISSION_TYPE_MISSION
+            )
+        )
+        return True
+    if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+        if kind == "MISSION_REQUEST":
+            return True  # legacy: MAVSDK does not use it
+        if 0 <= msg.seq < len(store.items):
+            it = store.items[msg.seq]
+            sysid, compid = store.peer
+            sim.send(
+                mav.MAVLink_mission_item_int_message(
+                    sysid,
+                    compid,
+                    it.seq,
+                    it.frame,
+                    it.command,
+                    int(it.seq == store.current),
+                    it.autocontinue,
+                    it.param1,
+                    it.param2,
+                    it.param3,
+                    it.param4,
+                    it.x,
+                    it.y,
+                    it.z,
+                    mav.MAV_MISSION_TYPE_MISSION,
+                )
+            )
+        return True
+    if kind == "MISSION_ACK":
+        return True
+    if kind == "MISSION_CLEAR_ALL":
+        store.peer = (msg.get_srcSystem(), msg.get_srcComponent())
+        store.items, store.current = [], 0
+        _ack(sim, store, mav.MAV_MISSION_ACCEPTED)
+        return True
+    if kind == "MISSION_SET_CURRENT":
+        if 0 <= msg.seq < len(store.items):
+            store.current = msg.seq
+            current_msg(sim, store)
+        return True
+    return False
+
+
+def tick(sim: SimAutopilot, store: MissionStore) -> None:
+    """Per physics step: upload re-requests, MISSION_CURRENT at 1 Hz."""
+    if store.expected and sim.t_s - store.asked_at >= REQUEST_TIMEOUT_S:
+        if store.retries >= REQUEST_RETRIES:
+            store.expected = 0
+            _ack(sim, store, mav.MAV_MISSION_OPERATION_CANCELLED)
+        else:
+            store.retries += 1
+            _request(sim, store, len(store.incoming))
+    if sim.t_s - store.last_current_s >= 1.0:
+        current_msg(sim, store)
+
+
+def current_msg(sim: SimAutopilot, store: MissionStore) -> None:
+    store.last_current_s = sim.t_s
+    sim.send(mav.MAVLink_mission_current_message(store.current, len(store.items)))
+
+
+def _local(sim: SimAutopilot, it: Any) -> np.ndarray:
+    """An item's position in local NED (relative altitude)."""
+    east, north = sim.frame.to_local([[it.y / 1e7, it.x / 1e7]])[0]
+    return np.array([north, east, -float(it.z)])
+
+
+def fly(sim: SimAutopilot, store: MissionStore) -> None:
+    """One step of AUTO.MISSION: run DO items, steer towards the current NAV item."""
+    from sprayplan.vehicle.sim.dynamics import Target
+
+    while store.current < len(store.items):
+        it = store.items[store.current]
+        if it.command in NAV:
+            break
+        sim.mission_do(it)
+        _advance(sim, store)
+    if store.current >= len(store.items):
+        sim.mission_finished()
+        return
+    it = store.items[store.current]
+    p = sim.body.position_m
+    if it.command == mav.MAV_CMD_NAV_TAKEOFF:
+        alt = float(it.z)
+        sim.landed = False
+        sim.target = Target(position_m=np.array([p[0], p[1], -alt]))
+        if abs(p[2] + alt) < 0.2:
+            _reached(sim, store)
+        return
+    if it.command == mav.MAV_CMD_NAV_LAND:
+        sim.mission_land()
+        _reached(sim, store)
+        return
+    if it.command == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+        sim.mission_rtl()
+        _reached(sim, store)
+        return
+    goal = _local(sim, it)
+    if it.command == mav.MAV_CMD_NAV_LOITER_UNLIM:
+        sim.target = Target(position_m=goal)
+        return
+    d = goal - p
+    dist = float(np.linalg.norm(d))
+    if dist <= max(float(it.param2), ACCEPTANCE_M) * 0.5 + 0.05:
+        _reached(sim, store)
+        return
+    speed = min(
+        store.speed_m_s, math.sqrt(2.0 * sim.config.dynamics.max_accel_m_s2 * 0.5 * dist) + 0.3
+    )
+    sim.target = Target(position_m=None, velocity_m_s=d / dist * speed)
+
+
+def _reached(sim: SimAutopilot, store: MissionStore) -> None:
+    sim.send(mav.MAVLink_mission_item_reached_message(store.current))
+    _advance(sim, store)
+
+
+def _advance(sim: SimAutopilot, store: MissionStore) -> None:
+    store.current += 1
+    current_msg(sim, store)
