@@ -169,7 +169,8 @@ def free_port() -> int:
 
 
 @pytest.mark.timeout(90)
-def test_mavsdk_flies_the_simulator_offboard_with_spray() -> None:
+@pytest.mark.parametrize("flavor", ["px4", "ardupilot"])
+def test_mavsdk_flies_the_simulator_offboard_with_spray(flavor: str) -> None:
     import mavsdk
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
     from mavsdk.asyncio.plugins.action import ActionAsync
@@ -178,7 +179,10 @@ def test_mavsdk_flies_the_simulator_offboard_with_spray() -> None:
 
     mavsdk.log_subscribe(lambda *_: True)  # keep MAVSDK's log out of the test output
     port = free_port()
-    sim = SimAutopilot(SimConfig(), udp_link(f"udpout:127.0.0.1:{port}"))
+    # ArduPilot: the spray is a servo output (PWM), as SERVOn_FUNCTION would wire it
+    spray_on, spray_off, actuator = (1.0, -1.0, 1) if flavor == "px4" else (1900.0, 1100.0, 9)
+    config = SimConfig(flavor=flavor, spray_actuator=actuator)  # type: ignore[arg-type]
+    sim = SimAutopilot(config, udp_link(f"udpout:127.0.0.1:{port}"))
     stop = threading.Event()
     thread = threading.Thread(target=sim.run, kwargs={"speedup": 2.0, "stop": stop}, daemon=True)
     thread.start()
@@ -190,11 +194,17 @@ def test_mavsdk_flies_the_simulator_offboard_with_spray() -> None:
             system = await sdk.first_autopilot(timeout_s=10)
             assert system is not None
             tel, act, off = TelemetryAsync(system), ActionAsync(system), OffboardAsync(system)
+            if flavor == "ardupilot":  # it streams nothing until asked
+                await tel.set_rate_health(1.0)
+                await tel.set_rate_position(5.0)
+                await tel.set_rate_gps_info(1.0)
+                await tel.set_rate_landed_state(2.0)
             async for ok in tel.subscribe_health_all_ok():
                 if ok:
                     break
             await act.set_takeoff_altitude(3.0)
-            assert sim.params["MIS_TAKEOFF_ALT"] == pytest.approx(3.0)
+            if flavor == "px4":  # a parameter there; ArduPilot gets it with the take-off
+                assert sim.params["MIS_TAKEOFF_ALT"] == pytest.approx(3.0)
             await act.arm()
             await act.takeoff()
             async for pos in tel.subscribe_position():
@@ -206,9 +216,9 @@ def test_mavsdk_flies_the_simulator_offboard_with_spray() -> None:
             for _ in range(40):
                 await off.set_position_ned(PositionNedYaw(4.0, 2.0, -3.0, 0.0))
                 await asyncio.sleep(0.05)
-            await act.set_actuator(1, 1.0)
+            await act.set_actuator(actuator, spray_on)
             await asyncio.sleep(0.5)
-            await act.set_actuator(1, -1.0)
+            await act.set_actuator(actuator, spray_off)
             await off.stop()
             await act.land()
             for _ in range(100):
@@ -222,7 +232,7 @@ def test_mavsdk_flies_the_simulator_offboard_with_spray() -> None:
         stop.set()
         thread.join(5)
     values = [e.value for e in sim.spray_events]
-    assert values[-2:] == [1.0, 0.0]
+    assert values[-2] > 0.8 and values[-1] < 0.2  # on, then off
     assert sim.landed and not sim.armed
     assert math.hypot(*sim.body.position_m[:2]) > 3.0  # it went where offboard sent it
 

@@ -63,15 +63,27 @@ PX4_NAMES = {
     PX4_LAND: "LAND",
     PX4_OFFBOARD: "OFFBOARD",
 }
-# ArduCopter mode numbers for the same behaviours
+# ArduCopter mode numbers for the same behaviours (heartbeat), and what each request means
 COPTER = {
-    PX4_POSCTL: 5,
+    PX4_MANUAL: 0,
+    PX4_POSCTL: 16,
     PX4_HOLD: 5,
     PX4_TAKEOFF: 4,
     PX4_MISSION: 3,
     PX4_RTL: 6,
     PX4_LAND: 9,
     PX4_OFFBOARD: 4,
+}
+COPTER_MODES = {
+    0: PX4_MANUAL,  # STABILIZE
+    2: PX4_POSCTL,  # ALT_HOLD
+    3: PX4_MISSION,  # AUTO
+    4: PX4_OFFBOARD,  # GUIDED
+    5: PX4_HOLD,  # LOITER
+    6: PX4_RTL,
+    9: PX4_LAND,
+    16: PX4_POSCTL,  # POSHOLD
+    17: PX4_HOLD,  # BRAKE
 }
 
 SENSORS = (
@@ -164,7 +176,8 @@ class SimAutopilot:
         self.setpoint_times: deque[float] = deque(maxlen=200)
         self.spray_events: list[SprayEvent] = [SprayEvent(0.0, 0.0)]
         self.statustexts: list[str] = []
-        self.rates = dict(RATES_HZ)
+        # ArduPilot streams nothing but its heartbeat until a GCS asks
+        self.rates = dict(RATES_HZ) if config.flavor == "px4" else {"HEARTBEAT": 1.0}
         self.next_send: dict[str, float] = dict.fromkeys(self.rates, 0.0)
         self.battery = 1.0
         self.landed_since: float | None = None
@@ -255,11 +268,17 @@ class SimAutopilot:
         self.mode = mode
         if mode in (PX4_HOLD, PX4_POSCTL):
             self._hold_here()
+        if mode == PX4_OFFBOARD and self.config.flavor == "ardupilot":
+            # GUIDED: hold here until a setpoint arrives
+            self.offboard_target = Target(position_m=self.body.position_m.copy())
+            self.setpoint_times.append(self.t_s)
 
     def _control(self) -> None:
         p = self.body.position_m
         if self.mode == PX4_MISSION and self.armed:
             missions.fly(self, self.mission)
+        elif self.mode == PX4_OFFBOARD and self.config.flavor == "ardupilot":
+            self.target = self.offboard_target  # GUIDED keeps the last target
         elif self.mode == PX4_OFFBOARD:
             last = self.setpoint_times[-1] if self.setpoint_times else -math.inf
             if self.t_s - last > self.params["COM_OF_LOSS_T"]:
@@ -278,7 +297,8 @@ class SimAutopilot:
             if self.landed and self.armed:
                 self.landed = False
             if abs(p[2] + alt) < 0.1:
-                self._set_mode(PX4_HOLD)
+                # PX4 holds after take-off; ArduPilot stays in GUIDED
+                self._set_mode(PX4_HOLD if self.config.flavor == "px4" else PX4_OFFBOARD)
         elif self.mode == PX4_LAND:
             self.target = Target(position_m=None, velocity_m_s=np.array([0.0, 0.0, 0.7]))
             if p[2] >= -0.02 and not self.landed:
@@ -334,6 +354,10 @@ class SimAutopilot:
             self._command(msg)
         elif kind == "SET_POSITION_TARGET_LOCAL_NED":
             self._setpoint(msg)
+        elif kind == "REQUEST_DATA_STREAM":  # ArduPilot's legacy stream request
+            if msg.start_stop:
+                for name, hz in RATES_HZ.items():
+                    self.rates.setdefault(name, hz)
         elif kind == "PARAM_REQUEST_LIST":
             for k, name in enumerate(sorted(self.params)):
                 self._param_value(name, k)
@@ -394,6 +418,8 @@ class SimAutopilot:
             if not self.armed:
                 self.say("Takeoff denied: disarmed")
                 return self._ack(msg, denied)
+            if self.config.flavor == "ardupilot" and msg.param7 > 0:
+                self.params["MIS_TAKEOFF_ALT"] = float(msg.param7)  # ArduPilot: altitude in p7
             alt = self.params["MIS_TAKEOFF_ALT"]
             p = self.body.position_m
             self.target = Target(position_m=np.array([p[0], p[1], -alt]))
@@ -446,11 +472,14 @@ class SimAutopilot:
 
     def _mode_request(self, msg: Any) -> int:
         if self.config.flavor == "ardupilot":
-            wanted = {v: k for k, v in COPTER.items()}.get(int(msg.param2))
+            wanted = COPTER_MODES.get(int(msg.param2))
         else:
             wanted = (int(msg.param2), int(msg.param3))
         if wanted is None or (wanted not in PX4_NAMES and self.config.flavor == "px4"):
             return DENIED
+        if wanted == PX4_OFFBOARD and self.config.flavor == "ardupilot":
+            self._set_mode(PX4_OFFBOARD)
+            return ACCEPTED
         if wanted == PX4_OFFBOARD:
             recent = [t for t in self.setpoint_times if self.t_s - t <= 1.0]
             if len(recent) < 2 or self.offboard_target is None:
