@@ -16,6 +16,7 @@ import dataclasses
 import json
 import multiprocessing
 import resource
+import socket
 import statistics
 import sys
 import tempfile
@@ -23,9 +24,12 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import shapely
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink2
 from scipy.spatial import Delaunay
 from shapely.geometry import Polygon
 
@@ -41,6 +45,8 @@ from sprayplan.mission.model import Area  # noqa: E402
 from sprayplan.regions import build_targets, cluster_points  # noqa: E402
 from sprayplan.trajectory import min_snap  # noqa: E402
 from sprayplan.trajectory.solve import banded_min_snap  # noqa: E402
+from sprayplan.vehicle.sim import SimAutopilot, SimConfig, udp_link  # noqa: E402
+from sprayplan.vehicle.sim.autopilot import RATES_HZ  # noqa: E402
 
 
 @dataclass(frozen=True, slots=True)
@@ -315,6 +321,106 @@ def bench_plan_demo(runs: int) -> Record:
     )
 
 
+class _NullFile:
+    def write(self, data: bytes) -> None:
+        pass
+
+
+class _PackingSink:
+    """A link that packs every message (as a real one must) and drops it."""
+
+    def __init__(self) -> None:
+        self.mav = mavlink2.MAVLink(_NullFile(), srcSystem=1, srcComponent=1)
+
+    def recv_msg(self) -> None:
+        return None
+
+
+def bench_sim_speedup(runs: int) -> Record:
+    def flight() -> None:
+        sim = SimAutopilot(SimConfig(), _PackingSink())
+        sim.run(speedup=10.0, duration_s=60.0)
+
+    t = timed(flight, min(runs, 3))
+    med = statistics.median(t)
+    return Record(
+        "sim_60s_flight_speedup_10",
+        len(t),
+        med,
+        min(t),
+        max(t),
+        peak_rss_mb(),
+        8.0,
+        med <= 8.0,
+        "the flight's 6 s at speed-up 10",
+        med / 6.0,
+        "physics at 100 Hz and every telemetry stream, packed",
+    )
+
+
+def _sim_process(port: int, seconds: float) -> None:
+    sim = SimAutopilot(SimConfig(), udp_link(f"udpout:127.0.0.1:{port}"))
+    sim.run(speedup=1.0, duration_s=seconds)
+
+
+def bench_sim_realtime(_runs: int) -> Record:
+    """The simulator in its own process, a GCS streaming 50 Hz setpoints at it (one run)."""
+    seconds = 10.0
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = int(probe.getsockname()[1])
+    gcs = mavutil.mavlink_connection(
+        f"udpin:127.0.0.1:{port}", source_system=245, source_component=190
+    )
+    child = multiprocessing.get_context("spawn").Process(target=_sim_process, args=(port, seconds))
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    child.start()
+    counts: dict[str, int] = {}
+    seen: dict[str, list[float]] = {}  # first and last arrival of each stream
+    first: float | None = None
+    next_sp = time.monotonic()
+    deadline = time.monotonic() + seconds + 15.0
+    while child.is_alive() and time.monotonic() < deadline:
+        msg = gcs.recv_match(blocking=True, timeout=0.005)
+        if msg is not None and msg.get_type() != "BAD_DATA":
+            now = time.monotonic()
+            first = first if first is not None else now
+            kind = msg.get_type()
+            counts[kind] = counts.get(kind, 0) + 1
+            seen.setdefault(kind, [now, now])[1] = now
+        if first is not None and time.monotonic() >= next_sp:
+            next_sp += 0.02
+            gcs.mav.set_position_target_local_ned_send(
+                0, 1, 1, 1, 0b110111111000, 1.0, 2.0, -3.0, 0, 0, 0, 0, 0, 0, 0, 0
+            )
+    child.join()
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    # each stream's rate from its own span (counting whole seconds would mis-state a 2 Hz
+    # stream by a message at either end)
+    errors = {
+        name: abs((counts[name] - 1) / (seen[name][1] - seen[name][0]) / hz - 1.0)
+        for name, hz in RATES_HZ.items()
+        if counts.get(name, 0) > 2
+    }
+    worst = max(errors.values())
+    share = cpu / seconds
+    return Record(
+        "sim_realtime_rates_with_50hz_setpoints",
+        1,
+        share,
+        share,
+        share,
+        peak_rss_mb(),
+        0.2,
+        worst <= 0.02 and share < 0.2,
+        "one core",
+        share,
+        f"CPU share of one core (target < 0.2); worst stream rate error {100 * worst:.1f} % "
+        f"(target <= 2 %), {seconds:g} s real time; process start-up included",
+    )
+
+
 BENCHMARKS: dict[str, Callable[[int], Record]] = {
     "cluster_100k_points": bench_cluster_100k,
     "exact_decomposition_150_vertices": bench_decompose_150,
@@ -324,13 +430,25 @@ BENCHMARKS: dict[str, Callable[[int], Record]] = {
     "trajectory_lawnmower_1000_pieces": bench_lawnmower_1000,
     "trajectory_lawnmower_10000_pieces": bench_lawnmower_10000,
     "plan_demo_mission_with_trajectory": bench_plan_demo,
+    "sim_60s_flight_speedup_10": bench_sim_speedup,
+    "sim_realtime_rates_with_50hz_setpoints": bench_sim_realtime,
 }
 
 
+def _child(name: str, runs: int, queue: Any) -> None:
+    queue.put(BENCHMARKS[name](runs))
+
+
 def _run_isolated(name: str, runs: int) -> Record:
-    """Run one benchmark in a fresh interpreter, so its peak memory is its own."""
-    with multiprocessing.get_context("spawn").Pool(1) as pool:
-        return pool.apply(BENCHMARKS[name], (runs,))
+    """Run one benchmark in a fresh interpreter, so its peak memory is its own (and it may
+    start processes of its own)."""
+    ctx = multiprocessing.get_context("spawn")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_child, args=(name, runs, queue))
+    proc.start()
+    record: Record = queue.get()
+    proc.join()
+    return record
 
 
 def main() -> int:
