@@ -362,3 +362,58 @@ def test_mavsdk_uploads_downloads_and_flies_a_mission_with_spray() -> None:
     values = [e.value for e in sim.spray_events]
     assert values[-2:] == [1.0, 0.0]
     assert sim.landed and not sim.armed
+
+
+def test_low_battery_returns_home_and_lands() -> None:
+    sim, link = sim_with(Faults(low_battery_at_s=8.0))
+    link.inbox += [command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1), command(mav.MAV_CMD_NAV_TAKEOFF)]
+    run_for(sim, 5.0)
+    sim.target = None
+    sim.body.position_m[:2] = [20.0, 5.0]  # somewhere out in the field
+    sim._hold_here()
+    run_for(sim, 40.0)
+    assert any("Low battery" in m.text for m in link.of("STATUSTEXT"))
+    assert sim.landed and math.hypot(*sim.body.position_m[:2]) < 0.5
+    assert link.of("SYS_STATUS")[-1].battery_remaining <= 15
+
+
+def test_link_outage_and_latency() -> None:
+    sim, link = sim_with(Faults(outage_s=(1.0, 3.0)))
+    run_for(sim, 4.0)
+    beats = [round(t, 2) for t in np.arange(0, 4.0, 1.0)]
+    assert len(link.of("HEARTBEAT")) == len(beats) - 2  # the beats at 1 s and 2 s are lost
+    sim, link = sim_with(Faults(latency_s=0.5))
+    run_for(sim, 0.3)
+    assert link.of("HEARTBEAT") == []  # the first heartbeat is still in flight
+    run_for(sim, 0.3)
+    assert len(link.of("HEARTBEAT")) == 1
+
+
+@pytest.mark.timeout(60)
+def test_sim_command_writes_truth_on_ctrl_c(tmp_path: Path) -> None:
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    truth = tmp_path / "truth.csv"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sprayplan",
+            "sim",
+            "--mavlink",
+            f"udpout:127.0.0.1:{free_port()}",
+            "--speedup",
+            "5",
+            "--truth",
+            str(truth),
+        ],
+        stderr=subprocess.PIPE,
+    )
+    time.sleep(3.0)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(20) == 130
+    lines = truth.read_text().splitlines()
+    assert lines[0] == TRUTH_HEADER and len(lines) > 20

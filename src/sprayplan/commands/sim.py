@@ -3,7 +3,7 @@
 By default it behaves like PX4 SITL: it sends to 127.0.0.1:14540, where MAVSDK listens
 with ``udpin://0.0.0.0:14540``. ``--truth FILE`` writes the true track and spray state on
 exit, Ctrl-C included. Faults: ``--faults refuse_arming=TEXT,loss_rx=0.1,loss_tx=0.1,
-outage=START:END,gps_loss_at=S,low_battery_at=S``.
+latency=S,outage=START:END,gps_loss_at=S,low_battery_at=S,drop_items=1:5``.
 """
 
 from __future__ import annotations
@@ -38,6 +38,10 @@ def parse_faults(text: str) -> Faults:
                 faults.refuse_arming = value or "arming refused"
             elif key in ("loss_rx", "loss_tx"):
                 setattr(faults, key, float(value))
+            elif key == "latency":
+                faults.latency_s = float(value)
+            elif key == "drop_items":
+                faults.drop_mission_items = tuple(int(v) for v in value.split(":") if v)
             elif key == "outage":
                 start, _, end = value.partition(":")
                 faults.outage_s = (float(start), float(end))

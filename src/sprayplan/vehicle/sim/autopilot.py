@@ -132,6 +132,7 @@ class Faults:
     loss_tx: float = 0.0  # share of outgoing packets dropped
     outage_s: tuple[float, float] | None = None  # no traffic either way in [start, end)
     drop_mission_items: tuple[int, ...] = ()  # upload items lost once (by seq)
+    latency_s: float = 0.0  # added to everything the vehicle sends
 
 
 @dataclass(slots=True)
@@ -182,6 +183,8 @@ class SimAutopilot:
         self.battery = 1.0
         self.landed_since: float | None = None
         self.mission = MissionStore(drop_items=set(config.faults.drop_mission_items))
+        self._outbox: deque[tuple[float, Any]] = deque()
+        self.land_xy = (0.0, 0.0)
         self.truth: list[tuple[float, ...]] = []
         self._next_truth = 0.0
 
@@ -196,12 +199,19 @@ class SimAutopilot:
         f = self.config.faults
         return f.outage_s is not None and f.outage_s[0] <= self.t_s < f.outage_s[1]
 
+    def _flush(self) -> None:
+        while self._outbox and self._outbox[0][0] <= self.t_s + 1e-9:
+            self.link.mav.send(self._outbox.popleft()[1])
+
     def send(self, msg: Any) -> None:
         if self._offline() or (
             self.config.faults.loss_tx and self.rng.random() < self.config.faults.loss_tx
         ):
             return
-        self.link.mav.send(msg)
+        if self.config.faults.latency_s > 0:
+            self._outbox.append((self.t_s + self.config.faults.latency_s, msg))
+        else:
+            self.link.mav.send(msg)
 
     def say(self, text: str, severity: int = mav.MAV_SEVERITY_WARNING) -> None:
         self.statustexts.append(text)
@@ -226,6 +236,7 @@ class SimAutopilot:
     def step(self) -> None:
         """Receive, control, integrate one physics step, send what is due."""
         self._receive()
+        self._flush()
         dt = 1.0 / self.config.physics_hz
         missions.tick(self, self.mission)
         self._control()
@@ -266,6 +277,8 @@ class SimAutopilot:
 
     def _set_mode(self, mode: tuple[int, int]) -> None:
         self.mode = mode
+        if mode == PX4_LAND:
+            self.land_xy = (float(self.body.position_m[0]), float(self.body.position_m[1]))
         if mode in (PX4_HOLD, PX4_POSCTL):
             self._hold_here()
         if mode == PX4_OFFBOARD and self.config.flavor == "ardupilot":
@@ -300,14 +313,20 @@ class SimAutopilot:
                 # PX4 holds after take-off; ArduPilot stays in GUIDED
                 self._set_mode(PX4_HOLD if self.config.flavor == "px4" else PX4_OFFBOARD)
         elif self.mode == PX4_LAND:
-            self.target = Target(position_m=None, velocity_m_s=np.array([0.0, 0.0, 0.7]))
+            # straight down over the landing spot at 0.7 m/s
+            lx, ly = self.land_xy
+            self.target = Target(
+                position_m=np.array([lx, ly, p[2]]), velocity_m_s=np.array([0.0, 0.0, 0.7])
+            )
             if p[2] >= -0.02 and not self.landed:
                 self.landed = True
                 self.landed_since = self.t_s
         elif self.mode == PX4_RTL:
             home = np.array([0.0, 0.0, min(p[2], -self.params["MIS_TAKEOFF_ALT"])])
-            if math.hypot(p[0], p[1]) < 0.3:
+            speed = math.hypot(*self.body.velocity_m_s[:2])
+            if math.hypot(p[0], p[1]) < 0.5 and speed < 0.5:
                 self._set_mode(PX4_LAND)
+                self.land_xy = (0.0, 0.0)
             else:
                 self.target = Target(position_m=home)
         disarm_s = self.params["COM_DISARM_LAND"]
