@@ -31,7 +31,10 @@ class Problem:
 
     def format(self) -> str:
         """``FILE:LINE: key.path: what is wrong; what to do`` (warnings say so)."""
-        where = str(self.file) if self.file is not None else "<mission>"
+        if self.file is not None:
+            where = str(self.file)
+        else:  # a command-line option, or a value built in code
+            where = "sprayplan" if self.key_path.startswith("--") else "<mission>"
         if self.line is not None:
             where = f"{where}:{self.line}"
         tag = "warning: " if self.severity == "warning" else ""

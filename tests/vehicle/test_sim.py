@@ -417,3 +417,99 @@ def test_sim_command_writes_truth_on_ctrl_c(tmp_path: Path) -> None:
     assert proc.wait(20) == 130
     lines = truth.read_text().splitlines()
     assert lines[0] == TRUTH_HEADER and len(lines) > 20
+
+
+@pytest.mark.timeout(60)
+def test_mavsdk_raw_connection_in_process_refusal_carries_the_reason() -> None:
+    """No sockets: MAVSDK's raw:// bytes go straight to the simulator and back."""
+    import mavsdk
+    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+    from mavsdk.asyncio.plugins.action import ActionAsync, ActionError
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+    from sprayplan.vehicle.sim import RawLink
+
+    mavsdk.log_subscribe(lambda *_: True)
+    texts: list[str] = []
+
+    async def fly() -> None:
+        config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+        async with Mavsdk(config) as sdk:
+            await sdk.add_any_connection("raw://")
+            sim = SimAutopilot(
+                SimConfig(faults=Faults(refuse_arming="pre-arm check failed")), RawLink(sdk._mavsdk)
+            )
+            stop = threading.Event()
+            thread = threading.Thread(
+                target=sim.run, kwargs={"speedup": 2.0, "stop": stop}, daemon=True
+            )
+            thread.start()
+            try:
+                system = await sdk.first_autopilot(timeout_s=10)
+                assert system is not None
+                tel, act = TelemetryAsync(system), ActionAsync(system)
+                async for health in tel.subscribe_health():
+                    if health.is_global_position_ok:
+                        break
+                with pytest.raises(ActionError, match="DENIED"):
+                    await act.arm()
+                texts.extend(sim.statustexts)
+            finally:
+                stop.set()
+                thread.join(5)
+
+    asyncio.run(asyncio.wait_for(fly(), 40))
+    assert any("pre-arm check failed" in t for t in texts)
+
+
+@pytest.mark.timeout(60)
+def test_mavsdk_upload_beyond_the_vehicle_storage_is_refused() -> None:
+    import mavsdk
+    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+    from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync, MissionRawError
+
+    from sprayplan.vehicle.sim import RawLink
+
+    mavsdk.log_subscribe(lambda *_: True)
+
+    async def upload() -> str:
+        config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+        async with Mavsdk(config) as sdk:
+            await sdk.add_any_connection("raw://")
+            sim = SimAutopilot(SimConfig(), RawLink(sdk._mavsdk))
+            sim.params["MIS_ITEM_LIMIT"] = 10
+            stop = threading.Event()
+            thread = threading.Thread(
+                target=sim.run, kwargs={"speedup": 2.0, "stop": stop}, daemon=True
+            )
+            thread.start()
+            try:
+                system = await sdk.first_autopilot(timeout_s=10)
+                assert system is not None
+                items = [
+                    MissionItem(
+                        k,
+                        6,
+                        16,
+                        int(k == 0),
+                        1,
+                        0,
+                        1,
+                        0,
+                        math.nan,
+                        473977420 + 10 * k,
+                        85455940,
+                        3.0,
+                        0,
+                    )
+                    for k in range(11)
+                ]
+                with pytest.raises(MissionRawError) as refused:
+                    await MissionRawAsync(system).upload_mission(items)
+                return str(refused.value)
+            finally:
+                stop.set()
+                thread.join(5)
+
+    message = asyncio.run(asyncio.wait_for(upload(), 40))
+    assert "TOO_MANY_MISSION_ITEMS" in message or "NO_SPACE" in message

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from sprayplan.errors import MissionError, Problem
 from sprayplan.vehicle.sim import Faults, SimAutopilot, SimConfig, udp_link
+from sprayplan.vehicle.sim.dynamics import DynamicsConfig
 
 HELP = "run the simulated autopilot (PX4 or ArduPilot flavour) on a MAVLink UDP link"
 
@@ -27,6 +28,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--truth", type=Path, default=None, help="write truth.csv here on exit")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--faults", default="", help="comma-separated fault settings")
+    parser.add_argument(
+        "--wind", default="0,0", metavar="N,E", help="steady wind, north and east (m/s)"
+    )
+    parser.add_argument("--gusts", type=float, default=0.0, help="gust strength (m/s)")
+    parser.add_argument(
+        "--noise", type=float, default=0.0, help="position-estimate noise, 1 sigma (m)"
+    )
 
 
 def parse_faults(text: str) -> Faults:
@@ -57,7 +65,16 @@ def parse_faults(text: str) -> Faults:
 
 
 def run(args: argparse.Namespace) -> int:
-    config = SimConfig(flavor=args.flavor, seed=args.seed, faults=parse_faults(args.faults))
+    try:
+        north, east = (float(v) for v in args.wind.split(","))
+    except ValueError as exc:
+        raise MissionError(
+            [Problem(None, None, "--wind", f"{args.wind!r}: write north,east in m/s, e.g. 2,-1")]
+        ) from exc
+    dynamics = DynamicsConfig(wind_m_s=(north, east), gust_m_s=args.gusts, noise_m=args.noise)
+    config = SimConfig(
+        flavor=args.flavor, seed=args.seed, faults=parse_faults(args.faults), dynamics=dynamics
+    )
     sim = SimAutopilot(config, udp_link(args.mavlink))
     print(f"sprayplan sim: {args.flavor} autopilot sending to {args.mavlink}", file=sys.stderr)
     try:
