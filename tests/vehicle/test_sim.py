@@ -282,7 +282,8 @@ def test_mission_upload_re_requests_a_lost_item() -> None:
 
 
 @pytest.mark.timeout(120)
-def test_mavsdk_uploads_downloads_and_flies_a_mission_with_spray() -> None:
+@pytest.mark.parametrize("flavor", ["px4", "ardupilot"])
+def test_mavsdk_uploads_downloads_and_flies_a_mission_with_spray(flavor: str) -> None:
     import mavsdk
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
     from mavsdk.asyncio.plugins.action import ActionAsync
@@ -291,7 +292,8 @@ def test_mavsdk_uploads_downloads_and_flies_a_mission_with_spray() -> None:
 
     mavsdk.log_subscribe(lambda *_: True)
     port = free_port()
-    sim = SimAutopilot(SimConfig(), udp_link(f"udpout:127.0.0.1:{port}"))
+    config = SimConfig(flavor=flavor)  # type: ignore[arg-type]
+    sim = SimAutopilot(config, udp_link(f"udpout:127.0.0.1:{port}"))
 
     def wp(
         seq: int,
@@ -317,15 +319,21 @@ def test_mavsdk_uploads_downloads_and_flies_a_mission_with_spray() -> None:
         )
 
     nan = math.nan
-    items = [
-        wp(0, mav.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, nan), 0, 0, 3.0),
-        wp(1, mav.MAV_CMD_DO_CHANGE_SPEED, (1, 4.0, -1, 0)),
-        wp(2, mav.MAV_CMD_NAV_WAYPOINT, (0, 1, 0, nan), 10, 0),
-        wp(3, mav.MAV_CMD_DO_SET_ACTUATOR, (1.0, nan, nan, nan)),
-        wp(4, mav.MAV_CMD_NAV_WAYPOINT, (0, 1, 0, nan), 10, 10),
-        wp(5, mav.MAV_CMD_DO_SET_ACTUATOR, (-1.0, nan, nan, nan)),
-        wp(6, mav.MAV_CMD_NAV_LAND, (0, 0, 0, nan), 0, 0, 0.0),
+    on = (1.0, nan, nan, nan) if flavor == "px4" else (1.0, 0.0, 0.0, 0.0)
+    off = (-1.0, nan, nan, nan) if flavor == "px4" else (0.0, 0.0, 0.0, 0.0)
+    spray = mav.MAV_CMD_DO_SET_ACTUATOR if flavor == "px4" else 216  # DO_SPRAYER
+    body = [
+        (mav.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, nan), 0, 0, 3.0),
+        (mav.MAV_CMD_DO_CHANGE_SPEED, (1, 4.0, -1, 0), 0, 0, 3.0),
+        (mav.MAV_CMD_NAV_WAYPOINT, (0, 1, 0, nan), 10, 0, 3.0),
+        (spray, on, 0, 0, 3.0),
+        (mav.MAV_CMD_NAV_WAYPOINT, (0, 1, 0, nan), 10, 10, 3.0),
+        (spray, off, 0, 0, 3.0),
+        (mav.MAV_CMD_NAV_LAND, (0, 0, 0, nan), 0, 0, 0.0),
     ]
+    if flavor == "ardupilot":  # item 0 is home there
+        body.insert(0, (mav.MAV_CMD_NAV_WAYPOINT, (0, 0, 0, 0), 0, 0, 0.0))
+    items = [wp(k, c, p, n, e, z) for k, (c, p, n, e, z) in enumerate(body)]
     stop = threading.Event()
     thread = threading.Thread(target=sim.run, kwargs={"speedup": 4.0, "stop": stop}, daemon=True)
     thread.start()
@@ -337,6 +345,10 @@ def test_mavsdk_uploads_downloads_and_flies_a_mission_with_spray() -> None:
             system = await sdk.first_autopilot(timeout_s=10)
             assert system is not None
             tel, act, mis = TelemetryAsync(system), ActionAsync(system), MissionRawAsync(system)
+            if flavor == "ardupilot":
+                await tel.set_rate_health(1.0)
+                await tel.set_rate_position(5.0)
+                await tel.set_rate_gps_info(1.0)
             async for ok in tel.subscribe_health_all_ok():
                 if ok:
                     break

@@ -240,6 +240,7 @@ class SimAutopilot:
         dt = 1.0 / self.config.physics_hz
         missions.tick(self, self.mission)
         self._control()
+        self.body.config.max_speed_m_s = self.params["MPC_XY_VEL_MAX"]
         self.body.step(dt, self.target, self.landed)
         self.t_s += dt
         if self.armed and not self.landed:

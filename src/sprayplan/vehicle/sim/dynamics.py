@@ -3,7 +3,7 @@
 The controller follows a target position, velocity feed-forward and acceleration
 feed-forward (what an offboard setpoint or an autopilot mode provides) with a PD law,
 limits the commanded acceleration and speed, and the vehicle's acceleration follows the
-command with a first-order lag: close enough to a tuned PX4 or ArduPilot position
+command with a first-order lag and a jerk limit: close enough to a tuned PX4 or ArduPilot position
 controller for tracking and timing tests, simple enough to run at 100 Hz in Python.
 """
 
@@ -26,6 +26,7 @@ class DynamicsConfig:
     kp: float = 4.0  # 1/s^2 position gain
     kd: float = 4.0  # 1/s velocity gain (critically damped)
     lag_s: float = 0.08  # acceleration response lag
+    max_jerk_m_s3: float = 20.0  # how fast the acceleration may change
     wind_m_s: tuple[float, float] = (0.0, 0.0)  # steady wind (north, east)
     gust_m_s: float = 0.0  # gust strength (random walk)
     noise_m: float = 0.0  # position-estimate noise (1 sigma)
@@ -65,7 +66,11 @@ class PointMass:
             cmd[:2] *= c.max_accel_m_s2 / horizontal
         cmd[2] = float(np.clip(cmd[2], -c.max_accel_m_s2, c.max_accel_m_s2))
         alpha = dt / (c.lag_s + dt)
-        self.accel_m_s2 += alpha * (cmd - self.accel_m_s2)
+        change = alpha * (cmd - self.accel_m_s2)
+        step = float(np.linalg.norm(change))
+        if step > c.max_jerk_m_s3 * dt:
+            change *= c.max_jerk_m_s3 * dt / step
+        self.accel_m_s2 += change
         if c.gust_m_s > 0:
             self.gust += self.rng.normal(0.0, c.gust_m_s * math.sqrt(dt), 3) - 0.5 * self.gust * dt
             self.gust[2] = 0.0
