@@ -7,7 +7,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from sprayplan.commands import plan, sim, validate
+from sprayplan.commands import dryrun, plan, sim, validate
 
 SubParsers = Any  # argparse._SubParsersAction is private
 
@@ -31,4 +31,5 @@ COMMANDS = (
     Command("validate", validate.HELP, validate.add_arguments, validate.run),
     Command("plan", plan.HELP, plan.add_arguments, plan.run),
     Command("sim", sim.HELP, sim.add_arguments, sim.run),
+    Command("dry-run", dryrun.HELP, dryrun.add_arguments, dryrun.run),
 )

@@ -251,6 +251,10 @@ class SimAutopilot:
             self.truth.append((self.t_s, *p, *v, self.spray_fraction(self.t_s)))
         self._telemetry()
 
+    def truth_array(self) -> np.ndarray:
+        """(K, 8) truth rows: t_s, north, east, down, vn, ve, vd, spray."""
+        return np.asarray(self.truth, dtype=np.float64).reshape(-1, 8)
+
     def write_truth(self, path: Path) -> None:
         """truth.csv: the true track and the true spray on the ground (atomic)."""
         with atomic_open(path) as handle:

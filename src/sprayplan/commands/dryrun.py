@@ -1,0 +1,143 @@
+"""``sprayplan dry-run MISSION``: plan, fly against the built-in simulator, score the flight.
+
+Plans the mission (the files of ``sprayplan plan``), starts the simulated autopilot in this
+process on a free loopback UDP port, flies the plan through the same MAVSDK code as a real
+vehicle (:mod:`sprayplan.vehicle.offboard`), and writes into the output folder the plan,
+the flight log (``flight/telemetry.csv``, ``flight/events.json``), the simulator's
+``truth.csv`` and ``asflown.json`` (coverage by the true track while the spray was really
+on, overspray, no-spray intrusion, cross-track error, flight time against the plan). The
+simulator is stopped and the files are written on every exit path, Ctrl-C included.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import socket
+import threading
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.table import Table
+
+from sprayplan.asflown import score, truth_in_mission_frame
+from sprayplan.commands.plan import load, write_outputs
+from sprayplan.commands.sim import parse_faults
+from sprayplan.coverage import plan_coverage
+from sprayplan.errors import VehicleError
+from sprayplan.flight_path import plan_flight_path
+from sprayplan.io import write_json_atomic
+from sprayplan.mission.model import MissionSpec
+from sprayplan.output.numbers import clean
+from sprayplan.setpoints import FlightSchedule, build_schedule
+from sprayplan.vehicle.offboard import FlightLog, fly_offboard
+from sprayplan.vehicle.sim import SimAutopilot, SimConfig, udp_link
+
+HELP = "plan a mission and fly it against the built-in simulated autopilot, then score it"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("mission", type=Path, metavar="MISSION")
+    parser.add_argument("--out", type=Path, default=None, help="default: out/<mission>-dryrun")
+    parser.add_argument("--flavor", choices=("px4", "ardupilot"), default=None)
+    parser.add_argument("--speedup", type=float, default=10.0, help="simulated s per wall s")
+    parser.add_argument("--faults", default="", help="simulator faults (see sprayplan sim)")
+    parser.add_argument("--no-plot", action="store_true", help="skip the plots")
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def sim_config(spec: MissionSpec, flavor: str, faults: str) -> SimConfig:
+    lon, lat = spec.frame.to_geodetic([spec.home_m])[0]
+    return SimConfig(
+        flavor=flavor,  # type: ignore[arg-type]
+        home_lat_deg=float(lat),
+        home_lon_deg=float(lon),
+        home_alt_amsl_m=spec.frame.alt_amsl_m,
+        spray_actuator=spec.spray.actuator,
+        spray_on_value=spec.spray.on_value,
+        spray_off_value=spec.spray.off_value,
+        nozzle_latency_s=spec.spray.latency_s,
+        faults=parse_faults(faults),
+    )
+
+
+async def _fly(
+    spec: MissionSpec,
+    schedule: FlightSchedule,
+    sim: SimAutopilot,
+    port: int,
+    out: Path,
+    speedup: float,
+) -> None:
+    import mavsdk
+    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+
+    mavsdk.log_subscribe(lambda *_: True)  # MAVSDK's own log stays out of the terminal
+    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    log = FlightLog(out / "flight")
+    try:
+        async with Mavsdk(config) as sdk:
+            await sdk.add_any_connection(f"udpin://127.0.0.1:{port}")
+            system = await sdk.first_autopilot(timeout_s=15)
+            if system is None:
+                raise VehicleError("the simulated autopilot did not answer within 15 s")
+            await fly_offboard(
+                system, spec, schedule, log, speedup, ardupilot=sim.config.flavor == "ardupilot"
+            )
+    finally:
+        log.finish()
+
+
+def run(args: argparse.Namespace) -> int:
+    spec = load(args.mission)
+    out: Path = args.out or Path("out") / f"{args.mission.stem}-dryrun"
+    console = Console(stderr=True)
+    plan = plan_coverage(spec)
+    path = plan_flight_path(plan)
+    write_outputs(plan, path, out, plot=not args.no_plot)
+    schedule = build_schedule(spec, path)
+    flavor = args.flavor or spec.flight.autopilot
+    port = _free_port()
+    sim = SimAutopilot(sim_config(spec, flavor, args.faults), udp_link(f"udpout:127.0.0.1:{port}"))
+    stop = threading.Event()
+    thread = threading.Thread(
+        target=sim.run, kwargs={"speedup": args.speedup, "stop": stop}, daemon=True
+    )
+    console.print(
+        f"dry run: {spec.name} on the simulated {flavor} autopilot at {args.speedup:g}x "
+        f"(planned flight {schedule.duration_s:.0f} s)",
+        highlight=False,
+    )
+    thread.start()
+    try:
+        asyncio.run(_fly(spec, schedule, sim, port, out, args.speedup))
+    finally:
+        stop.set()
+        thread.join(10)
+        sim.write_truth(out / "truth.csv")
+    truth = truth_in_mission_frame(sim.truth_array(), spec.home_m)
+    result = score(plan, path, schedule, truth)
+    write_json_atomic(out / "asflown.json", clean(result))
+    Console().print(_table(spec.name, out, result))
+    return 0
+
+
+def _table(name: str, out: Path, r: dict[str, Any]) -> Table:
+    table = Table(title=f"{name}: dry run written to {out}", show_header=False)
+    table.add_column(style="bold")
+    table.add_column(justify="right")
+    table.add_row("as-flown coverage", f"{r['asflown_coverage_ratio']:.4f}")
+    table.add_row("no-spray intrusion", f"{r['no_spray_intrusion_m2']:.2f} m²")
+    table.add_row("overspray", f"{r['overspray_area_m2']:.1f} m²")
+    table.add_row("max cross-track", f"{r['max_cross_track_m']:.2f} m")
+    table.add_row("spray on over transits", f"{r['spray_on_over_transit_s']:.1f} s")
+    table.add_row(
+        "flight time", f"{r['flight_time_s']:.0f} s (planned {r['planned_flight_time_s']:.0f} s)"
+    )
+    return table

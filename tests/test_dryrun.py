@@ -1,0 +1,59 @@
+"""``sprayplan dry-run``: the whole chain against the simulator, scored from its truth."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from sprayplan.cli import main
+from tests.conftest import MISSIONS
+
+ASFLOWN_KEYS = {
+    "asflown_coverage_ratio",
+    "overspray_area_m2",
+    "no_spray_intrusion_m2",
+    "max_cross_track_m",
+    "flight_time_s",
+    "planned_flight_time_s",
+    "spray_on_over_transit_s",
+}
+
+
+@pytest.mark.timeout(180)
+@pytest.mark.parametrize("name", ["nospray", "geodetic"])  # px4 and ardupilot
+def test_dry_run_covers_the_target_and_keeps_out_of_no_spray(name: str, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    assert (
+        main(
+            [
+                "dry-run",
+                str(MISSIONS / f"{name}.yaml"),
+                "--out",
+                str(out),
+                "--speedup",
+                "25",
+                "--no-plot",
+            ]
+        )
+        == 0
+    )
+    result = json.loads((out / "asflown.json").read_text())
+    assert result.keys() >= ASFLOWN_KEYS
+    assert result["asflown_coverage_ratio"] >= 0.999
+    assert result["no_spray_intrusion_m2"] == 0.0
+    assert result["spray_on_over_transit_s"] <= 1.0
+    assert result["max_cross_track_m"] <= 0.3  # the tracking tolerance
+    assert result["flight_time_s"] == pytest.approx(result["planned_flight_time_s"], rel=0.1)
+    for name_ in (
+        "plan.json",
+        "setpoints.csv",
+        "truth.csv",
+        "flight/telemetry.csv",
+        "flight/events.json",
+    ):
+        assert (out / name_).stat().st_size > 0
+    events = [e["event"] for e in json.loads((out / "flight" / "events.json").read_text())]
+    assert events.index("arm") < events.index("offboard_start") < events.index("stream_done")
+    assert "disarmed" in events
