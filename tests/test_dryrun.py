@@ -25,20 +25,8 @@ ASFLOWN_KEYS = {
 @pytest.mark.parametrize("name", ["nospray", "geodetic"])  # px4 and ardupilot
 def test_dry_run_covers_the_target_and_keeps_out_of_no_spray(name: str, tmp_path: Path) -> None:
     out = tmp_path / "run"
-    assert (
-        main(
-            [
-                "dry-run",
-                str(MISSIONS / f"{name}.yaml"),
-                "--out",
-                str(out),
-                "--speedup",
-                "25",
-                "--no-plot",
-            ]
-        )
-        == 0
-    )
+    args = ["dry-run", str(MISSIONS / f"{name}.yaml"), "--out", str(out), "--mode", "offboard"]
+    assert main([*args, "--speedup", "8", "--no-plot"]) == 0
     result = json.loads((out / "asflown.json").read_text())
     assert result.keys() >= ASFLOWN_KEYS
     assert result["asflown_coverage_ratio"] >= 0.999
@@ -57,3 +45,16 @@ def test_dry_run_covers_the_target_and_keeps_out_of_no_spray(name: str, tmp_path
     events = [e["event"] for e in json.loads((out / "flight" / "events.json").read_text())]
     assert events.index("arm") < events.index("offboard_start") < events.index("stream_done")
     assert "disarmed" in events
+
+
+@pytest.mark.timeout(120)
+def test_dry_run_in_mission_mode_uploads_verifies_and_flies(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    args = ["dry-run", str(MISSIONS / "geodetic.yaml"), "--out", str(out), "--mode", "mission"]
+    assert main([*args, "--speedup", "8", "--no-plot"]) == 0
+    result = json.loads((out / "asflown.json").read_text())
+    # an autopilot's own waypoint navigation cuts corners: looser than offboard, still covered
+    assert result["asflown_coverage_ratio"] >= 0.99
+    events = [e["event"] for e in json.loads((out / "flight" / "events.json").read_text())]
+    assert events.index("upload") < events.index("verified") < events.index("mission_start")
+    assert "mission_done" in events and "disarmed" in events

@@ -24,13 +24,15 @@ from rich.table import Table
 from sprayplan.asflown import score, truth_in_mission_frame
 from sprayplan.commands.plan import load, write_outputs
 from sprayplan.commands.sim import parse_faults
-from sprayplan.coverage import plan_coverage
+from sprayplan.coverage import CoveragePlan, plan_coverage
 from sprayplan.errors import VehicleError
 from sprayplan.flight_path import plan_flight_path
 from sprayplan.io import write_json_atomic
 from sprayplan.mission.model import MissionSpec
+from sprayplan.mission_items import mission_items
 from sprayplan.output.numbers import clean
 from sprayplan.setpoints import FlightSchedule, build_schedule
+from sprayplan.vehicle.mission_flight import fly_mission
 from sprayplan.vehicle.offboard import FlightLog, fly_offboard
 from sprayplan.vehicle.sim import SimAutopilot, SimConfig, udp_link
 
@@ -43,6 +45,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--flavor", choices=("px4", "ardupilot"), default=None)
     parser.add_argument("--speedup", type=float, default=10.0, help="simulated s per wall s")
     parser.add_argument("--faults", default="", help="simulator faults (see sprayplan sim)")
+    parser.add_argument(
+        "--mode", choices=("offboard", "mission"), default=None, help="default: flight.mode"
+    )
     parser.add_argument("--no-plot", action="store_true", help="skip the plots")
 
 
@@ -68,13 +73,15 @@ def sim_config(spec: MissionSpec, flavor: str, faults: str) -> SimConfig:
 
 
 async def _fly(
-    spec: MissionSpec,
+    plan: CoveragePlan,
     schedule: FlightSchedule,
     sim: SimAutopilot,
     port: int,
     out: Path,
     speedup: float,
+    mode: str,
 ) -> None:
+    spec = plan.spec
     import mavsdk
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 
@@ -87,9 +94,18 @@ async def _fly(
             system = await sdk.first_autopilot(timeout_s=15)
             if system is None:
                 raise VehicleError("the simulated autopilot did not answer within 15 s")
-            await fly_offboard(
-                system, spec, schedule, log, speedup, ardupilot=sim.config.flavor == "ardupilot"
-            )
+            if mode == "mission":
+                await fly_mission(system, spec, mission_items(plan), log)
+            else:
+                await fly_offboard(
+                    system,
+                    spec,
+                    schedule,
+                    log,
+                    speedup,
+                    ardupilot=sim.config.flavor == "ardupilot",
+                    vehicle_clock=lambda: sim.t_s,
+                )
     finally:
         log.finish()
 
@@ -116,7 +132,8 @@ def run(args: argparse.Namespace) -> int:
     )
     thread.start()
     try:
-        asyncio.run(_fly(spec, schedule, sim, port, out, args.speedup))
+        mode = args.mode or spec.flight.mode
+        asyncio.run(_fly(plan, schedule, sim, port, out, args.speedup, mode))
     finally:
         stop.set()
         thread.join(10)

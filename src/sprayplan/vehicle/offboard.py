@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import asyncio
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,7 +31,11 @@ import numpy as np
 from sprayplan.errors import VehicleError
 from sprayplan.io import write_json_atomic
 from sprayplan.mission.model import MissionSpec
+from sprayplan.output.numbers import clean
 from sprayplan.setpoints import FlightSchedule
+
+#: Attempts per spray command before the flight is aborted (each is MAVSDK's own retries).
+SPRAY_ATTEMPTS = 3
 
 TELEMETRY_HEADER = "t_s,north_m,east_m,down_m,vn_m_s,ve_m_s,vd_m_s,armed,mode,battery"
 
@@ -64,7 +69,7 @@ class FlightLog:
             self._rows.flush()
             self._rows.close()
             self._telemetry.replace(self.folder / "telemetry.csv")
-        write_json_atomic(self.folder / "events.json", self.events)
+        write_json_atomic(self.folder / "events.json", clean(self.events))
 
 
 def actuator_value(spec: MissionSpec, fraction: float, ardupilot: bool = False) -> float:
@@ -83,8 +88,15 @@ async def fly_offboard(
     log: FlightLog,
     clock_speedup: float = 1.0,
     ardupilot: bool = False,
+    vehicle_clock: Callable[[], float] | None = None,
 ) -> None:
-    """Fly ``schedule`` on ``system`` (see the module docstring)."""
+    """Fly ``schedule`` on ``system`` (see the module docstring).
+
+    ``vehicle_clock`` (seconds) paces the stream when the vehicle's time is not the wall
+    clock's: the in-process simulator passes its own, so a loaded machine slows the whole
+    flight down instead of letting the setpoints run ahead of the vehicle.
+    """
+    clock = vehicle_clock or (lambda: time.monotonic() * clock_speedup)
     from mavsdk.asyncio.plugins.action import ActionAsync
     from mavsdk.asyncio.plugins.offboard import (
         AccelerationNed,
@@ -107,7 +119,14 @@ async def fly_offboard(
     async def spray(fraction: float) -> None:
         nonlocal spray_on
         value = actuator_value(spec, fraction, ardupilot)
-        await act.set_actuator(spec.spray.actuator, value)
+        for attempt in range(SPRAY_ATTEMPTS):
+            try:
+                await act.set_actuator(spec.spray.actuator, value)
+                break
+            except Exception as exc:  # a lost ack: MAVSDK's retries are used up, try again
+                log.event("spray_retry", fraction=fraction, attempt=attempt + 1, why=str(exc))
+                if attempt + 1 == SPRAY_ATTEMPTS:
+                    raise
         spray_on = fraction > 0
         log.event("spray", fraction=fraction, value=value)
 
@@ -150,9 +169,9 @@ async def fly_offboard(
         commands = list(schedule.commands)
         next_cmd = 0
         times = schedule.t_s
-        start = time.monotonic() - times[k] / clock_speedup  # plan time of now is times[k]
+        start = clock() - times[k]  # plan time of now is times[k]
         while k < len(times):
-            now_s = (time.monotonic() - start) * clock_speedup
+            now_s = clock() - start
             # a late tick skips ahead to the setpoint of now
             while k + 1 < len(times) and times[k + 1] <= now_s:
                 k += 1
@@ -162,8 +181,8 @@ async def fly_offboard(
                 next_cmd += 1
             if k == len(times) - 1:
                 break
-            wake = start + times[k + 1] / clock_speedup
-            await asyncio.sleep(max(0.0, wake - time.monotonic()))
+            # sleep until the next setpoint is due (vehicle time, slept in wall time)
+            await asyncio.sleep(max(0.0, (times[k + 1] - (clock() - start)) / clock_speedup))
         log.event("stream_done", setpoints=k + 1)
     except (asyncio.CancelledError, KeyboardInterrupt):
         log.event("aborted", why="interrupted")
