@@ -58,3 +58,36 @@ def test_dry_run_in_mission_mode_uploads_verifies_and_flies(tmp_path: Path) -> N
     events = [e["event"] for e in json.loads((out / "flight" / "events.json").read_text())]
     assert events.index("upload") < events.index("verified") < events.index("mission_start")
     assert "mission_done" in events and "disarmed" in events
+
+
+@pytest.mark.timeout(90)
+def test_fly_checks_health_shows_the_summary_and_respects_a_no(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import threading
+
+    from sprayplan.commands.dryrun import _free_port, sim_config
+    from sprayplan.mission import load_mission
+    from sprayplan.vehicle.sim import SimAutopilot, udp_link
+
+    mission = MISSIONS / "nospray.yaml"
+    spec = load_mission(mission)
+    port = _free_port()
+    sim = SimAutopilot(sim_config(spec, "px4", ""), udp_link(f"udpout:127.0.0.1:{port}"))
+    stop = threading.Event()
+    thread = threading.Thread(target=sim.run, kwargs={"stop": stop}, daemon=True)
+    thread.start()
+    monkeypatch.setattr("builtins.input", lambda _prompt: "n")
+    try:
+        out = tmp_path / "flight"
+        args = ["fly", str(mission), "--connect", f"udpin://127.0.0.1:{port}", "--out", str(out)]
+        assert main(args) == 0
+    finally:
+        stop.set()
+        thread.join(5)
+    err = capsys.readouterr().err
+    assert "ok  global position" in err and "ok  armable" in err
+    assert "to spray" in err and "not flown" in err
+    events = [e["event"] for e in json.loads((out / "flight" / "events.json").read_text())]
+    assert events == ["cancelled_by_operator"]
+    assert not sim.armed and (out / "plan" / "plan.json").exists()

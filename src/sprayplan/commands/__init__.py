@@ -7,7 +7,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from sprayplan.commands import dryrun, plan, sim, validate
+from sprayplan.commands import dryrun, fly, plan, sim, validate
 
 SubParsers = Any  # argparse._SubParsersAction is private
 
@@ -32,4 +32,5 @@ COMMANDS = (
     Command("plan", plan.HELP, plan.add_arguments, plan.run),
     Command("sim", sim.HELP, sim.add_arguments, sim.run),
     Command("dry-run", dryrun.HELP, dryrun.add_arguments, dryrun.run),
+    Command("fly", fly.HELP, fly.add_arguments, fly.run),
 )

@@ -1,0 +1,135 @@
+"""``sprayplan fly MISSION --connect URL``: fly a mission on a real vehicle through MAVSDK.
+
+Plans the mission (files in ``DIR/plan``), connects, waits for each health check with a
+status line, shows the pre-flight summary and asks for confirmation unless ``--yes``, then
+flies offboard or as an uploaded mission (``--mode``, default ``flight.mode``) with the
+code the dry run uses. The flight log goes to ``DIR/flight`` on every exit path; Ctrl-C
+turns the spray off first, then holds and lands.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import sys
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+
+from sprayplan.commands.plan import load, write_outputs
+from sprayplan.coverage import plan_coverage
+from sprayplan.errors import VehicleError
+from sprayplan.flight_path import plan_flight_path
+from sprayplan.mission_items import mission_items
+from sprayplan.setpoints import build_schedule
+from sprayplan.vehicle.mission_flight import fly_mission
+from sprayplan.vehicle.offboard import FlightLog, fly_offboard
+
+HELP = "fly a mission on a vehicle through MAVSDK (offboard or as an uploaded mission)"
+
+HEALTH_CHECKS = (
+    ("is_gyrometer_calibration_ok", "gyroscope"),
+    ("is_accelerometer_calibration_ok", "accelerometer"),
+    ("is_magnetometer_calibration_ok", "magnetometer"),
+    ("is_local_position_ok", "local position"),
+    ("is_global_position_ok", "global position"),
+    ("is_home_position_ok", "home position"),
+    ("is_armable", "armable"),
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("mission", type=Path, metavar="MISSION")
+    parser.add_argument("--connect", default=None, help="MAVSDK URL (default: flight.connection)")
+    parser.add_argument("--out", type=Path, default=None, help="default: out/<mission>-flight")
+    parser.add_argument("--autopilot", choices=("px4", "ardupilot"), default=None)
+    parser.add_argument("--mode", choices=("offboard", "mission"), default=None)
+    parser.add_argument("--yes", action="store_true", help="do not ask before arming")
+
+
+async def wait_healthy(tel: Any, console: Console, timeout_s: float = 60.0) -> None:
+    """A status line per health check as it changes; VehicleError naming what never came."""
+    shown: dict[str, bool] = {}
+    health = None
+
+    async def watch() -> None:
+        nonlocal health
+        async for health in tel.subscribe_health():
+            for attr, label in HEALTH_CHECKS:
+                ok = bool(getattr(health, attr))
+                if shown.get(attr) != ok:
+                    shown[attr] = ok
+                    console.print(f"  {'ok ' if ok else '.. '} {label}", highlight=False)
+            if all(shown.get(a) for a, _ in HEALTH_CHECKS):
+                return
+
+    try:
+        await asyncio.wait_for(watch(), timeout_s)
+    except TimeoutError as exc:
+        missing = [label for attr, label in HEALTH_CHECKS if not shown.get(attr)]
+        raise VehicleError(f"not ready after {timeout_s:g} s: {', '.join(missing)}") from exc
+
+
+def run(args: argparse.Namespace) -> int:
+    spec = load(args.mission)
+    out: Path = args.out or Path("out") / f"{args.mission.stem}-flight"
+    console = Console(stderr=True)
+    plan = plan_coverage(spec)
+    path = plan_flight_path(plan)
+    report = write_outputs(plan, path, out / "plan", plot=False)
+    schedule = build_schedule(spec, path)
+    mode = args.mode or spec.flight.mode
+    autopilot = args.autopilot or spec.flight.autopilot
+    url = args.connect or spec.flight.connection
+    mission = mission_items(plan) if mode == "mission" else None
+
+    async def go() -> None:
+        import mavsdk
+        from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+        from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+        mavsdk.log_subscribe(lambda *_: True)
+        config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+        log = FlightLog(out / "flight")
+        try:
+            async with Mavsdk(config) as sdk:
+                await sdk.add_any_connection(url)
+                console.print(f"connecting to {url} ...", highlight=False)
+                system = await sdk.first_autopilot(timeout_s=30)
+                if system is None:
+                    raise VehicleError(
+                        f"no autopilot answered on {url} within 30 s; check the link"
+                    )
+                tel = TelemetryAsync(system)
+                if autopilot == "ardupilot":
+                    await tel.set_rate_health(1.0)
+                console.print("waiting for the vehicle:", highlight=False)
+                await wait_healthy(tel, console)
+                battery = await tel.battery()
+                console.print(
+                    f"{spec.name}: {report['target_area_m2']:.0f} m² to spray, flight "
+                    f"{report['flight_time_s']:.0f} s ({mode}), liquid "
+                    f"{report['liquid_l'] or 0:.1f} L, battery {battery.remaining_percent:.0f} %",
+                    highlight=False,
+                )
+                if not args.yes:
+                    answer = await asyncio.get_running_loop().run_in_executor(
+                        None, lambda: input("arm and fly? [y/N] ")
+                    )
+                    if answer.strip().lower() not in ("y", "yes"):
+                        log.event("cancelled_by_operator")
+                        console.print("not flown", highlight=False)
+                        return
+                if mission is not None:
+                    await fly_mission(system, spec, mission, log)
+                else:
+                    await fly_offboard(
+                        system, spec, schedule, log, ardupilot=autopilot == "ardupilot"
+                    )
+        finally:
+            log.finish()
+
+    asyncio.run(go())
+    print(f"flight log in {out / 'flight'}", file=sys.stderr)
+    return 0
