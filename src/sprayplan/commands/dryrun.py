@@ -27,10 +27,11 @@ from sprayplan.commands.sim import parse_faults
 from sprayplan.coverage import CoveragePlan, plan_coverage
 from sprayplan.errors import VehicleError
 from sprayplan.flight_path import plan_flight_path
-from sprayplan.io import write_json_atomic
+from sprayplan.io import write_bytes_atomic, write_json_atomic
 from sprayplan.mission.model import MissionSpec
 from sprayplan.mission_items import mission_items
 from sprayplan.output.numbers import clean
+from sprayplan.output.plot import asflown_figure_png
 from sprayplan.setpoints import FlightSchedule, build_schedule
 from sprayplan.vehicle.mission_flight import fly_mission
 from sprayplan.vehicle.offboard import FlightLog, fly_offboard
@@ -141,6 +142,8 @@ def run(args: argparse.Namespace) -> int:
     truth = truth_in_mission_frame(sim.truth_array(), spec.home_m)
     result = score(plan, path, schedule, truth)
     write_json_atomic(out / "asflown.json", clean(result))
+    if not args.no_plot:
+        write_bytes_atomic(out / "asflown.png", asflown_figure_png(plan, path, truth))
     Console().print(_table(spec.name, out, result))
     return 0
 

@@ -147,3 +147,39 @@ def profile_figure_png(spec: MissionSpec, schedule: FlightSchedule) -> bytes:
 
 def write_profile_png(spec: MissionSpec, schedule: FlightSchedule, file: Path) -> None:
     write_bytes_atomic(file, profile_figure_png(spec, schedule))
+
+
+def asflown_figure_png(plan: CoveragePlan, path: FlightPath, truth_mission: np.ndarray) -> bytes:
+    """Planned trajectory against the true track, with the area the true spray covered."""
+    spec = plan.spec
+    fig, ax = plt.subplots(figsize=(10, 8), dpi=110)
+    _patch(ax, spec.field, facecolor="#f4f1e8", edgecolor="#6b5d3f", lw=1.2)
+    for z in spec.no_spray_zones:
+        _patch(ax, z.polygon.buffer(z.buffer_m), facecolor="#dbe9f7", edgecolor="#7aa7d6", lw=0.6)
+    for a in spec.obstacles:
+        _patch(ax, a.polygon, facecolor="#555555", edgecolor="#222222", lw=0.8)
+    _patch(ax, plan.sprayable, facecolor="#cde8c4", edgecolor="#4c8a3f", lw=0.5)
+    xy = truth_mission[:, [2, 1]]
+    on = truth_mission[:, 7] > 0
+    edges = np.flatnonzero(np.diff(np.r_[0, on.astype(int), 0]))
+    lines = [xy[a:b] for a, b in zip(edges[0::2], edges[1::2], strict=True) if b > a]
+    _patch(
+        ax,
+        footprint_of(lines, spec.vehicle.spray_radius_m),
+        facecolor="#8fd3c8",
+        edgecolor="none",
+        alpha=0.45,
+    )
+    traj = path.trajectory
+    planned = traj.evaluate(np.linspace(0.0, traj.duration_s, int(traj.duration_s * 10) + 2))
+    ax.plot(planned[:, 0], planned[:, 1], color="#7d7d7d", lw=0.8, ls="--", label="planned")
+    ax.plot(xy[:, 0], xy[:, 1], color="#0d47a1", lw=0.7, label="flown (truth)")
+    ax.set_aspect("equal")
+    ax.autoscale_view()
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(f"{spec.name}: planned and flown, and what the spray covered")
+    buf = io.BytesIO()
+    fig.tight_layout()
+    fig.savefig(buf, format="png", metadata={"Software": None})
+    plt.close(fig)
+    return buf.getvalue()
