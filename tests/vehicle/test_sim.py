@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import math
 import socket
 import threading
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -160,6 +162,21 @@ def test_land_then_disarm_after_touchdown() -> None:
 
 
 # --- through the real MAVSDK ----------------------------------------------------------
+
+
+@contextlib.contextmanager
+def running(sim: SimAutopilot, speedup: float = 2.0) -> Iterator[SimAutopilot]:
+    """The simulator stepping in a thread for the duration of the block."""
+    stop = threading.Event()
+    thread = threading.Thread(
+        target=sim.run, kwargs={"speedup": speedup, "stop": stop}, daemon=True
+    )
+    thread.start()
+    try:
+        yield sim
+    finally:
+        stop.set()
+        thread.join(5)
 
 
 def free_port() -> int:
@@ -451,12 +468,7 @@ def test_mavsdk_raw_connection_in_process_refusal_carries_the_reason() -> None:
             sim = SimAutopilot(
                 SimConfig(faults=Faults(refuse_arming="pre-arm check failed")), RawLink(sdk._mavsdk)
             )
-            stop = threading.Event()
-            thread = threading.Thread(
-                target=sim.run, kwargs={"speedup": 2.0, "stop": stop}, daemon=True
-            )
-            thread.start()
-            try:
+            with running(sim):
                 system = await sdk.first_autopilot(timeout_s=10)
                 assert system is not None
                 tel, act = TelemetryAsync(system), ActionAsync(system)
@@ -466,9 +478,6 @@ def test_mavsdk_raw_connection_in_process_refusal_carries_the_reason() -> None:
                 with pytest.raises(ActionError, match="DENIED"):
                     await act.arm()
                 texts.extend(sim.statustexts)
-            finally:
-                stop.set()
-                thread.join(5)
 
     asyncio.run(asyncio.wait_for(fly(), 40))
     assert any("pre-arm check failed" in t for t in texts)
@@ -490,12 +499,7 @@ def test_mavsdk_upload_beyond_the_vehicle_storage_is_refused() -> None:
             await sdk.add_any_connection("raw://")
             sim = SimAutopilot(SimConfig(), RawLink(sdk._mavsdk))
             sim.params["MIS_ITEM_LIMIT"] = 10
-            stop = threading.Event()
-            thread = threading.Thread(
-                target=sim.run, kwargs={"speedup": 2.0, "stop": stop}, daemon=True
-            )
-            thread.start()
-            try:
+            with running(sim):
                 system = await sdk.first_autopilot(timeout_s=10)
                 assert system is not None
                 items = [
@@ -519,9 +523,6 @@ def test_mavsdk_upload_beyond_the_vehicle_storage_is_refused() -> None:
                 with pytest.raises(MissionRawError) as refused:
                     await MissionRawAsync(system).upload_mission(items)
                 return str(refused.value)
-            finally:
-                stop.set()
-                thread.join(5)
 
     message = asyncio.run(asyncio.wait_for(upload(), 40))
     assert "TOO_MANY_MISSION_ITEMS" in message or "NO_SPACE" in message

@@ -22,17 +22,16 @@ from rich.console import Console
 from rich.table import Table
 
 from sprayplan.asflown import score, truth_in_mission_frame
-from sprayplan.commands.plan import load, write_outputs
+from sprayplan.commands.plan import prepare
 from sprayplan.commands.sim import parse_faults
-from sprayplan.coverage import CoveragePlan, plan_coverage
+from sprayplan.coverage import CoveragePlan
 from sprayplan.errors import VehicleError
-from sprayplan.flight_path import plan_flight_path
 from sprayplan.io import write_bytes_atomic, write_json_atomic
 from sprayplan.mission.model import MissionSpec
 from sprayplan.mission_items import mission_items
 from sprayplan.output.numbers import clean
 from sprayplan.output.plot import asflown_figure_png
-from sprayplan.setpoints import FlightSchedule, build_schedule
+from sprayplan.setpoints import FlightSchedule
 from sprayplan.vehicle.mission_flight import fly_mission
 from sprayplan.vehicle.offboard import FlightLog, fly_offboard
 from sprayplan.vehicle.sim import SimAutopilot, SimConfig, udp_link
@@ -112,13 +111,10 @@ async def _fly(
 
 
 def run(args: argparse.Namespace) -> int:
-    spec = load(args.mission)
     out: Path = args.out or Path("out") / f"{args.mission.stem}-dryrun"
     console = Console(stderr=True)
-    plan = plan_coverage(spec)
-    path = plan_flight_path(plan)
-    write_outputs(plan, path, out, plot=not args.no_plot)
-    schedule = build_schedule(spec, path)
+    ready = prepare(args.mission, out, plot=not args.no_plot)
+    spec, plan, path, schedule = ready.spec, ready.plan, ready.path, ready.schedule
     flavor = args.flavor or spec.flight.autopilot
     port = _free_port()
     sim = SimAutopilot(sim_config(spec, flavor, args.faults), udp_link(f"udpout:127.0.0.1:{port}"))

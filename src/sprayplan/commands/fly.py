@@ -17,12 +17,9 @@ from typing import Any
 
 from rich.console import Console
 
-from sprayplan.commands.plan import load, write_outputs
-from sprayplan.coverage import plan_coverage
+from sprayplan.commands.plan import prepare
 from sprayplan.errors import VehicleError
-from sprayplan.flight_path import plan_flight_path
 from sprayplan.mission_items import mission_items
-from sprayplan.setpoints import build_schedule
 from sprayplan.vehicle.mission_flight import fly_mission
 from sprayplan.vehicle.offboard import FlightLog, fly_offboard
 
@@ -72,13 +69,10 @@ async def wait_healthy(tel: Any, console: Console, timeout_s: float = 60.0) -> N
 
 
 def run(args: argparse.Namespace) -> int:
-    spec = load(args.mission)
     out: Path = args.out or Path("out") / f"{args.mission.stem}-flight"
     console = Console(stderr=True)
-    plan = plan_coverage(spec)
-    path = plan_flight_path(plan)
-    report = write_outputs(plan, path, out / "plan", plot=False)
-    schedule = build_schedule(spec, path)
+    ready = prepare(args.mission, out / "plan", plot=False)
+    spec, plan, report, schedule = ready.spec, ready.plan, ready.report, ready.schedule
     mode = args.mode or spec.flight.mode
     autopilot = args.autopilot or spec.flight.autopilot
     url = args.connect or spec.flight.connection

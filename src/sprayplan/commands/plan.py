@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +32,7 @@ from sprayplan.output.mission_files import write_mission_files
 from sprayplan.output.plan_json import write_plan_json
 from sprayplan.output.plot import write_plan_png, write_profile_png
 from sprayplan.output.report import write_report
-from sprayplan.setpoints import build_schedule, spray_intervals
+from sprayplan.setpoints import FlightSchedule, build_schedule, spray_intervals
 
 HELP = "plan a mission: convex pieces, strips, route; write plan.json, report.json, maps"
 
@@ -79,6 +80,26 @@ class _Progress:
     def close(self) -> None:
         if self._bar is not None:
             self._bar.stop()
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Prepared:
+    """A planned mission ready to fly: plan, trajectory, report and schedule."""
+
+    spec: MissionSpec
+    plan: CoveragePlan
+    path: FlightPath
+    report: dict[str, Any]
+    schedule: FlightSchedule
+
+
+def prepare(mission: Path, out: Path, plot: bool) -> Prepared:
+    """Load, plan and write the plan files into ``out``; the start of dry-run and fly."""
+    spec = load(mission)
+    plan = plan_coverage(spec)
+    path = plan_flight_path(plan)
+    report = write_outputs(plan, path, out, plot=plot)
+    return Prepared(spec, plan, path, report, build_schedule(spec, path))
 
 
 def load(mission: Path) -> MissionSpec:

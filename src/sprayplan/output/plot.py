@@ -15,6 +15,7 @@ import numpy as np
 import shapely
 from matplotlib.axes import Axes
 from matplotlib.collections import LineCollection
+from matplotlib.figure import Figure
 from matplotlib.patches import PathPatch
 from matplotlib.path import Path as MplPath
 from shapely.geometry import Polygon
@@ -26,6 +27,15 @@ from sprayplan.footprint import footprint_of, track_pieces
 from sprayplan.io import write_bytes_atomic
 from sprayplan.mission.model import MissionSpec
 from sprayplan.setpoints import FlightSchedule, spray_intervals
+
+
+def _png(fig: Figure) -> bytes:
+    """The figure as PNG bytes (no software tag, so equal plots give equal files)."""
+    buf = io.BytesIO()
+    fig.tight_layout()
+    fig.savefig(buf, format="png", metadata={"Software": None})
+    plt.close(fig)
+    return buf.getvalue()
 
 
 def _patch(ax: Axes, geom: BaseGeometry, **style: object) -> None:
@@ -101,11 +111,7 @@ def plan_figure_png(plan: CoveragePlan, path: FlightPath | None = None) -> bytes
         f"{spec.name}: {len(plan.pieces)} pieces, {plan.strip_count} strips, "
         f"spray {spray_m:.0f} m, transit {transit_m:.0f} m{flight}"
     )
-    buf = io.BytesIO()
-    fig.tight_layout()
-    fig.savefig(buf, format="png", metadata={"Software": None})
-    plt.close(fig)
-    return buf.getvalue()
+    return _png(fig)
 
 
 def write_plan_png(plan: CoveragePlan, file: Path, path: FlightPath | None = None) -> None:
@@ -138,11 +144,7 @@ def profile_figure_png(spec: MissionSpec, schedule: FlightSchedule) -> bytes:
         f"{spec.name}: flight {schedule.duration_s:.0f} s, spraying {schedule.spray_time_s:.0f} s "
         f"(shaded: liquid on the ground; the command leads by {spec.spray.latency_s:g} s)"
     )
-    buf = io.BytesIO()
-    fig.tight_layout()
-    fig.savefig(buf, format="png", metadata={"Software": None})
-    plt.close(fig)
-    return buf.getvalue()
+    return _png(fig)
 
 
 def write_profile_png(spec: MissionSpec, schedule: FlightSchedule, file: Path) -> None:
@@ -178,8 +180,4 @@ def asflown_figure_png(plan: CoveragePlan, path: FlightPath, truth_mission: np.n
     ax.autoscale_view()
     ax.legend(loc="upper right", fontsize=8)
     ax.set_title(f"{spec.name}: planned and flown, and what the spray covered")
-    buf = io.BytesIO()
-    fig.tight_layout()
-    fig.savefig(buf, format="png", metadata={"Software": None})
-    plt.close(fig)
-    return buf.getvalue()
+    return _png(fig)
