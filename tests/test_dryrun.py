@@ -45,6 +45,9 @@ def test_dry_run_covers_the_target_and_keeps_out_of_no_spray(name: str, tmp_path
     events = [e["event"] for e in json.loads((out / "flight" / "events.json").read_text())]
     assert events.index("arm") < events.index("offboard_start") < events.index("stream_done")
     assert "disarmed" in events
+    rows = (out / "flight" / "telemetry.csv").read_text().splitlines()
+    assert rows[0].endswith("armed,mode,battery")
+    assert any(r.split(",")[7:9] == ["1", "OFFBOARD"] for r in rows[1:])
 
 
 @pytest.mark.timeout(120)

@@ -246,19 +246,39 @@ async def _disarmed(tel: Any) -> None:
 
 
 async def _record(tel: Any, log: FlightLog, speedup: float) -> None:
-    async for pv in tel.subscribe_position_velocity_ned():
-        p, v = pv.position, pv.velocity
-        log.row(
-            [
-                round((time.monotonic() - log.started) * speedup, 3),
-                round(p.north_m, 3),
-                round(p.east_m, 3),
-                round(p.down_m, 3),
-                round(v.north_m_s, 3),
-                round(v.east_m_s, 3),
-                round(v.down_m_s, 3),
-                "",
-                "",
-                "",
-            ]
-        )
+    """Telemetry rows at the position rate, with the latest armed state, mode and battery."""
+    latest: dict[str, Any] = {"armed": "", "mode": "", "battery": ""}
+
+    async def follow(name: str, stream: Any, value: Any) -> None:
+        async for item in stream:
+            latest[name] = value(item)
+
+    side = [
+        asyncio.create_task(follow("armed", tel.subscribe_armed(), lambda a: int(bool(a)))),
+        asyncio.create_task(
+            follow("mode", tel.subscribe_flight_mode(), lambda m: getattr(m, "name", m))
+        ),
+        asyncio.create_task(
+            follow("battery", tel.subscribe_battery(), lambda b: round(b.remaining_percent, 1))
+        ),
+    ]
+    try:
+        async for pv in tel.subscribe_position_velocity_ned():
+            p, v = pv.position, pv.velocity
+            log.row(
+                [
+                    round((time.monotonic() - log.started) * speedup, 3),
+                    round(p.north_m, 3),
+                    round(p.east_m, 3),
+                    round(p.down_m, 3),
+                    round(v.north_m_s, 3),
+                    round(v.east_m_s, 3),
+                    round(v.down_m_s, 3),
+                    latest["armed"],
+                    latest["mode"],
+                    latest["battery"],
+                ]
+            )
+    finally:
+        for task in side:
+            task.cancel()
