@@ -94,3 +94,37 @@ def test_fly_checks_health_shows_the_summary_and_respects_a_no(
     events = [e["event"] for e in json.loads((out / "flight" / "events.json").read_text())]
     assert events == ["cancelled_by_operator"]
     assert not sim.armed and (out / "plan" / "plan.json").exists()
+
+
+@pytest.mark.timeout(120)
+def test_losing_the_track_while_spraying_aborts_with_the_spray_off_first(tmp_path: Path) -> None:
+    import asyncio
+    import threading
+
+    from sprayplan.commands.dryrun import _fly, _free_port, sim_config
+    from sprayplan.commands.plan import prepare
+    from sprayplan.errors import VehicleError
+    from sprayplan.vehicle.sim import SimAutopilot, udp_link
+
+    ready = prepare(MISSIONS / "nospray.yaml", tmp_path / "plan", plot=False)
+    config = sim_config(ready.spec, "px4", "")
+    config.dynamics.max_accel_m_s2 = 0.4  # a vehicle that cannot follow the corners
+    port = _free_port()
+    sim = SimAutopilot(config, udp_link(f"udpout:127.0.0.1:{port}"))
+    stop = threading.Event()
+    thread = threading.Thread(target=sim.run, kwargs={"speedup": 8.0, "stop": stop}, daemon=True)
+    thread.start()
+    try:
+        with pytest.raises(VehicleError, match="cross-track error"):
+            asyncio.run(_fly(ready.plan, ready.schedule, sim, port, tmp_path, 8.0, "offboard"))
+    finally:
+        stop.set()
+        thread.join(5)
+    events = json.loads((tmp_path / "flight" / "events.json").read_text())
+    kinds = [e["event"] for e in events]
+    lost = kinds.index("tracking_lost")
+    after = kinds[lost + 1 :]
+    assert after[0] == "aborted" and after[1] == "spray"  # spray off before anything else
+    assert events[lost + 2]["fraction"] == 0.0
+    assert "end_land" in after
+    assert sim.spray_fraction(sim.t_s) == 0.0

@@ -7,6 +7,9 @@ tick skips ahead instead of bunching up), issue the spray commands at their time
 early by the nozzle latency), then stop offboard and land, return or hold per
 ``flight.end``.
 
+Monitoring: while spraying, the vehicle's distance from the planned track must stay within
+``tracking_tolerance_m``; beyond it for :data:`TRACKING_GRACE_S` the flight is aborted.
+
 Safety: every exit path — the end, Ctrl-C, an exception, a refused command — turns the
 spray off first, then leaves offboard for hold and lands or returns; the stream is never
 stopped while offboard is active. The flight log (telemetry CSV, events JSON) is written
@@ -34,6 +37,11 @@ from sprayplan.mission.model import MissionSpec
 from sprayplan.output.numbers import clean
 from sprayplan.setpoints import FlightSchedule
 
+#: Off the planned track by more than the tracking tolerance for this long (plan seconds)
+#: while spraying aborts the flight: spray off, hold, come down.
+TRACKING_GRACE_S = 1.0
+#: Setpoints either side of the current one that the cross-track check measures against.
+TRACK_WINDOW = 40
 #: Attempts per spray command before the flight is aborted (each is MAVSDK's own retries).
 SPRAY_ATTEMPTS = 3
 
@@ -112,7 +120,8 @@ async def fly_offboard(
         await tel.set_rate_position(5.0)
         await tel.set_rate_gps_info(1.0)
         await tel.set_rate_position_velocity_ned(10.0)
-    watchers = [asyncio.create_task(_record(tel, log, clock_speedup))]
+    seen: dict[str, Any] = {}  # the latest vehicle position, from the telemetry recorder
+    watchers = [asyncio.create_task(_record(tel, log, clock_speedup, seen))]
     spray_on = False
     offboard = False
 
@@ -170,12 +179,29 @@ async def fly_offboard(
         next_cmd = 0
         times = schedule.t_s
         start = clock() - times[k]  # plan time of now is times[k]
+        track = schedule.position_ned_m[:, :2] - offset[:2]  # the plan in the vehicle's frame
+        off_track_since: float | None = None
+        limit = spec.vehicle.tracking_tolerance_m
         while k < len(times):
             now_s = clock() - start
             # a late tick skips ahead to the setpoint of now
             while k + 1 < len(times) and times[k + 1] <= now_s:
                 k += 1
             await off.set_position_velocity_acceleration_ned(*setpoint(k))
+            error = cross_track_m(track, k, seen.get("ne"))
+            if spray_on and error > limit:
+                off_track_since = now_s if off_track_since is None else off_track_since
+                if now_s - off_track_since >= TRACKING_GRACE_S:
+                    log.event(
+                        "tracking_lost", cross_track_m=round(error, 3), plan_t_s=round(now_s, 2)
+                    )
+                    raise VehicleError(
+                        f"cross-track error {error:.2f} m beyond the {limit:g} m tracking "
+                        f"tolerance for {TRACKING_GRACE_S:g} s at plan time {now_s:.1f} s: "
+                        "spray off, holding and coming down"
+                    )
+            else:
+                off_track_since = None
             while next_cmd < len(commands) and commands[next_cmd].t_s <= now_s:
                 await spray(commands[next_cmd].fraction)
                 next_cmd += 1
@@ -245,7 +271,24 @@ async def _disarmed(tel: Any) -> None:
             return
 
 
-async def _record(tel: Any, log: FlightLog, speedup: float) -> None:
+def cross_track_m(track: np.ndarray, k: int, ne: np.ndarray | None) -> float:
+    """Distance from the vehicle to the planned track near setpoint ``k`` (0 if unknown)."""
+    if ne is None:
+        return 0.0
+    seg = track[max(0, k - TRACK_WINDOW) : k + TRACK_WINDOW + 1]
+    if len(seg) < 2:
+        return float(np.hypot(*(ne - seg[0])))
+    a, b = seg[:-1], seg[1:]
+    d = b - a
+    length2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)
+    t = np.clip(np.einsum("ij,ij->i", ne - a, d) / length2, 0.0, 1.0)
+    closest = a + t[:, None] * d
+    return float(np.min(np.hypot(*(closest - ne).T)))
+
+
+async def _record(
+    tel: Any, log: FlightLog, speedup: float, seen: dict[str, Any] | None = None
+) -> None:
     """Telemetry rows at the position rate, with the latest armed state, mode and battery."""
     latest: dict[str, Any] = {"armed": "", "mode": "", "battery": ""}
 
@@ -265,6 +308,8 @@ async def _record(tel: Any, log: FlightLog, speedup: float) -> None:
     try:
         async for pv in tel.subscribe_position_velocity_ned():
             p, v = pv.position, pv.velocity
+            if seen is not None:
+                seen["ne"] = np.array([p.north_m, p.east_m])
             log.row(
                 [
                     round((time.monotonic() - log.started) * speedup, 3),
