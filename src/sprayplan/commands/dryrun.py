@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import socket
 import threading
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -97,17 +99,30 @@ async def _fly(
             if mode == "mission":
                 await fly_mission(system, spec, mission_items(plan), log)
             else:
-                await fly_offboard(
-                    system,
-                    spec,
-                    schedule,
-                    log,
-                    speedup,
-                    ardupilot=sim.config.flavor == "ardupilot",
-                    vehicle_clock=lambda: sim.t_s,
-                )
+                with live_status() as show:
+                    await fly_offboard(
+                        system,
+                        spec,
+                        schedule,
+                        log,
+                        speedup,
+                        ardupilot=sim.config.flavor == "ardupilot",
+                        vehicle_clock=lambda: sim.t_s,
+                        progress=show,
+                    )
     finally:
         log.finish()
+
+
+@contextlib.contextmanager
+def live_status() -> Iterator[Callable[[str], None] | None]:
+    """A one-line live status on a terminal (progress, leg, spray, cross-track, battery)."""
+    console = Console(stderr=True)
+    if not console.is_terminal:
+        yield None
+        return
+    with console.status("flying") as status:
+        yield lambda text: status.update(f"flying: {text}")
 
 
 def run(args: argparse.Namespace) -> int:

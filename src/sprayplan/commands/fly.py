@@ -17,6 +17,7 @@ from typing import Any
 
 from rich.console import Console
 
+from sprayplan.commands.dryrun import live_status
 from sprayplan.commands.plan import prepare
 from sprayplan.errors import VehicleError
 from sprayplan.mission_items import mission_items
@@ -118,9 +119,15 @@ def run(args: argparse.Namespace) -> int:
                 if mission is not None:
                     await fly_mission(system, spec, mission, log)
                 else:
-                    await fly_offboard(
-                        system, spec, schedule, log, ardupilot=autopilot == "ardupilot"
-                    )
+                    with live_status() as show:
+                        await fly_offboard(
+                            system,
+                            spec,
+                            schedule,
+                            log,
+                            ardupilot=autopilot == "ardupilot",
+                            progress=show,
+                        )
         finally:
             log.finish()
 

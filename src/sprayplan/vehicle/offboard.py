@@ -40,6 +40,8 @@ from sprayplan.setpoints import FlightSchedule
 #: Off the planned track by more than the tracking tolerance for this long (plan seconds)
 #: while spraying aborts the flight: spray off, hold, come down.
 TRACKING_GRACE_S = 1.0
+#: A progress line every this many setpoints.
+PROGRESS_EVERY = 10
 #: Setpoints either side of the current one that the cross-track check measures against.
 TRACK_WINDOW = 40
 #: Attempts per spray command before the flight is aborted (each is MAVSDK's own retries).
@@ -97,6 +99,7 @@ async def fly_offboard(
     clock_speedup: float = 1.0,
     ardupilot: bool = False,
     vehicle_clock: Callable[[], float] | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> None:
     """Fly ``schedule`` on ``system`` (see the module docstring).
 
@@ -202,6 +205,11 @@ async def fly_offboard(
                     )
             else:
                 off_track_since = None
+            if progress is not None and k % PROGRESS_EVERY == 0:
+                progress(
+                    f"{100 * k / (len(times) - 1):3.0f} %  spray {'on ' if spray_on else 'off'}  "
+                    f"cross-track {error:.2f} m  battery {seen.get('battery', '?')} %"
+                )
             while next_cmd < len(commands) and commands[next_cmd].t_s <= now_s:
                 await spray(commands[next_cmd].fraction)
                 next_cmd += 1
@@ -310,6 +318,7 @@ async def _record(
             p, v = pv.position, pv.velocity
             if seen is not None:
                 seen["ne"] = np.array([p.north_m, p.east_m])
+                seen["battery"] = latest["battery"]
             log.row(
                 [
                     round((time.monotonic() - log.started) * speedup, 3),
