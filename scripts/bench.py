@@ -16,7 +16,6 @@ import dataclasses
 import json
 import multiprocessing
 import resource
-import socket
 import statistics
 import sys
 import tempfile
@@ -45,7 +44,7 @@ from sprayplan.mission.model import Area  # noqa: E402
 from sprayplan.regions import build_targets, cluster_points  # noqa: E402
 from sprayplan.trajectory import min_snap  # noqa: E402
 from sprayplan.trajectory.solve import banded_min_snap  # noqa: E402
-from sprayplan.vehicle.sim import SimAutopilot, SimConfig, udp_link  # noqa: E402
+from sprayplan.vehicle.sim import SimAutopilot, SimConfig, free_udp_port, udp_link  # noqa: E402
 from sprayplan.vehicle.sim.autopilot import RATES_HZ  # noqa: E402
 
 
@@ -366,9 +365,7 @@ def _sim_process(port: int, seconds: float) -> None:
 def bench_sim_realtime(_runs: int) -> Record:
     """The simulator in its own process, a GCS streaming 50 Hz setpoints at it (one run)."""
     seconds = 10.0
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = int(probe.getsockname()[1])
+    port = free_udp_port()
     gcs = mavutil.mavlink_connection(
         f"udpin:127.0.0.1:{port}", source_system=245, source_component=190
     )

@@ -69,13 +69,13 @@ def test_fly_checks_health_shows_the_summary_and_respects_a_no(
 ) -> None:
     import threading
 
-    from sprayplan.commands.dryrun import _free_port, sim_config
+    from sprayplan.commands.dryrun import sim_config
     from sprayplan.mission import load_mission
-    from sprayplan.vehicle.sim import SimAutopilot, udp_link
+    from sprayplan.vehicle.sim import SimAutopilot, free_udp_port, udp_link
 
     mission = MISSIONS / "nospray.yaml"
     spec = load_mission(mission)
-    port = _free_port()
+    port = free_udp_port()
     sim = SimAutopilot(sim_config(spec, "px4", ""), udp_link(f"udpout:127.0.0.1:{port}"))
     stop = threading.Event()
     thread = threading.Thread(target=sim.run, kwargs={"stop": stop}, daemon=True)
@@ -101,15 +101,15 @@ def test_losing_the_track_while_spraying_aborts_with_the_spray_off_first(tmp_pat
     import asyncio
     import threading
 
-    from sprayplan.commands.dryrun import _fly, _free_port, sim_config
+    from sprayplan.commands.dryrun import _fly, sim_config
     from sprayplan.commands.plan import prepare
     from sprayplan.errors import VehicleError
-    from sprayplan.vehicle.sim import SimAutopilot, udp_link
+    from sprayplan.vehicle.sim import SimAutopilot, free_udp_port, udp_link
 
     ready = prepare(MISSIONS / "nospray.yaml", tmp_path / "plan", plot=False)
     config = sim_config(ready.spec, "px4", "")
     config.dynamics.max_accel_m_s2 = 0.4  # a vehicle that cannot follow the corners
-    port = _free_port()
+    port = free_udp_port()
     sim = SimAutopilot(config, udp_link(f"udpout:127.0.0.1:{port}"))
     stop = threading.Event()
     thread = threading.Thread(target=sim.run, kwargs={"speedup": 8.0, "stop": stop}, daemon=True)

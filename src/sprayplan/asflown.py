@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 import shapely
-from shapely.geometry import LineString
+from shapely.geometry import LineString, Point
 
 from sprayplan.coverage import CoveragePlan
 from sprayplan.flight_path import FlightPath
@@ -64,18 +64,14 @@ def score(
         if airborne.any()
         else 0.0
     )
+    near = v.corridor_half_width_m * 2 + v.tracking_tolerance_m
     spray_legs = shapely.union_all(
         [
-            LineString([leg.start_m, leg.end_m]).buffer(
-                v.corridor_half_width_m * 2 + v.tracking_tolerance_m
-            )
+            (
+                LineString([leg.start_m, leg.end_m]) if leg.length_m > 0 else Point(leg.start_m)
+            ).buffer(near)
             for leg in plan.route.legs
-            if leg.kind == "SPRAY" and leg.length_m > 0
-        ]
-        + [
-            shapely.Point(leg.start_m).buffer(v.corridor_half_width_m * 2 + v.tracking_tolerance_m)
-            for leg in plan.route.legs
-            if leg.kind == "SPRAY" and leg.length_m == 0
+            if leg.kind == "SPRAY"
         ]
     )
     dt = np.diff(truth[:, 0], append=truth[-1, 0])

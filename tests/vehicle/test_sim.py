@@ -5,7 +5,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
-import socket
 import threading
 from collections.abc import Iterator
 from pathlib import Path
@@ -15,7 +14,8 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mav
 
-from sprayplan.vehicle.sim import Faults, SimAutopilot, SimConfig, udp_link
+from sprayplan.vehicle.offboard import request_streams
+from sprayplan.vehicle.sim import Faults, SimAutopilot, SimConfig, free_udp_port, udp_link
 from sprayplan.vehicle.sim.autopilot import PX4_HOLD, PX4_LAND, PX4_OFFBOARD, TRUTH_HEADER
 
 
@@ -179,12 +179,6 @@ def running(sim: SimAutopilot, speedup: float = 2.0) -> Iterator[SimAutopilot]:
         thread.join(5)
 
 
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @pytest.mark.timeout(90)
 @pytest.mark.parametrize("flavor", ["px4", "ardupilot"])
 def test_mavsdk_flies_the_simulator_offboard_with_spray(flavor: str) -> None:
@@ -195,7 +189,7 @@ def test_mavsdk_flies_the_simulator_offboard_with_spray(flavor: str) -> None:
     from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
     mavsdk.log_subscribe(lambda *_: True)  # keep MAVSDK's log out of the test output
-    port = free_port()
+    port = free_udp_port()
     # ArduPilot: the spray is a servo output (PWM), as SERVOn_FUNCTION would wire it
     spray_on, spray_off, actuator = (1.0, -1.0, 1) if flavor == "px4" else (1900.0, 1100.0, 9)
     config = SimConfig(flavor=flavor, spray_actuator=actuator)  # type: ignore[arg-type]
@@ -212,9 +206,7 @@ def test_mavsdk_flies_the_simulator_offboard_with_spray(flavor: str) -> None:
             assert system is not None
             tel, act, off = TelemetryAsync(system), ActionAsync(system), OffboardAsync(system)
             if flavor == "ardupilot":  # it streams nothing until asked
-                await tel.set_rate_health(1.0)
-                await tel.set_rate_position(5.0)
-                await tel.set_rate_gps_info(1.0)
+                await request_streams(tel)
                 await tel.set_rate_landed_state(2.0)
             async for ok in tel.subscribe_health_all_ok():
                 if ok:
@@ -308,7 +300,7 @@ def test_mavsdk_uploads_downloads_and_flies_a_mission_with_spray(flavor: str) ->
     from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
     mavsdk.log_subscribe(lambda *_: True)
-    port = free_port()
+    port = free_udp_port()
     config = SimConfig(flavor=flavor)  # type: ignore[arg-type]
     sim = SimAutopilot(config, udp_link(f"udpout:127.0.0.1:{port}"))
 
@@ -363,9 +355,7 @@ def test_mavsdk_uploads_downloads_and_flies_a_mission_with_spray(flavor: str) ->
             assert system is not None
             tel, act, mis = TelemetryAsync(system), ActionAsync(system), MissionRawAsync(system)
             if flavor == "ardupilot":
-                await tel.set_rate_health(1.0)
-                await tel.set_rate_position(5.0)
-                await tel.set_rate_gps_info(1.0)
+                await request_streams(tel)
             async for ok in tel.subscribe_health_all_ok():
                 if ok:
                     break
@@ -433,7 +423,7 @@ def test_sim_command_writes_truth_on_ctrl_c(tmp_path: Path) -> None:
             "sprayplan",
             "sim",
             "--mavlink",
-            f"udpout:127.0.0.1:{free_port()}",
+            f"udpout:127.0.0.1:{free_udp_port()}",
             "--speedup",
             "5",
             "--truth",

@@ -13,10 +13,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
-import socket
 import threading
-from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -34,9 +31,9 @@ from sprayplan.mission_items import mission_items
 from sprayplan.output.numbers import clean
 from sprayplan.output.plot import asflown_figure_png
 from sprayplan.setpoints import FlightSchedule
-from sprayplan.vehicle.mission_flight import fly_mission
-from sprayplan.vehicle.offboard import FlightLog, fly_offboard
-from sprayplan.vehicle.sim import SimAutopilot, SimConfig, udp_link
+from sprayplan.vehicle.flight import fly_plan
+from sprayplan.vehicle.offboard import FlightLog
+from sprayplan.vehicle.sim import SimAutopilot, SimConfig, free_udp_port, udp_link
 
 HELP = "plan a mission and fly it against the built-in simulated autopilot, then score it"
 
@@ -51,12 +48,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--mode", choices=("offboard", "mission"), default=None, help="default: flight.mode"
     )
     parser.add_argument("--no-plot", action="store_true", help="skip the plots")
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def sim_config(spec: MissionSpec, flavor: str, faults: str) -> SimConfig:
@@ -96,33 +87,18 @@ async def _fly(
             system = await sdk.first_autopilot(timeout_s=15)
             if system is None:
                 raise VehicleError("the simulated autopilot did not answer within 15 s")
-            if mode == "mission":
-                await fly_mission(system, spec, mission_items(plan), log)
-            else:
-                with live_status() as show:
-                    await fly_offboard(
-                        system,
-                        spec,
-                        schedule,
-                        log,
-                        speedup,
-                        ardupilot=sim.config.flavor == "ardupilot",
-                        vehicle_clock=lambda: sim.t_s,
-                        progress=show,
-                    )
+            await fly_plan(
+                system,
+                spec,
+                schedule,
+                mission_items(plan) if mode == "mission" else None,
+                log,
+                ardupilot=sim.config.flavor == "ardupilot",
+                speedup=speedup,
+                vehicle_clock=lambda: sim.t_s,
+            )
     finally:
         log.finish()
-
-
-@contextlib.contextmanager
-def live_status() -> Iterator[Callable[[str], None] | None]:
-    """A one-line live status on a terminal (progress, leg, spray, cross-track, battery)."""
-    console = Console(stderr=True)
-    if not console.is_terminal:
-        yield None
-        return
-    with console.status("flying") as status:
-        yield lambda text: status.update(f"flying: {text}")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -131,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
     ready = prepare(args.mission, out, plot=not args.no_plot)
     spec, plan, path, schedule = ready.spec, ready.plan, ready.path, ready.schedule
     flavor = args.flavor or spec.flight.autopilot
-    port = _free_port()
+    port = free_udp_port()
     sim = SimAutopilot(sim_config(spec, flavor, args.faults), udp_link(f"udpout:127.0.0.1:{port}"))
     stop = threading.Event()
     thread = threading.Thread(

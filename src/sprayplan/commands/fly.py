@@ -17,12 +17,11 @@ from typing import Any
 
 from rich.console import Console
 
-from sprayplan.commands.dryrun import live_status
 from sprayplan.commands.plan import prepare
 from sprayplan.errors import VehicleError
 from sprayplan.mission_items import mission_items
-from sprayplan.vehicle.mission_flight import fly_mission
-from sprayplan.vehicle.offboard import FlightLog, fly_offboard
+from sprayplan.vehicle.flight import fly_plan
+from sprayplan.vehicle.offboard import FlightLog
 
 HELP = "fly a mission on a vehicle through MAVSDK (offboard or as an uploaded mission)"
 
@@ -97,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
                         f"no autopilot answered on {url} within 30 s; check the link"
                     )
                 tel = TelemetryAsync(system)
-                if autopilot == "ardupilot":
+                if autopilot == "ardupilot":  # it streams nothing until asked
                     await tel.set_rate_health(1.0)
                 console.print("waiting for the vehicle:", highlight=False)
                 await wait_healthy(tel, console)
@@ -116,18 +115,9 @@ def run(args: argparse.Namespace) -> int:
                         log.event("cancelled_by_operator")
                         console.print("not flown", highlight=False)
                         return
-                if mission is not None:
-                    await fly_mission(system, spec, mission, log)
-                else:
-                    with live_status() as show:
-                        await fly_offboard(
-                            system,
-                            spec,
-                            schedule,
-                            log,
-                            ardupilot=autopilot == "ardupilot",
-                            progress=show,
-                        )
+                await fly_plan(
+                    system, spec, schedule, mission, log, ardupilot=autopilot == "ardupilot"
+                )
         finally:
             log.finish()
 

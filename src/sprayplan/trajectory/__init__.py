@@ -428,13 +428,12 @@ def _verify(
 ) -> SolveReport:
     """Exact checks of what the trajectory promises (on the solver's own legs)."""
     traj = solved.traj
-    local_traj = traj
     order = 3 if mode == "stop_at_waypoints" else QP_CONTINUITY if solved.solver == "piqp" else 6
     cont = traj.continuity_residuals(order)
-    worst = local_traj.worst_corridor_margin(frames)
+    worst = traj.worst_corridor_margin(frames)
     cp = traj.control_points_m
-    first = np.r_[True, local_traj.leg[1:] != local_traj.leg[:-1]]
-    last = np.r_[local_traj.leg[1:] != local_traj.leg[:-1], True]
+    first = np.r_[True, traj.leg[1:] != traj.leg[:-1]]
+    last = np.r_[traj.leg[1:] != traj.leg[:-1], True]
     hit = np.concatenate([cp[first, 0] - waypoints[:-1], cp[last, 7] - waypoints[1:]])
     return SolveReport(
         solver=solved.solver,

@@ -169,17 +169,6 @@ class Trajectory:
             np.minimum.reduce([u_lo - ub[:, 0], ub[:, 1] - u_hi, n_lo - nb[:, 0], nb[:, 1] - n_hi])
         )
 
-    def corridor_margins(self, frames: LegFrame) -> FloatArray:
-        """(P,) exact smallest distance from each piece to its corridor's sides (< 0: outside)."""
-        local = frames.to_local(self.leg, self.control_points_m)
-        mono = np.einsum("kj,pjd->pkd", bz.to_monomial(), local)
-        u_lo, u_hi = bz.extremes(mono[:, :, 0])
-        n_lo, n_hi = bz.extremes(mono[:, :, 1])
-        ub, nb = frames.u_bounds[self.leg], frames.n_bounds[self.leg]
-        return np.asarray(
-            np.minimum.reduce([u_lo - ub[:, 0], ub[:, 1] - u_hi, n_lo - nb[:, 0], nb[:, 1] - n_hi])
-        )
-
     def continuity_residuals(self, order: int) -> FloatArray:
         """(P-1, order+1) scaled jumps of derivatives 0..order at every knot.
 

@@ -206,8 +206,7 @@ def corridor_qp(
     a = np.arange(p - 1)
     b = a + 1
     same = leg[a] == leg[b]
-    r_start = 0
-    for r in range(r_start, continuity + 1):
+    for r in range(continuity + 1):
         sa, sb = _continuity_scales(t[a], t[b], r)
         e_row, s_row = bz.end_row(r), bz.start_row(r)
         # within a leg: one frame, axis by axis (position too)

@@ -21,7 +21,13 @@ from sprayplan.mission_items import (
     Item,
     MissionPlan,
 )
-from sprayplan.vehicle.offboard import FlightLog, _disarmed, _healthy, actuator_value
+from sprayplan.vehicle.offboard import (
+    FlightLog,
+    actuator_value,
+    request_streams,
+    until_disarmed,
+    until_healthy,
+)
 
 #: MAVLink's integer-position frame for the same relative altitudes (MISSION_ITEM_INT).
 FRAME_GLOBAL_RELATIVE_ALT_INT = 6
@@ -88,9 +94,7 @@ async def fly_mission(system: Any, spec: MissionSpec, mission: MissionPlan, log:
     tel, act, mis = TelemetryAsync(system), ActionAsync(system), MissionRawAsync(system)
     ardupilot = mission.autopilot == "ardupilot"
     if ardupilot:
-        await tel.set_rate_health(1.0)
-        await tel.set_rate_position(5.0)
-        await tel.set_rate_gps_info(1.0)
+        await request_streams(tel)
     items = mavsdk_items(mission)
     started = done = False
     try:
@@ -104,7 +108,7 @@ async def fly_mission(system: Any, spec: MissionSpec, mission: MissionPlan, log:
                 "the vehicle's mission differs from the plan: " + "; ".join(diff[:3])
             )
         log.event("verified", items=len(back))
-        await asyncio.wait_for(_healthy(tel), 30)
+        await asyncio.wait_for(until_healthy(tel), 30)
         log.event("arm")
         await act.arm()
         await mis.start_mission()
@@ -117,7 +121,7 @@ async def fly_mission(system: Any, spec: MissionSpec, mission: MissionPlan, log:
         done = True
         log.event("mission_done")
         if spec.flight.end in ("land", "rtl"):
-            await asyncio.wait_for(_disarmed(tel), 300)
+            await asyncio.wait_for(until_disarmed(tel), 300)
             log.event("disarmed")
     except (asyncio.CancelledError, KeyboardInterrupt):
         log.event("aborted", why="interrupted")

@@ -118,11 +118,9 @@ async def fly_offboard(
     from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
     tel, act, off = TelemetryAsync(system), ActionAsync(system), OffboardAsync(system)
-    if ardupilot:  # it streams nothing until asked
-        await tel.set_rate_health(1.0)
-        await tel.set_rate_position(5.0)
-        await tel.set_rate_gps_info(1.0)
-        await tel.set_rate_position_velocity_ned(10.0)
+    if ardupilot:
+        await request_streams(tel)
+        await tel.set_rate_position_velocity_ned(10.0)  # the cross-track monitor's input
     seen: dict[str, Any] = {}  # the latest vehicle position, from the telemetry recorder
     watchers = [asyncio.create_task(_record(tel, log, clock_speedup, seen))]
     spray_on = False
@@ -144,7 +142,7 @@ async def fly_offboard(
 
     try:
         log.event("wait_health")
-        await asyncio.wait_for(_healthy(tel), 30)
+        await asyncio.wait_for(until_healthy(tel), 30)
         # the vehicle's local frame is about where it booted, the plan's about the
         # mission origin: measure the offset once, from where the vehicle is now
         offset = await _frame_offset(tel, spec)
@@ -245,7 +243,7 @@ async def fly_offboard(
                 await act.hold()
             log.event(f"end_{end}")
             if end in ("land", "rtl"):
-                await asyncio.wait_for(_disarmed(tel), 120 / max(clock_speedup, 1.0) + 30)
+                await asyncio.wait_for(until_disarmed(tel), 120 / max(clock_speedup, 1.0) + 30)
                 log.event("disarmed")
         except Exception as exc:
             log.event("end_failed", why=str(exc))
@@ -267,13 +265,20 @@ async def _climbed(tel: Any, altitude_m: float) -> None:
             return
 
 
-async def _healthy(tel: Any) -> None:
+async def request_streams(tel: Any) -> None:
+    """Ask for the telemetry every flight needs (ArduPilot streams nothing until asked)."""
+    await tel.set_rate_health(1.0)
+    await tel.set_rate_position(5.0)
+    await tel.set_rate_gps_info(1.0)
+
+
+async def until_healthy(tel: Any) -> None:
     async for ok in tel.subscribe_health_all_ok():
         if ok:
             return
 
 
-async def _disarmed(tel: Any) -> None:
+async def until_disarmed(tel: Any) -> None:
     async for armed in tel.subscribe_armed():
         if not armed:
             return

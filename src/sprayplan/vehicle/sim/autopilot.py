@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import os
+import socket
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -708,6 +709,13 @@ class _ItemCommand:
         if name == "param6":
             return float(self.item.y)
         return getattr(self.item, name)
+
+
+def free_udp_port() -> int:
+    """A UDP port on loopback that is free now (for a simulator and its GCS)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
 
 
 def udp_link(url: str = "udpout:127.0.0.1:14540") -> Any:

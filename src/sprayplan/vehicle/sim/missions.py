@@ -19,6 +19,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
+from sprayplan.vehicle.sim.dynamics import Target
+
 if TYPE_CHECKING:
     from sprayplan.vehicle.sim.autopilot import SimAutopilot
 
@@ -188,8 +190,6 @@ def _local(sim: SimAutopilot, it: Any) -> np.ndarray:
 
 def fly(sim: SimAutopilot, store: MissionStore) -> None:
     """One step of AUTO.MISSION: run DO items, steer towards the current NAV item."""
-    from sprayplan.vehicle.sim.dynamics import Target
-
     while store.current < len(store.items):
         it = store.items[store.current]
         if it.command in NAV:

@@ -1,0 +1,53 @@
+"""One entry for flying a prepared plan, offboard or as a mission (fly and dry-run)."""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Callable, Iterator
+from typing import Any
+
+from rich.console import Console
+
+from sprayplan.mission.model import MissionSpec
+from sprayplan.mission_items import MissionPlan
+from sprayplan.setpoints import FlightSchedule
+from sprayplan.vehicle.mission_flight import fly_mission
+from sprayplan.vehicle.offboard import FlightLog, fly_offboard
+
+
+@contextlib.contextmanager
+def live_status() -> Iterator[Callable[[str], None] | None]:
+    """A one-line live status on a terminal (progress, spray, cross-track, battery)."""
+    console = Console(stderr=True)
+    if not console.is_terminal:
+        yield None
+        return
+    with console.status("flying") as status:
+        yield lambda text: status.update(f"flying: {text}")
+
+
+async def fly_plan(
+    system: Any,
+    spec: MissionSpec,
+    schedule: FlightSchedule,
+    mission: MissionPlan | None,
+    log: FlightLog,
+    ardupilot: bool,
+    speedup: float = 1.0,
+    vehicle_clock: Callable[[], float] | None = None,
+) -> None:
+    """Upload and fly ``mission`` when given, else stream ``schedule`` offboard."""
+    if mission is not None:
+        await fly_mission(system, spec, mission, log)
+        return
+    with live_status() as show:
+        await fly_offboard(
+            system,
+            spec,
+            schedule,
+            log,
+            speedup,
+            ardupilot=ardupilot,
+            vehicle_clock=vehicle_clock,
+            progress=show,
+        )
