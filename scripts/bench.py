@@ -283,12 +283,18 @@ def _bench_lawnmower(name: str, legs: int, target_s: float, runs: int) -> Record
     )
 
 
+def _legs_for(pieces: int) -> int:
+    """Lawnmower legs whose trajectory has ``pieces`` pieces: the QP gives every leg an
+    edge piece at each corner (three pieces; the first and last leg turn at one end)."""
+    return (pieces + 2) // 3
+
+
 def bench_lawnmower_1000(runs: int) -> Record:
-    return _bench_lawnmower("trajectory_lawnmower_1000_pieces", 250, 0.15, runs)
+    return _bench_lawnmower("trajectory_lawnmower_1000_pieces", _legs_for(1000), 0.15, runs)
 
 
 def bench_lawnmower_10000(runs: int) -> Record:
-    return _bench_lawnmower("trajectory_lawnmower_10000_pieces", 2500, 2.0, min(runs, 3))
+    return _bench_lawnmower("trajectory_lawnmower_10000_pieces", _legs_for(10000), 2.0, runs)
 
 
 def bench_plan_demo(runs: int) -> Record:

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+import scipy.linalg
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -218,3 +219,99 @@ def test_banded_solve_is_linear_in_the_waypoints() -> None:
     lhs = banded_min_snap(2 * w1 - w2, t)
     rhs = 2 * banded_min_snap(w1, t) - banded_min_snap(w2, t)
     assert np.allclose(lhs, rhs, atol=1e-9)
+
+
+@pytest.mark.parametrize("parts", [1, 2, 3])
+@pytest.mark.parametrize("route", ["random", "lawnmower"])
+def test_corridor_qp_with_inactive_corridors_is_the_unconstrained_optimum(
+    parts: int, route: str
+) -> None:
+    """Continuity up to snap leaves the knots free, and minimum snap then makes them smooth
+    up to the 6th derivative by itself: with corridors too wide to bind, the QP (its
+    eliminated variables, its straight-flight offset, its sorted sparse matrices) must land
+    on the banded optimum, however many pieces each leg is cut into."""
+    from sprayplan.trajectory.pieces import Trajectory
+    from sprayplan.trajectory.solve import corridor_qp
+
+    rng = np.random.default_rng(7)
+    if route == "random":
+        w = random_route(rng, 9)
+    else:  # axis-aligned U-turns: exact zeros in the rows across the corners
+        w = np.array([[0, 0], [30, 0], [30, 5], [0, 5], [0, 10], [30, 10], [30, 15], [0, 15]])
+        w = np.vstack([w, [[0.0, 20.0], [30.0, 20.0]]])
+    t = rng.uniform(0.5, 4.0, 9)
+    banded = Trajectory(banded_min_snap(w, t), t, np.arange(9))
+    frames = LegFrame.of(w, None, 1e3)
+    leg = np.repeat(np.arange(9), parts)
+    result = corridor_qp(frames, leg, np.repeat(t / parts, parts))
+    assert result.control_points_m is not None and result.status == "solved"
+    assert not result.active.any()
+    qp = Trajectory(result.control_points_m, np.repeat(t / parts, parts), leg)
+    assert qp.snap_cost() == pytest.approx(banded.snap_cost(), rel=1e-4)
+    # the snap cost is flat along some shapes: an interior point within its tolerances
+    # lands within a millimetre of the exact optimum
+    times = np.linspace(0.0, banded.duration_s, 2000)
+    assert np.max(np.abs(qp.evaluate(times) - banded.evaluate(times))) <= 1e-3
+
+
+def test_corridor_qp_is_the_optimum_of_the_full_problem() -> None:
+    """A tight corridor round a right-angle corner: the QP (solved in eliminated variables)
+    against SLSQP on the plain formulation, every control point a variable and every
+    condition a row, started from the corridors' corners rather than near the answer."""
+    from scipy.optimize import minimize
+
+    from sprayplan.trajectory import bernstein as bz
+    from sprayplan.trajectory.pieces import Trajectory
+    from sprayplan.trajectory.solve import corridor_qp
+
+    w = np.array([[0.0, 0.0], [30.0, 0.0], [30.0, 4.8]])
+    t = np.hypot(*np.diff(w, axis=0).T) / 3.0 + 1.0
+    # short pieces at the corner, long ones away from it (as the first QP cuts them)
+    leg = np.array([0, 0, 1, 1])
+    dur = np.array([0.85 * t[0], 0.15 * t[0], 0.15 * t[1], 0.85 * t[1]])
+    frames = LegFrame.of(w, None, 0.3)
+    result = corridor_qp(frames, leg, dur)
+    assert result.control_points_m is not None and result.status == "solved"
+    traj = Trajectory(result.control_points_m, dur, leg)
+    p = len(leg)
+    h = bz.snap_hessian_unit()
+
+    def world(x: np.ndarray) -> np.ndarray:
+        return frames.to_world(leg, x.reshape(p, 8, 2))
+
+    # the snap integral is rotation-invariant: per piece and local axis, x^T H x / T^7
+    q = scipy.linalg.block_diag(*[np.kron(h, np.eye(2)) / d**7 for d in dur])
+
+    def equalities(x: np.ndarray) -> np.ndarray:
+        cp = world(x)
+        rows = [cp[0, 0] - w[0], cp[-1, 7] - w[-1]]
+        rows += [bz.start_row(r) @ cp[0] for r in (1, 2, 3)]
+        rows += [bz.end_row(r) @ cp[-1] for r in (1, 2, 3)]
+        for i in range(p - 1):
+            rows.append(cp[i, 7] - cp[i + 1, 0])
+            rows += [
+                bz.end_row(r) @ cp[i] / dur[i] ** r - bz.start_row(r) @ cp[i + 1] / dur[i + 1] ** r
+                for r in (1, 2, 3, 4)
+            ]
+            if leg[i] != leg[i + 1]:
+                rows.append(cp[i, 7] - w[leg[i + 1]])
+        return np.concatenate(rows)
+
+    # the conditions are affine: their matrix column by column
+    b_eq = -equalities(np.zeros(16 * p))
+    a_eq = np.column_stack([equalities(e) + b_eq for e in np.eye(16 * p)])
+
+    lo = np.repeat(np.column_stack([frames.u_bounds[leg, 0], frames.n_bounds[leg, 0]]), 8, 0)
+    hi = np.repeat(np.column_stack([frames.u_bounds[leg, 1], frames.n_bounds[leg, 1]]), 8, 0)
+    best = minimize(
+        lambda x: float(x @ q @ x),
+        lo.ravel(),
+        jac=lambda x: 2.0 * q @ x,
+        method="SLSQP",
+        bounds=list(zip(lo.ravel(), hi.ravel(), strict=True)),
+        constraints=[{"type": "eq", "fun": lambda x: a_eq @ x - b_eq, "jac": lambda x: a_eq}],
+        options={"maxiter": 2000, "ftol": 1e-15},
+    )
+    # 8: no descent direction left at machine precision (it is at the optimum)
+    assert best.status in (0, 8) and np.abs(a_eq @ best.x - b_eq).max() < 1e-6
+    assert traj.snap_cost() == pytest.approx(best.fun, rel=1e-6)

@@ -21,10 +21,13 @@ at sample points):
 - **Whole-curve containment.** Control points inside the (convex) corridor put the whole
   piece inside it (convex-hull property). The unconstrained optimum (one banded solve) is
   kept when its control points already satisfy that; otherwise the QP of
-  :mod:`.solve` constrains them, and pieces whose constraints bind are split in two and
-  re-solved (up to :data:`SPLIT_ROUNDS` times) to shed the conservatism. The result is
-  then checked exactly: the extreme lateral and longitudinal offsets of every piece come
-  from the real roots of their derivatives, and the worst margin is reported.
+  :mod:`.solve` constrains them. The certificate is conservative where the curve bends,
+  which is at the corners, so the QP's pieces are split there before it runs: a short
+  edge piece at every turning end of a leg (one QP, no guessing round); legs still flown
+  as one piece whose constraints bind are then split in two and re-solved
+  (:data:`SPLIT_ROUNDS`). The result is then checked exactly: the extreme lateral and
+  longitudinal offsets of every piece come from the real roots of their derivatives, and
+  the worst margin is reported.
 - **Limits.** The exact maximum speed and acceleration of every piece (roots again) are
   compared with the limits. Scaling every duration by a factor a leaves the optimal shape
   unchanged and divides speeds by a and accelerations by a^2, so one scaling makes the
@@ -59,14 +62,24 @@ __all__ = ["SolveReport", "Trajectory", "min_snap", "stop_profile_factors"]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
 Mode = Literal["continuous", "stop_at_waypoints"]
 
 #: Rounds of splitting the pieces whose corridor constraints bind.
 SPLIT_ROUNDS = 1
 #: A binding piece is split into this many.
 SPLIT_INTO = 2
-#: Pieces per leg of the first QP, more if it is infeasible.
-FIRST_PARTS = (2, 3, 4)
+#: Share of a leg's time given to the edge piece at each turning end (first QP). 0.15 gives
+#: lower snap on tight lawnmowers but needs twice the interior-point iterations on real
+#: missions; 0.25 matches the flight times of two uniform pieces per leg plus a round of
+#: splitting (within 0.3 % on every mission in missions/) in one QP with fewer pieces.
+EDGE_SHARE = 0.25
+#: Shortest edge piece (s).
+EDGE_MIN_S = 0.25
+#: A waypoint turns (gets edge pieces) when the heading changes by more than this (rad).
+CORNER_RAD = 1e-3
+#: Uniform pieces per leg tried when the first QP is infeasible.
+FALLBACK_PARTS = (2, 3, 4)
 #: Rounds of per-leg re-timing, and the most a round may shorten a leg (factor).
 RETIME_ROUNDS = 3
 RETIME_SHORTEST = 0.7
@@ -210,8 +223,52 @@ def _relaid(frames: LegFrame, like: Trajectory, durations: FloatArray) -> _Solve
     )
 
 
+def _corner_pieces(
+    frames: LegFrame, durations: FloatArray
+) -> tuple[IntArray, FloatArray, BoolArray]:
+    """Pieces for the first QP: an edge piece at every turning end of a leg.
+
+    Returns the pieces' legs, their durations and which legs are split. The certificate
+    (control points in the box) is conservative where the curve bends, and it bends at the
+    corners: a short piece of :data:`EDGE_SHARE` of the leg's time at each end that turns
+    sheds most of that conservatism, while straight-through ends (a profile's intermediate
+    waypoints) and the cruise between need none. Edge pieces are no shorter than
+    :data:`EDGE_MIN_S` (very short pieces next to long ones stall the QP); a turning leg
+    too short for that is cut in two halves instead.
+    """
+    u = frames.rotation[:, :, 0]
+    turn = np.einsum("kd,kd->k", u[:-1], u[1:]) < math.cos(CORNER_RAD)
+    start = np.r_[False, turn]
+    end = np.r_[turn, False]
+    ends = start.astype(float) + end
+    edge_s = np.maximum(EDGE_SHARE * durations, EDGE_MIN_S)
+    roomy = durations - ends * edge_s >= edge_s
+    halves = ~roomy & (ends > 0)
+    start, end = start & roomy, end & roomy
+    ends = start.astype(float) + end
+    middle = durations - ends * edge_s
+    share = np.column_stack(
+        [
+            np.where(start, edge_s, 0.0),
+            np.where(halves, durations / 2, middle),
+            np.where(end, edge_s, np.where(halves, durations / 2, 0.0)),
+        ]
+    )
+    present = np.column_stack([start, np.ones_like(start), end | halves])
+    split = np.repeat((start | end | halves)[:, None], 3, axis=1)
+    legs = np.repeat(np.arange(len(durations), dtype=np.int64), 3).reshape(-1, 3)
+    return legs[present], share[present], split[present]
+
+
 def _solve_continuous(frames: LegFrame, waypoints: FloatArray, durations: FloatArray) -> _Solved:
-    """Banded optimum when it is certified inside; else the QP with splitting."""
+    """Banded optimum when it is certified inside; else the QP (see :func:`_corner_pieces`).
+
+    If that QP is infeasible, legs are split uniformly into more pieces
+    (:data:`FALLBACK_PARTS`). Legs still flown as one piece whose constraints bind are then
+    split in two and re-solved (:data:`SPLIT_ROUNDS`); the refinement is kept only if it
+    lowers the cost. Splitting can only help: the split pieces can represent the unsplit
+    curve (de Casteljau), inside the same box.
+    """
     t0 = time.perf_counter()
     legs = np.arange(len(durations), dtype=np.int64)
     cp = banded_min_snap(waypoints, durations)
@@ -220,16 +277,16 @@ def _solve_continuous(frames: LegFrame, waypoints: FloatArray, durations: FloatA
         return _Solved(
             Trajectory(cp, durations.copy(), legs), "banded", "solved", 1, 0.0, banded_s, 0.0, 0
         )
-    leg = legs
-    piece_t = durations.copy()
     build = solve = 0.0
     iterations = 0
+    layouts = [_corner_pieces(frames, durations)]
+    layouts += [
+        (np.repeat(legs, k), np.repeat(durations / k, k), np.ones(k * len(legs), dtype=bool))
+        for k in FALLBACK_PARTS
+    ]
     result = None
-    # one piece per leg is rarely feasible once continuity up to snap meets tight corners
-    # (a lawnmower's corners already are not); two usually are, three always were here
-    for parts in FIRST_PARTS:
-        leg = np.repeat(legs, parts)
-        piece_t = np.repeat(durations / parts, parts)
+    for layout in layouts:
+        leg, piece_t, refined = layout  # the one that solves is kept
         result = corridor_qp(frames, leg, piece_t)
         build += result.build_time_s
         solve += result.solve_time_s
@@ -239,16 +296,17 @@ def _solve_continuous(frames: LegFrame, waypoints: FloatArray, durations: FloatA
     if result is None or result.control_points_m is None:
         raise PlanningError(
             "the corridors leave no room for a smooth trajectory through the waypoints "
-            "(the QP found no solution even with 4 pieces per leg)"
+            f"(the QP found no solution even with {FALLBACK_PARTS[-1]} pieces per leg)"
         )
     best = Trajectory(result.control_points_m, piece_t, leg)
     residual = result.equality_residual
     status = result.status
     splits = 0
     for _ in range(SPLIT_ROUNDS):
-        if not result.active.any():
+        split = result.active & ~refined
+        if not split.any():
             break
-        factor = np.where(result.active, SPLIT_INTO, 1)
+        factor = np.where(split, SPLIT_INTO, 1)
         new_leg = np.repeat(best.leg, factor)
         new_t = np.repeat(best.durations_s / factor, factor)
         trial = corridor_qp(frames, new_leg, new_t, retry=False)
@@ -261,8 +319,9 @@ def _solve_continuous(frames: LegFrame, waypoints: FloatArray, durations: FloatA
         gain = best.snap_cost() - candidate.snap_cost()
         if gain <= 0:  # an unconverged iterate can be worse: keep what we have
             break
-        splits += int(result.active.sum())
+        splits += int(split.sum())
         best, result, residual, status = candidate, trial, trial.equality_residual, trial.status
+        refined = np.repeat(refined | split, factor)
         if gain < 0.01 * candidate.snap_cost():
             break
     return _Solved(best, "piqp", status, iterations, build, solve, residual, splits)

@@ -11,7 +11,10 @@ matrix banded (10 below, 3 above the diagonal): one LAPACK banded solve for both
 (u along the leg, n across), so a leg-aligned corridor rectangle is a box: simple bounds.
 Equalities: the waypoints, rest at both ends, continuity of derivatives 0-4 (up to snap)
 at every knot (across legs through the two frames' rotations). Cost: the exact snap
-integral. Rows are normalised and the cost is scaled to order one; piqp solves it sparse.
+integral. The waypoints and positional continuity are eliminated (fixed and shared
+variables) rather than kept as rows, and the QP is solved for the offset from flying each
+leg straight, which has zero snap. Rows are normalised and the cost is scaled to order
+one; piqp solves it sparse.
 """
 
 from __future__ import annotations
@@ -134,6 +137,26 @@ class QPResult:
     active: npt.NDArray[np.bool_]  # (P,) pieces with a control point on a corridor side
 
 
+def _straight_reference(leg: IntArray, durations_s: FloatArray, length_m: FloatArray) -> FloatArray:
+    """(16 P,) control points of flying each leg straight at constant speed (zero snap)."""
+    per_leg = np.zeros(len(length_m))
+    np.add.at(per_leg, leg, durations_s)
+    end = np.cumsum(durations_s)
+    first = np.r_[True, leg[1:] != leg[:-1]]
+    leg_start = np.maximum.accumulate(np.where(first, end - durations_s, 0.0))
+    t_end = end - leg_start
+    t_start = t_end - durations_s
+    speed = length_m[leg] / per_leg[leg]
+    j = np.arange(8) / 7.0
+    u = speed[:, None] * (t_start[:, None] + j[None, :] * durations_s[:, None])
+    x = np.zeros((len(leg), 8, 2))
+    x[:, :, 0] = u
+    x[first, 0, 0] = 0.0
+    last = np.r_[leg[1:] != leg[:-1], True]
+    x[last, 7, 0] = length_m[leg[last]]
+    return x.reshape(-1)
+
+
 def corridor_qp(
     frames: LegFrame,
     leg: IntArray,
@@ -142,6 +165,12 @@ def corridor_qp(
     retry: bool = True,
 ) -> QPResult:
     """Minimum-snap control points with every control point in its leg's corridor box.
+
+    The full variables are every piece's 16 control-point coordinates; the QP is solved in
+    fewer: waypoint control points are fixed (not variables) and, within a leg, a piece's
+    first control point *is* the previous piece's last (position continuity by sharing).
+    That removes a fifth of the variables and a quarter of the equality rows, which is what
+    each interior-point iteration factors.
 
     ``retry``: on failure, try the other solver settings (for the QP that must succeed;
     optional refinements fail fast instead).
@@ -188,29 +217,21 @@ def corridor_qp(
         rhs.append(b / norm)
         count += len(b)
 
-    length = frames.length_m
-    first = np.r_[True, leg[1:] != leg[:-1]]
-    last = np.r_[leg[1:] != leg[:-1], True]
-    # waypoints: each leg's first piece starts at (0, 0), its last ends at (L, 0)
-    fp, lp = np.flatnonzero(first), np.flatnonzero(last)
-    for axis in (0, 1):
-        add(var(fp, 0, axis)[:, None], np.ones((len(fp), 1)), np.zeros(len(fp)))
-        goal = length[leg[lp]] if axis == 0 else np.zeros(len(lp))
-        add(var(lp, 7, axis)[:, None], np.ones((len(lp), 1)), goal)
     # rest at both ends: derivatives 1..3 zero
     for r in range(1, 4):
         for axis in (0, 1):
             add(var(0, np.arange(8), axis)[None, :], bz.start_row(r)[None, :], np.zeros(1))
             add(var(p - 1, np.arange(8), axis)[None, :], bz.end_row(r)[None, :], np.zeros(1))
-    # knots
+    # knots: derivatives 1..continuity (positions are eliminated below)
     a = np.arange(p - 1)
     b = a + 1
     same = leg[a] == leg[b]
-    for r in range(continuity + 1):
+    ins = np.flatnonzero(same)
+    cross = np.flatnonzero(~same)
+    for r in range(1, continuity + 1):
         sa, sb = _continuity_scales(t[a], t[b], r)
         e_row, s_row = bz.end_row(r), bz.start_row(r)
-        # within a leg: one frame, axis by axis (position too)
-        ins = np.flatnonzero(same)
+        # within a leg: one frame, axis by axis
         if len(ins):
             for axis in (0, 1):
                 c = np.concatenate(
@@ -219,9 +240,8 @@ def corridor_qp(
                 )
                 v = np.concatenate([sa[ins, None] * e_row, -sb[ins, None] * s_row], axis=1)
                 add(c, v, np.zeros(len(ins)))
-        # across a waypoint: positions are fixed above; derivatives 1..continuity in world
-        cross = np.flatnonzero(~same)
-        if r >= 1 and len(cross):
+        # across a waypoint: in world axes, through the two frames' rotations
+        if len(cross):
             ra, rb = frames.rotation[leg[a[cross]]], frames.rotation[leg[b[cross]]]
             for w_axis in (0, 1):
                 blocks_c, blocks_v = [], []
@@ -241,8 +261,8 @@ def corridor_qp(
                 )
     r_all, c_all, v_all = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
     keep = v_all != 0
-    a_eq = csc_matrix(coo_matrix((v_all[keep], (r_all[keep], c_all[keep])), shape=(count, nv)))
-    b_eq = np.concatenate(rhs)
+    a_full = csc_matrix(coo_matrix((v_all[keep], (r_all[keep], c_all[keep])), shape=(count, nv)))
+    b_full = np.concatenate(rhs)
     # bounds: the corridor box of each piece's leg
     lb = np.empty(nv)
     ub = np.empty(nv)
@@ -250,8 +270,41 @@ def corridor_qp(
     ub[0::2] = np.repeat(frames.u_bounds[leg, 1], 8)
     lb[1::2] = np.repeat(frames.n_bounds[leg, 0], 8)
     ub[1::2] = np.repeat(frames.n_bounds[leg, 1], 8)
+    # elimination x = x_ref + Z y. The reference x_ref flies each leg straight at constant
+    # speed over its pieces' times: it meets the waypoints (each leg's first piece starts
+    # at (0, 0), its last ends at (L, 0)), which are then not variables, and it has zero
+    # snap, so the cost has no linear term and stays of order one. Within a leg, P_0 of a
+    # piece is P_7 of the one before: one variable.
+    x_ref = _straight_reference(leg, t, frames.length_m)
+    first = np.r_[True, leg[1:] != leg[:-1]]
+    last = np.r_[leg[1:] != leg[:-1], True]
+    fixed = np.zeros(nv, dtype=bool)
+    for axis in (0, 1):
+        fixed[var(np.flatnonzero(first), 0, axis)] = True
+        fixed[var(np.flatnonzero(last), 7, axis)] = True
+    source = np.arange(nv)
+    for axis in (0, 1):
+        source[var(b[ins], 0, axis)] = var(a[ins], 7, axis)
+    own = (source == np.arange(nv)) & ~fixed
+    reduced = np.full(nv, -1, dtype=np.int64)
+    reduced[own] = np.arange(int(own.sum()))
+    mapped = ~fixed
+    z = csc_matrix(
+        (np.ones(int(mapped.sum())), (np.flatnonzero(mapped), reduced[source[mapped]])),
+        shape=(nv, int(own.sum())),
+    )
+    y_ref = x_ref[own]
+    zt = csc_matrix(z.T)
+    hess_r = csc_matrix(zt @ hess @ z)
+    a_eq = csc_matrix(a_full @ z)
+    # piqp reads CSC as Eigen does, sorted row indices per column; sparse products do not
+    # promise that (with unsorted rows piqp returned a wrong optimum, reporting success)
+    hess_r.sort_indices()
+    a_eq.sort_indices()
+    b_eq = b_full - a_full @ x_ref
+    lb_r, ub_r = lb[own] - y_ref, ub[own] - y_ref
     build = time.perf_counter() - t0
-    problem = qpsolvers.Problem(hess, np.zeros(nv), None, None, a_eq, b_eq, lb, ub)
+    problem = qpsolvers.Problem(hess_r, np.zeros(len(y_ref)), None, None, a_eq, b_eq, lb_r, ub_r)
     iterations = 0
     solve = 0.0
     for settings in SOLVER_LADDER if retry else SOLVER_LADDER[:1]:
@@ -270,12 +323,11 @@ def corridor_qp(
             break
     if solution.x is None:
         return QPResult(None, "no solution", iterations, build, solve, np.inf, np.zeros(p, bool))
-    x = np.asarray(solution.x)
-    if count:
-        # polish: the least-norm correction onto the equality rows (continuity to ~1e-14)
-        r = a_eq @ x - b_eq
-        x = x - a_eq.T @ splu(csc_matrix(a_eq @ a_eq.T)).solve(r)
-    residual = float(np.max(np.abs(a_eq @ x - b_eq))) if count else 0.0
+    y = np.asarray(solution.x)
+    # polish: the least-norm correction onto the equality rows (continuity to ~1e-14)
+    y = y - a_eq.T @ splu(csc_matrix(a_eq @ a_eq.T)).solve(a_eq @ y - b_eq)
+    x = z @ y + x_ref
+    residual = float(np.max(np.abs(a_full @ x - b_full)))
     in_box = bool(np.all(x >= lb - 1e-7) and np.all(x <= ub + 1e-7))
     status = "solved"
     if not solution.found:
