@@ -309,7 +309,7 @@ def test_corridor_qp_is_the_optimum_of_the_full_problem() -> None:
         jac=lambda x: 2.0 * q @ x,
         method="SLSQP",
         bounds=list(zip(lo.ravel(), hi.ravel(), strict=True)),
-        constraints=[{"type": "eq", "fun": lambda x: a_eq @ x - b_eq, "jac": lambda x: a_eq}],
+        constraints=[{"type": "eq", "fun": lambda x: a_eq @ x - b_eq, "jac": lambda _x: a_eq}],
         options={"maxiter": 2000, "ftol": 1e-15},
     )
     # 8: no descent direction left at machine precision (it is at the optimum)
