@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 
 from sprayplan.cli import main
@@ -96,35 +99,208 @@ def test_fly_checks_health_shows_the_summary_and_respects_a_no(
     assert not sim.armed and (out / "plan" / "plan.json").exists()
 
 
+class FaultFlight:
+    """A prepared plan flown against the simulator in this process, with faults."""
+
+    def __init__(
+        self,
+        tmp_path: Path,
+        mission: str = "nospray",
+        flavor: str = "px4",
+        faults: str = "",
+        speedup: float = 8.0,
+    ) -> None:
+        from sprayplan.commands.dryrun import sim_config
+        from sprayplan.commands.plan import prepare
+        from sprayplan.vehicle.sim import SimAutopilot, free_udp_port, udp_link
+
+        self.out = tmp_path
+        self.speedup = speedup
+        self.ready = prepare(MISSIONS / f"{mission}.yaml", tmp_path / "plan", plot=False)
+        self.config = sim_config(self.ready.spec, flavor, faults)
+        self.port = free_udp_port()
+        self.sim = SimAutopilot(self.config, udp_link(f"udpout:127.0.0.1:{self.port}"))
+
+    def fly(
+        self,
+        mode: str = "offboard",
+        when_spraying: Callable[[Any], None] | None = None,
+        interrupt: bool = False,
+    ) -> None:
+        """Fly (raising what the flight raises). ``when_spraying(sim)`` runs once, in a
+        watcher thread, when the true spray first comes on; ``interrupt`` then cancels
+        the flight as Ctrl-C does under ``asyncio.run``."""
+        import asyncio
+        import threading
+
+        from sprayplan.commands.dryrun import _fly
+
+        loop_task: list[Any] = []
+        if interrupt:
+
+            def when_spraying(_sim: Any) -> None:
+                loop, task = loop_task
+                loop.call_soon_threadsafe(task.cancel)
+
+        stop = threading.Event()
+        thread = threading.Thread(
+            target=self.sim.run, kwargs={"speedup": self.speedup, "stop": stop}, daemon=True
+        )
+
+        def watch() -> None:
+            while not stop.is_set():
+                if self.sim.spray_fraction(self.sim.t_s) > 0:
+                    assert when_spraying is not None
+                    when_spraying(self.sim)
+                    return
+                stop.wait(0.01)
+
+        watcher = threading.Thread(target=watch, daemon=True)
+        thread.start()
+        if when_spraying is not None:
+            watcher.start()
+        plan = self.ready.plan
+
+        async def main() -> None:
+            task = asyncio.ensure_future(
+                _fly(plan, self.ready.schedule, self.sim, self.port, self.out, self.speedup, mode)
+            )
+            loop_task[:] = [asyncio.get_running_loop(), task]
+            await task
+
+        try:
+            asyncio.run(main())
+        finally:
+            stop.set()
+            thread.join(5)
+
+    @property
+    def events(self) -> list[dict[str, Any]]:
+        return list(json.loads((self.out / "flight" / "events.json").read_text()))
+
+    def assert_safe_end(self, cause: str) -> None:
+        """Spray off first after ``cause``, then held or landed; the log is complete."""
+        events = self.events
+        kinds = [e["event"] for e in events if e["event"] != "statustext"]
+        at = kinds.index(cause)
+        after = kinds[at + 1 :] if cause != "aborted" else kinds[at:]
+        assert after[0] == "aborted"
+        first_command = next(k for k in after[1:] if k not in ("spray_off_retry",))
+        assert first_command == "spray"  # spray off before anything else
+        off = [e for e in events if e["event"] == "spray"][-1]
+        assert off["fraction"] == 0.0
+        assert any(k.startswith("end_") for k in after)
+        from sprayplan.vehicle.sim.autopilot import PX4_HOLD, PX4_LAND, PX4_RTL
+
+        assert not self.sim.armed or self.sim.mode in (PX4_HOLD, PX4_LAND, PX4_RTL)
+        assert self.sim.spray_fraction(self.sim.t_s) == 0.0
+        rows = (self.out / "flight" / "telemetry.csv").read_text().splitlines()
+        assert len(rows) > 10 and not (self.out / "flight" / "telemetry.csv.part").exists()
+
+
 @pytest.mark.timeout(120)
 def test_losing_the_track_while_spraying_aborts_with_the_spray_off_first(tmp_path: Path) -> None:
-    import asyncio
-    import threading
-
-    from sprayplan.commands.dryrun import _fly, sim_config
-    from sprayplan.commands.plan import prepare
     from sprayplan.errors import VehicleError
-    from sprayplan.vehicle.sim import SimAutopilot, free_udp_port, udp_link
 
-    ready = prepare(MISSIONS / "nospray.yaml", tmp_path / "plan", plot=False)
-    config = sim_config(ready.spec, "px4", "")
-    config.dynamics.max_accel_m_s2 = 0.4  # a vehicle that cannot follow the corners
-    port = free_udp_port()
-    sim = SimAutopilot(config, udp_link(f"udpout:127.0.0.1:{port}"))
-    stop = threading.Event()
-    thread = threading.Thread(target=sim.run, kwargs={"speedup": 8.0, "stop": stop}, daemon=True)
-    thread.start()
-    try:
-        with pytest.raises(VehicleError, match="cross-track error"):
-            asyncio.run(_fly(ready.plan, ready.schedule, sim, port, tmp_path, 8.0, "offboard"))
-    finally:
-        stop.set()
-        thread.join(5)
-    events = json.loads((tmp_path / "flight" / "events.json").read_text())
+    flight = FaultFlight(tmp_path)
+    flight.config.dynamics.max_accel_m_s2 = 0.4  # a vehicle that cannot follow the corners
+    with pytest.raises(VehicleError, match="cross-track error"):
+        flight.fly()
+    flight.assert_safe_end("tracking_lost")
+    assert "end_land" in [e["event"] for e in flight.events]
+    assert flight.sim.spray_fraction(flight.sim.t_s) == 0.0
+
+
+@pytest.mark.timeout(120)
+def test_a_link_outage_mid_leg_turns_the_spray_off_when_the_link_is_back(tmp_path: Path) -> None:
+    """No traffic either way for 4 s while spraying: the driver declares the link lost,
+    the autopilot's offboard-loss failsafe holds, and the spray goes off within 1 s (of
+    vehicle time) of the link coming back, before the vehicle is brought down."""
+    from sprayplan.errors import VehicleError
+
+    flight = FaultFlight(tmp_path, speedup=1.0)
+    outage: list[float] = []
+
+    def cut(sim: Any) -> None:
+        outage[:] = [sim.t_s + 1.0, sim.t_s + 5.0]
+        sim.config.faults.outage_s = tuple(outage)
+
+    with pytest.raises(VehicleError, match="no telemetry for 2 s"):
+        flight.fly(when_spraying=cut)
+    flight.assert_safe_end("link_lost")
+    truth = flight.sim.truth_array()
+    # the true spray state: on at the outage, off within 1 s once the link is back
+    t, spray = truth[:, 0], truth[:, -1]
+    assert spray[np.searchsorted(t, outage[0])] > 0
+    back = np.searchsorted(t, outage[1])
+    off = back + int(np.argmax(spray[back:] == 0))
+    assert spray[off] == 0 and t[off] - outage[1] <= 1.0
+    assert "Failsafe: offboard signal lost" in " ".join(flight.sim.statustexts)
+
+
+@pytest.mark.timeout(120)
+def test_ctrl_c_while_spraying_turns_the_spray_off_first_and_lands(tmp_path: Path) -> None:
+    import asyncio
+
+    flight = FaultFlight(tmp_path, speedup=4.0)
+    with pytest.raises(asyncio.CancelledError):
+        flight.fly(interrupt=True)
+    flight.assert_safe_end("aborted")
+    kinds = [e["event"] for e in flight.events]
+    assert "end_land" in kinds and "disarmed" in kinds
+    assert next(e for e in flight.events if e["event"] == "aborted")["why"] == "interrupted"
+
+
+@pytest.mark.timeout(60)
+def test_arming_refusal_reports_the_autopilots_reason(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "run"
+    args = ["dry-run", str(MISSIONS / "nospray.yaml"), "--out", str(out), "--no-plot"]
+    code = main([*args, "--speedup", "8", "--faults", "refuse_arming=Preflight Fail: baro"])
+    assert code == 1
+    err = capsys.readouterr().err
+    assert "refused arming: Arming denied: Preflight Fail: baro" in err
+    events = json.loads((out / "flight" / "events.json").read_text())
+    refused = [e for e in events if e["event"] == "refused"]
+    assert refused and refused[0]["statustext"] == "Arming denied: Preflight Fail: baro"
     kinds = [e["event"] for e in events]
-    lost = kinds.index("tracking_lost")
-    after = kinds[lost + 1 :]
-    assert after[0] == "aborted" and after[1] == "spray"  # spray off before anything else
-    assert events[lost + 2]["fraction"] == 0.0
-    assert "end_land" in after
-    assert sim.spray_fraction(sim.t_s) == 0.0
+    assert kinds.index("aborted") < kinds.index("spray")  # still off first
+    assert "offboard_start" not in kinds
+
+
+@pytest.mark.timeout(240)
+def test_twenty_percent_packet_loss_each_way_flies_to_the_end_and_logs_late_spray(
+    tmp_path: Path,
+) -> None:
+    """The stream and the telemetry ride out the loss; lost spray commands are re-sent by
+    MAVSDK, late, and the log says by how much (the as-flown report shows the cost)."""
+    out = tmp_path / "run"
+    args = ["dry-run", str(MISSIONS / "geodetic.yaml"), "--out", str(out), "--no-plot"]
+    args += ["--mode", "offboard", "--speedup", "8", "--faults", "loss_rx=0.2,loss_tx=0.2"]
+    assert main(args) == 0
+    result = json.loads((out / "asflown.json").read_text())
+    assert result["flight_time_s"] == pytest.approx(result["planned_flight_time_s"], rel=0.1)
+    assert result["max_cross_track_m"] <= 0.3
+    events = json.loads((out / "flight" / "events.json").read_text())
+    kinds = [e["event"] for e in events]
+    assert "stream_done" in kinds and "disarmed" in kinds
+    assert all("ack_s" in e for e in events if e["event"] == "spray" and "was_on" not in e)
+    truth = (out / "truth.csv").read_text().splitlines()
+    assert float(truth[-1].split(",")[-1]) == 0.0  # the spray ended off
+
+
+@pytest.mark.timeout(180)
+def test_mission_mode_survives_lost_upload_items_on_px4(tmp_path: Path) -> None:
+    """The vehicle loses items 2 and 5 once: the protocol asks again, the download matches."""
+    out = tmp_path / "run"
+    args = ["dry-run", str(MISSIONS / "nospray.yaml"), "--out", str(out), "--mode", "mission"]
+    assert main([*args, "--speedup", "8", "--no-plot", "--faults", "drop_items=2:5"]) == 0
+    result = json.loads((out / "asflown.json").read_text())
+    assert result["asflown_coverage_ratio"] >= 0.99
+    events = json.loads((out / "flight" / "events.json").read_text())
+    kinds = [e["event"] for e in events]
+    assert kinds.index("upload") < kinds.index("verified") < kinds.index("mission_start")
+    assert "disarmed" in kinds
+    rows = (out / "flight" / "telemetry.csv").read_text().splitlines()
+    assert len(rows) > 100  # mission flights record telemetry too

@@ -45,21 +45,37 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--yes", action="store_true", help="do not ask before arming")
 
 
+#: Checks the flight waits for; arming readiness is the autopilot's call when asked to arm
+#: (its refusal says why, which waiting would not).
+REQUIRED = tuple(attr for attr, _ in HEALTH_CHECKS if attr != "is_armable")
+#: After the required checks, how long (s) to wait for "armable" before going on.
+ARMABLE_WAIT_S = 3.0
+
+
 async def wait_healthy(tel: Any, console: Console, timeout_s: float = 60.0) -> None:
     """A status line per health check as it changes; VehicleError naming what never came."""
     shown: dict[str, bool] = {}
-    health = None
+    ready_at: float | None = None
+    loop = asyncio.get_running_loop()
 
     async def watch() -> None:
-        nonlocal health
+        nonlocal ready_at
         async for health in tel.subscribe_health():
             for attr, label in HEALTH_CHECKS:
                 ok = bool(getattr(health, attr))
                 if shown.get(attr) != ok:
                     shown[attr] = ok
                     console.print(f"  {'ok ' if ok else '.. '} {label}", highlight=False)
-            if all(shown.get(a) for a, _ in HEALTH_CHECKS):
-                return
+            if all(shown.get(a) for a in REQUIRED):
+                ready_at = loop.time() if ready_at is None else ready_at
+                if shown.get("is_armable"):
+                    return
+                if loop.time() - ready_at >= ARMABLE_WAIT_S:
+                    console.print(
+                        "  .. not armable yet: the autopilot will say why if it refuses",
+                        highlight=False,
+                    )
+                    return
 
     try:
         await asyncio.wait_for(watch(), timeout_s)

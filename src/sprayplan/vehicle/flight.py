@@ -38,7 +38,7 @@ async def fly_plan(
 ) -> None:
     """Upload and fly ``mission`` when given, else stream ``schedule`` offboard."""
     if mission is not None:
-        await fly_mission(system, spec, mission, log)
+        await fly_mission(system, spec, mission, log, speedup)
         return
     with live_status() as show:
         await fly_offboard(

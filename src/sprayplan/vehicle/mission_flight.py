@@ -24,6 +24,8 @@ from sprayplan.mission_items import (
 from sprayplan.vehicle.offboard import (
     FlightLog,
     actuator_value,
+    explained,
+    record_telemetry,
     request_streams,
     until_disarmed,
     until_healthy,
@@ -86,7 +88,9 @@ def differences(sent: list[Any], back: list[Any]) -> list[str]:
     return out
 
 
-async def fly_mission(system: Any, spec: MissionSpec, mission: MissionPlan, log: FlightLog) -> None:
+async def fly_mission(
+    system: Any, spec: MissionSpec, mission: MissionPlan, log: FlightLog, speedup: float = 1.0
+) -> None:
     from mavsdk.asyncio.plugins.action import ActionAsync
     from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
     from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
@@ -95,6 +99,8 @@ async def fly_mission(system: Any, spec: MissionSpec, mission: MissionPlan, log:
     ardupilot = mission.autopilot == "ardupilot"
     if ardupilot:
         await request_streams(tel)
+    seen: dict[str, Any] = {}
+    recorder = asyncio.create_task(record_telemetry(tel, log, speedup, seen))
     items = mavsdk_items(mission)
     started = done = False
     try:
@@ -110,8 +116,8 @@ async def fly_mission(system: Any, spec: MissionSpec, mission: MissionPlan, log:
         log.event("verified", items=len(back))
         await asyncio.wait_for(until_healthy(tel), 30)
         log.event("arm")
-        await act.arm()
-        await mis.start_mission()
+        await explained("arming", act.arm(), seen, log)
+        await explained("the mission start", mis.start_mission(), seen, log)
         started = True
         log.event("mission_start")
         async for progress in mis.subscribe_mission_progress():
@@ -145,3 +151,4 @@ async def fly_mission(system: Any, spec: MissionSpec, mission: MissionPlan, log:
                 log.event("abort_land")
             except Exception as exc:  # keep going to the landing
                 log.event("abort_land_failed", why=str(exc))
+        recorder.cancel()

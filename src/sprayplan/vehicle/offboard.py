@@ -9,11 +9,19 @@ early by the nozzle latency), then stop offboard and land, return or hold per
 
 Monitoring: while spraying, the vehicle's distance from the planned track must stay within
 ``tracking_tolerance_m``; beyond it for :data:`TRACKING_GRACE_S` the flight is aborted.
+No telemetry for :data:`LINK_LOSS_S` is a lost link: the flight is aborted the same way,
+and the spray-off command is repeated until the vehicle acknowledges it, which is as soon
+as the link is back (the autopilot's own offboard-loss failsafe holds or lands meanwhile).
 
-Safety: every exit path — the end, Ctrl-C, an exception, a refused command — turns the
-spray off first, then leaves offboard for hold and lands or returns; the stream is never
-stopped while offboard is active. The flight log (telemetry CSV, events JSON) is written
-incrementally and finished atomically on every path.
+Legs: the operator's legs are the spray runs, the intervals when liquid reaches the ground
+(a strip, or a pulse on a point), numbered from 1 in flying order. Each one flown to its
+end is logged as ``leg_done``, which is what ``fly --resume`` continues from.
+
+Safety: every exit path — the end, Ctrl-C, an exception, a refused command, a lost link —
+turns the spray off first, then leaves offboard for hold and lands or returns. The stream
+never stops while offboard is active: during the abort a hold setpoint (the last position,
+at rest) keeps streaming until offboard is left. The flight log (telemetry CSV, events
+JSON) is written incrementally and finished atomically on every path.
 
 ``clock_speedup`` runs the same code against the simulator faster than real time: plan
 time = wall time x speed-up. The plan's NED frame is about the mission origin and the
@@ -23,6 +31,7 @@ vehicle's about where it booted: the offset is measured once before arming.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -46,6 +55,14 @@ PROGRESS_EVERY = 10
 TRACK_WINDOW = 40
 #: Attempts per spray command before the flight is aborted (each is MAVSDK's own retries).
 SPRAY_ATTEMPTS = 3
+#: No telemetry for this long (vehicle seconds) is a lost link.
+LINK_LOSS_S = 2.0
+#: Telemetry older than this (vehicle seconds) is not used for the cross-track check.
+FRESH_S = 0.5
+#: How long (vehicle seconds) the abort keeps repeating spray off while the link is down.
+SPRAY_OFF_PATIENCE_S = 300.0
+#: How long (wall seconds) MAVSDK keeps re-sending an unacknowledged command.
+COMMAND_RETRY_WINDOW_S = 2.0
 
 TELEMETRY_HEADER = "t_s,north_m,east_m,down_m,vn_m_s,ve_m_s,vd_m_s,armed,mode,battery"
 
@@ -100,12 +117,15 @@ async def fly_offboard(
     ardupilot: bool = False,
     vehicle_clock: Callable[[], float] | None = None,
     progress: Callable[[str], None] | None = None,
+    first_leg: int = 1,
 ) -> None:
     """Fly ``schedule`` on ``system`` (see the module docstring).
 
     ``vehicle_clock`` (seconds) paces the stream when the vehicle's time is not the wall
     clock's: the in-process simulator passes its own, so a loaded machine slows the whole
-    flight down instead of letting the setpoints run ahead of the vehicle.
+    flight down instead of letting the setpoints run ahead of the vehicle. ``first_leg``:
+    the number of the schedule's first spray leg (a resumed flight keeps the numbers of
+    the whole plan).
     """
     clock = vehicle_clock or (lambda: time.monotonic() * clock_speedup)
     from mavsdk.asyncio.plugins.action import ActionAsync
@@ -122,23 +142,47 @@ async def fly_offboard(
         await request_streams(tel)
         await tel.set_rate_position_velocity_ned(10.0)  # the cross-track monitor's input
     seen: dict[str, Any] = {}  # the latest vehicle position, from the telemetry recorder
-    watchers = [asyncio.create_task(_record(tel, log, clock_speedup, seen))]
+    watchers = [asyncio.create_task(record_telemetry(tel, log, clock_speedup, seen, clock))]
     spray_on = False
     offboard = False
+    hold_at: list[Any] = []  # the last setpoint streamed (the abort holds there)
+    legs = schedule.spray_intervals_s
+    last_leg = first_leg + len(legs) - 1
 
-    async def spray(fraction: float) -> None:
-        nonlocal spray_on
-        value = actuator_value(spec, fraction, ardupilot)
-        for attempt in range(SPRAY_ATTEMPTS):
-            try:
-                await act.set_actuator(spec.spray.actuator, value)
-                break
-            except Exception as exc:  # a lost ack: MAVSDK's retries are used up, try again
-                log.event("spray_retry", fraction=fraction, attempt=attempt + 1, why=str(exc))
-                if attempt + 1 == SPRAY_ATTEMPTS:
-                    raise
-        spray_on = fraction > 0
-        log.event("spray", fraction=fraction, value=value)
+    # Spray commands wait for an ack (and MAVSDK retries a lost one for a second or two),
+    # so they are sent by their own task and the stream never waits for them. Only the
+    # latest wish matters: a command that became stale while an earlier one was being
+    # retried is skipped, not sent late.
+    wanted: list[float] = []
+    changed = asyncio.Event()
+    sending: dict[str, Any] = {"since": None, "failed": None}
+
+    async def spray_sender() -> None:
+        sent: float | None = None
+        while True:
+            await changed.wait()
+            changed.clear()
+            fraction = wanted[-1]
+            if fraction == sent:
+                continue
+            value = actuator_value(spec, fraction, ardupilot)
+            sending["since"] = time.monotonic()
+            for attempt in range(SPRAY_ATTEMPTS):
+                try:
+                    await act.set_actuator(spec.spray.actuator, value)
+                    break
+                except Exception as exc:  # a lost ack: MAVSDK's retries are used up
+                    log.event("spray_retry", fraction=fraction, attempt=attempt + 1, why=str(exc))
+                    if attempt + 1 == SPRAY_ATTEMPTS:
+                        sending["failed"] = exc
+                        return
+            # how long the ack took (vehicle seconds): a lossy link shows here as late spray
+            ack_s = (time.monotonic() - sending["since"]) * clock_speedup
+            sending["since"] = None
+            sent = fraction
+            log.event("spray", fraction=fraction, value=value, ack_s=round(ack_s, 3))
+
+    sender = asyncio.create_task(spray_sender())
 
     try:
         log.event("wait_health")
@@ -147,13 +191,15 @@ async def fly_offboard(
         # mission origin: measure the offset once, from where the vehicle is now
         offset = await _frame_offset(tel, spec)
         log.event("frame_offset", north_m=round(offset[0], 3), east_m=round(offset[1], 3))
+        # the take-off altitude is set before arming: an autopilot disarms again when
+        # nothing follows the arming for a few seconds
+        alt = spec.vehicle.spray_altitude_m
+        await act.set_takeoff_altitude(alt)
         log.event("arm")
-        await act.arm()
+        await explained("arming", act.arm(), seen, log)
         # take off with the autopilot's own mode, then hand over to the stream at the
         # point of the schedule where the climb ends (ArduPilot will not lift off in
         # GUIDED without it; PX4 could, but its take-off is the tested path)
-        alt = spec.vehicle.spray_altitude_m
-        await act.set_takeoff_altitude(alt)
         log.event("takeoff", altitude_m=alt)
         await act.takeoff()
         await asyncio.wait_for(_climbed(tel, alt - 0.3), 60)
@@ -170,10 +216,11 @@ async def fly_offboard(
             )
 
         # PX4 wants the stream running before the switch
+        hold_at[:] = setpoint(k)
         for _ in range(10):
             await off.set_position_velocity_acceleration_ned(*setpoint(k))
             await asyncio.sleep(0.05 / clock_speedup)
-        await off.start()
+        await explained("offboard mode", off.start(), seen, log)
         offboard = True
         log.event("offboard_start")
         commands = list(schedule.commands)
@@ -183,13 +230,32 @@ async def fly_offboard(
         track = schedule.position_ned_m[:, :2] - offset[:2]  # the plan in the vehicle's frame
         off_track_since: float | None = None
         limit = spec.vehicle.tracking_tolerance_m
+        done = 0  # legs flown to their end
+        seen["at_s"] = clock()
         while k < len(times):
             now_s = clock() - start
             # a late tick skips ahead to the setpoint of now
             while k + 1 < len(times) and times[k + 1] <= now_s:
                 k += 1
-            await off.set_position_velocity_acceleration_ned(*setpoint(k))
-            error = cross_track_m(track, k, seen.get("ne"))
+            hold_at[:] = setpoint(k)
+            await off.set_position_velocity_acceleration_ned(*hold_at)
+            leg = first_leg + int(np.searchsorted(legs[:, 0], now_s, side="right")) - 1
+            while done < len(legs) and legs[done, 1] <= now_s:
+                log.event("leg_done", leg=first_leg + done, plan_t_s=round(now_s, 2))
+                done += 1
+            age_s = clock() - seen["at_s"]
+            if age_s > LINK_LOSS_S:
+                for _ in range(3):  # telemetry queued while this loop was busy counts
+                    await asyncio.sleep(0)
+                age_s = clock() - seen["at_s"]
+            if age_s > LINK_LOSS_S:
+                log.event("link_lost", plan_t_s=round(now_s, 2), leg=leg, spray_on=spray_on)
+                raise VehicleError(
+                    f"no telemetry for {LINK_LOSS_S:g} s at plan time {now_s:.1f} s "
+                    f"(leg {max(leg, first_leg - 1)} of {last_leg}): the spray goes off as soon "
+                    "as the link is back, then the vehicle holds and comes down"
+                )
+            error = cross_track_m(track, k, seen.get("ne")) if age_s <= FRESH_S else 0.0
             if spray_on and error > limit:
                 off_track_since = now_s if off_track_since is None else off_track_since
                 if now_s - off_track_since >= TRACKING_GRACE_S:
@@ -205,12 +271,17 @@ async def fly_offboard(
                 off_track_since = None
             if progress is not None and k % PROGRESS_EVERY == 0:
                 progress(
-                    f"{100 * k / (len(times) - 1):3.0f} %  spray {'on ' if spray_on else 'off'}  "
+                    f"{100 * k / (len(times) - 1):3.0f} %  leg {max(leg, first_leg - 1)} of "
+                    f"{last_leg}  spray {'on ' if spray_on else 'off'}  "
                     f"cross-track {error:.2f} m  battery {seen.get('battery', '?')} %"
                 )
             while next_cmd < len(commands) and commands[next_cmd].t_s <= now_s:
-                await spray(commands[next_cmd].fraction)
+                wanted.append(commands[next_cmd].fraction)
+                changed.set()
+                spray_on = commands[next_cmd].fraction > 0  # as commanded: monitored now
                 next_cmd += 1
+            if sending["failed"] is not None:
+                raise VehicleError(f"a spray command was not acknowledged: {sending['failed']}")
             if k == len(times) - 1:
                 break
             # sleep until the next setpoint is due (vehicle time, slept in wall time)
@@ -223,17 +294,30 @@ async def fly_offboard(
         log.event("aborted", why=str(exc))
         raise VehicleError(f"flight aborted: {exc}") from exc
     finally:
-        # spray off first, whatever happened
-        try:  # even when it is believed off: a lost ack must not leave it on
-            off_value = actuator_value(spec, 0.0, ardupilot)
-            await act.set_actuator(spec.spray.actuator, off_value)
-            log.event("spray", fraction=0.0, value=off_value, was_on=spray_on)
-        except Exception as exc:
-            log.event("spray_off_failed", why=str(exc))
+        # the stream goes on (a hold where it was) until offboard is left
+        keepalive = (
+            asyncio.create_task(_stream_hold(off, hold_at, spec, clock_speedup))
+            if offboard and hold_at
+            else None
+        )
+        # spray off first, whatever happened; even when it is believed off: a lost ack
+        # must not leave it on, and a lost link must not either, so it is repeated until
+        # acknowledged (the link is back)
+        sender.cancel()
+        in_flight = sending["since"]
+        off_value = actuator_value(spec, 0.0, ardupilot)
+        await _spray_off(act, spec, off_value, log, clock, was_on=spray_on)
+        if in_flight is not None:
+            # MAVSDK may still be re-sending the command that was in flight: say off again
+            # once its retries are over, so that off is the last word
+            await asyncio.sleep(max(0.0, in_flight + COMMAND_RETRY_WINDOW_S - time.monotonic()))
+            await _spray_off(act, spec, off_value, log, clock, was_on=spray_on)
         try:
             if offboard:
                 await off.stop()  # hold
                 log.event("offboard_stop")
+            if keepalive is not None:
+                keepalive.cancel()
             end = spec.flight.end
             if end == "land":
                 await act.land()
@@ -247,8 +331,46 @@ async def fly_offboard(
                 log.event("disarmed")
         except Exception as exc:
             log.event("end_failed", why=str(exc))
+        finally:
+            if keepalive is not None:
+                keepalive.cancel()
         for w in watchers:
             w.cancel()
+
+
+async def _spray_off(
+    act: Any,
+    spec: MissionSpec,
+    off_value: float,
+    log: FlightLog,
+    clock: Callable[[], float],
+    was_on: bool,
+) -> None:
+    """Spray off, repeated until acknowledged or :data:`SPRAY_OFF_PATIENCE_S` runs out."""
+    patience_end = clock() + SPRAY_OFF_PATIENCE_S
+    while True:
+        try:
+            await act.set_actuator(spec.spray.actuator, off_value)
+            log.event("spray", fraction=0.0, value=off_value, was_on=was_on)
+            return
+        except Exception as exc:
+            if clock() > patience_end:
+                log.event("spray_off_failed", why=str(exc))
+                return
+            log.event("spray_off_retry", why=str(exc))
+
+
+async def _stream_hold(off: Any, hold_at: list[Any], spec: MissionSpec, speedup: float) -> None:
+    """Stream the last position at rest until cancelled (offboard needs a live stream)."""
+    from mavsdk.asyncio.plugins.offboard import AccelerationNed, VelocityNedYaw
+
+    position = hold_at[0]
+    rest = VelocityNedYaw(0.0, 0.0, 0.0, position.yaw_deg), AccelerationNed(0.0, 0.0, 0.0)
+    period = 1.0 / spec.planning.setpoint_rate_hz / speedup
+    while True:
+        with contextlib.suppress(Exception):  # a lost link: keep trying
+            await off.set_position_velocity_acceleration_ned(position, *rest)
+        await asyncio.sleep(period)
 
 
 async def _frame_offset(tel: Any, spec: MissionSpec) -> np.ndarray:
@@ -273,9 +395,40 @@ async def request_streams(tel: Any) -> None:
 
 
 async def until_healthy(tel: Any) -> None:
-    async for ok in tel.subscribe_health_all_ok():
-        if ok:
+    """Until local and global position and home are known. Whether the vehicle may arm is
+    the autopilot's call when asked (MAVSDK arms even when ``is_armable`` is false), and
+    its refusal says why (:func:`explained`), which waiting would not."""
+    async for h in tel.subscribe_health():
+        if h.is_local_position_ok and h.is_global_position_ok and h.is_home_position_ok:
             return
+
+
+#: How long (wall seconds) a refusal waits for the autopilot's STATUSTEXT saying why.
+REASON_WAIT_S = 0.5
+
+
+async def explained(what: str, call: Any, seen: dict[str, Any], log: FlightLog) -> Any:
+    """Await a command; if the autopilot refuses it, raise a VehicleError with its reason.
+
+    The reason is the autopilot's latest STATUSTEXT since just before the command (the
+    recorder keeps them in ``seen["texts"]``); it can arrive just after the refusal.
+    """
+    asked = time.monotonic() - 1.0
+    try:
+        return await call
+    except Exception as exc:
+        deadline = time.monotonic() + REASON_WAIT_S
+        texts: list[str] = []
+        while not texts and time.monotonic() < deadline:
+            texts = [t for at, t in seen.get("texts", []) if at >= asked]
+            await asyncio.sleep(0.05)
+        reason = texts[-1] if texts else None
+        log.event("refused", command=what, why=str(exc), statustext=reason)
+        raise VehicleError(
+            f"the autopilot refused {what}: {reason}"
+            if reason
+            else f"{what} failed ({exc}); the autopilot gave no reason"
+        ) from exc
 
 
 async def until_disarmed(tel: Any) -> None:
@@ -299,15 +452,30 @@ def cross_track_m(track: np.ndarray, k: int, ne: np.ndarray | None) -> float:
     return float(np.min(np.hypot(*(closest - ne).T)))
 
 
-async def _record(
-    tel: Any, log: FlightLog, speedup: float, seen: dict[str, Any] | None = None
+async def record_telemetry(
+    tel: Any,
+    log: FlightLog,
+    speedup: float,
+    seen: dict[str, Any] | None = None,
+    clock: Callable[[], float] = time.monotonic,
 ) -> None:
-    """Telemetry rows at the position rate, with the latest armed state, mode and battery."""
+    """Telemetry rows at the position rate, with the latest armed state, mode and battery;
+    the autopilot's STATUSTEXTs as events.
+
+    ``seen`` gets the latest position and battery, and when (``clock``) it arrived, and
+    the STATUSTEXTs with their wall time (for :func:`explained`).
+    """
     latest: dict[str, Any] = {"armed": "", "mode": "", "battery": ""}
+    seen = {} if seen is None else seen
 
     async def follow(name: str, stream: Any, value: Any) -> None:
         async for item in stream:
             latest[name] = value(item)
+
+    async def texts() -> None:
+        async for status in tel.subscribe_status_text():
+            seen.setdefault("texts", []).append((time.monotonic(), status.text))
+            log.event("statustext", text=status.text, severity=getattr(status.type, "name", ""))
 
     side = [
         asyncio.create_task(follow("armed", tel.subscribe_armed(), lambda a: int(bool(a)))),
@@ -317,13 +485,14 @@ async def _record(
         asyncio.create_task(
             follow("battery", tel.subscribe_battery(), lambda b: round(b.remaining_percent, 1))
         ),
+        asyncio.create_task(texts()),
     ]
     try:
         async for pv in tel.subscribe_position_velocity_ned():
             p, v = pv.position, pv.velocity
-            if seen is not None:
-                seen["ne"] = np.array([p.north_m, p.east_m])
-                seen["battery"] = latest["battery"]
+            seen["at_s"] = clock()
+            seen["ne"] = np.array([p.north_m, p.east_m])
+            seen["battery"] = latest["battery"]
             log.row(
                 [
                     round((time.monotonic() - log.started) * speedup, 3),

@@ -118,7 +118,8 @@ DEFAULT_PARAMS: dict[str, float] = {
     "COM_OBL_RC_ACT": 5.0,  # 5 hold, 4 land
     "MPC_XY_VEL_MAX": 10.0,
     "MIS_ITEM_LIMIT": 500.0,
-    "COM_DISARM_LAND": 2.0,
+    "COM_DISARM_LAND": 2.0,  # after a landing
+    "COM_DISARM_PRFLT": 10.0,  # after arming without taking off
 }
 
 
@@ -183,6 +184,7 @@ class SimAutopilot:
         self.next_send: dict[str, float] = dict.fromkeys(self.rates, 0.0)
         self.battery = 1.0
         self.landed_since: float | None = None
+        self.flown = False  # since arming (which disarm delay applies)
         self.mission = MissionStore(drop_items=set(config.faults.drop_mission_items))
         self._outbox: deque[tuple[float, Any]] = deque()
         self.land_xy = (0.0, 0.0)
@@ -327,6 +329,7 @@ class SimAutopilot:
             if p[2] >= -0.02 and not self.landed:
                 self.landed = True
                 self.landed_since = self.t_s
+                self.flown = True
         elif self.mode == PX4_RTL:
             home = np.array([0.0, 0.0, min(p[2], -self.params["MIS_TAKEOFF_ALT"])])
             speed = math.hypot(*self.body.velocity_m_s[:2])
@@ -335,7 +338,7 @@ class SimAutopilot:
                 self.land_xy = (0.0, 0.0)
             else:
                 self.target = Target(position_m=home)
-        disarm_s = self.params["COM_DISARM_LAND"]
+        disarm_s = self.params["COM_DISARM_LAND" if self.flown else "COM_DISARM_PRFLT"]
         if (
             self.landed
             and self.armed
@@ -344,7 +347,8 @@ class SimAutopilot:
         ):
             self.armed = False
             self.landed_since = None
-            self.say("Disarmed after landing", mav.MAV_SEVERITY_INFO)
+            text = "Disarmed after landing" if self.flown else "Disarmed: no take-off after arming"
+            self.say(text, mav.MAV_SEVERITY_INFO)
         f = self.config.faults
         if (
             f.low_battery_at_s is not None
@@ -433,6 +437,7 @@ class SimAutopilot:
                     return self._ack(msg, denied)
                 self.armed = True
                 self.landed_since = self.t_s if self.landed else None
+                self.flown = False
             else:
                 if not self.landed and msg.param2 != 21196:
                     self.say("Disarming denied: not landed")
