@@ -84,9 +84,11 @@ def test_fly_checks_health_shows_the_summary_and_respects_a_no(
     thread = threading.Thread(target=sim.run, kwargs={"stop": stop}, daemon=True)
     thread.start()
     monkeypatch.setattr("builtins.input", lambda _prompt: "n")
+    plan_dir = tmp_path / "reviewed"
+    assert main(["plan", str(mission), "--out", str(plan_dir), "--no-plot"]) == 0
     try:
         out = tmp_path / "flight"
-        args = ["fly", str(mission), "--connect", f"udpin://127.0.0.1:{port}", "--out", str(out)]
+        args = ["fly", str(plan_dir), "--connect", f"udpin://127.0.0.1:{port}", "--out", str(out)]
         assert main(args) == 0
     finally:
         stop.set()
@@ -96,7 +98,26 @@ def test_fly_checks_health_shows_the_summary_and_respects_a_no(
     assert "to spray" in err and "not flown" in err
     events = [e["event"] for e in json.loads((out / "flight" / "events.json").read_text())]
     assert events == ["cancelled_by_operator"]
-    assert not sim.armed and (out / "plan" / "plan.json").exists()
+    assert not sim.armed
+    # the plan flown is the plan reviewed, byte for byte
+    assert (out / "plan" / "plan.json").read_bytes() == (plan_dir / "plan.json").read_bytes()
+
+
+def test_fly_plandir_refuses_a_plan_whose_mission_changed(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import shutil
+
+    mission = tmp_path / "nospray.yaml"
+    shutil.copy(MISSIONS / "nospray.yaml", mission)
+    plan_dir = tmp_path / "reviewed"
+    assert main(["plan", str(mission), "--out", str(plan_dir), "--no-plot"]) == 0
+    text = mission.read_text()
+    mission.write_text(text.replace("name: ", "name: changed-", 1))
+    args = ["fly", str(plan_dir), "--connect", "udpin://127.0.0.1:9", "--out", str(tmp_path / "f")]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "plan.json" in err and "gives a different plan" in err
 
 
 class FaultFlight:
@@ -125,20 +146,24 @@ class FaultFlight:
         self,
         mode: str = "offboard",
         when_spraying: Callable[[Any], None] | None = None,
-        interrupt: bool = False,
+        interrupt_after_s: float | None = None,
     ) -> None:
         """Fly (raising what the flight raises). ``when_spraying(sim)`` runs once, in a
-        watcher thread, when the true spray first comes on; ``interrupt`` then cancels
-        the flight as Ctrl-C does under ``asyncio.run``."""
+        watcher thread, when the true spray first comes on; ``interrupt_after_s`` (vehicle
+        seconds after that) cancels the flight as Ctrl-C does under ``asyncio.run``."""
         import asyncio
         import threading
 
         from sprayplan.commands.dryrun import _fly
+        from sprayplan.resume import plan_sha256
 
         loop_task: list[Any] = []
-        if interrupt:
+        if interrupt_after_s is not None:
 
-            def when_spraying(_sim: Any) -> None:
+            def when_spraying(sim: Any) -> None:
+                until = sim.t_s + interrupt_after_s
+                while sim.t_s < until:
+                    stop.wait(0.01)
                 loop, task = loop_task
                 loop.call_soon_threadsafe(task.cancel)
 
@@ -160,10 +185,20 @@ class FaultFlight:
         if when_spraying is not None:
             watcher.start()
         plan = self.ready.plan
+        sha = plan_sha256(self.out / "plan" / "plan.json")
 
         async def main() -> None:
             task = asyncio.ensure_future(
-                _fly(plan, self.ready.schedule, self.sim, self.port, self.out, self.speedup, mode)
+                _fly(
+                    plan,
+                    self.ready.schedule,
+                    self.sim,
+                    self.port,
+                    self.out,
+                    self.speedup,
+                    mode,
+                    sha,
+                )
             )
             loop_task[:] = [asyncio.get_running_loop(), task]
             await task
@@ -244,7 +279,7 @@ def test_ctrl_c_while_spraying_turns_the_spray_off_first_and_lands(tmp_path: Pat
 
     flight = FaultFlight(tmp_path, speedup=4.0)
     with pytest.raises(asyncio.CancelledError):
-        flight.fly(interrupt=True)
+        flight.fly(interrupt_after_s=0.0)
     flight.assert_safe_end("aborted")
     kinds = [e["event"] for e in flight.events]
     assert "end_land" in kinds and "disarmed" in kinds
@@ -304,3 +339,35 @@ def test_mission_mode_survives_lost_upload_items_on_px4(tmp_path: Path) -> None:
     assert "disarmed" in kinds
     rows = (out / "flight" / "telemetry.csv").read_text().splitlines()
     assert len(rows) > 100  # mission flights record telemetry too
+
+
+@pytest.mark.timeout(240)
+def test_resume_flies_the_remaining_legs_only(tmp_path: Path) -> None:
+    """Interrupted after a few legs; the resumed dry run (a fresh vehicle at home) transits
+    to the first unfinished leg and sprays exactly the legs left."""
+    import asyncio
+
+    first = FaultFlight(tmp_path, mission="geodetic", flavor="ardupilot")
+    with pytest.raises(asyncio.CancelledError):
+        first.fly(interrupt_after_s=40.0)
+    done = {e["leg"] for e in first.events if e["event"] == "leg_done"}
+    legs = len(first.ready.schedule.spray_intervals_s)
+    assert done == set(range(1, len(done) + 1)) and 0 < len(done) < legs - 1
+    out = tmp_path / "resumed"
+    args = ["dry-run", str(MISSIONS / "geodetic.yaml"), "--out", str(out), "--no-plot"]
+    args += ["--mode", "offboard", "--speedup", "8", "--resume", str(tmp_path / "flight")]
+    assert main(args) == 0
+    events = json.loads((out / "flight" / "events.json").read_text())
+    plan = next(e for e in events if e["event"] == "plan")
+    assert plan["first_leg"] == len(done) + 1 and plan["legs"] == legs
+    again = [e["leg"] for e in events if e["event"] == "leg_done"]
+    assert again == list(range(len(done) + 1, legs + 1))
+    # the liquid went down for about as long as the remaining legs take, not the whole plan
+    intervals = first.ready.schedule.spray_intervals_s
+    left_s = float(np.sum(np.diff(intervals[len(done) :], axis=1)))
+    truth = np.loadtxt(out / "truth.csv", delimiter=",", skiprows=1)
+    sprayed_s = float(np.sum(np.diff(truth[:, 0])[truth[:-1, -1] > 0]))
+    assert sprayed_s == pytest.approx(left_s, rel=0.1)
+    # resuming the finished flight is refused, naming the log
+    code = main([*args[:-1], str(out / "flight")])
+    assert code == 2

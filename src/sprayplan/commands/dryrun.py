@@ -30,9 +30,10 @@ from sprayplan.mission.model import MissionSpec
 from sprayplan.mission_items import mission_items
 from sprayplan.output.numbers import clean
 from sprayplan.output.plot import asflown_figure_png
+from sprayplan.resume import plan_sha256, resume_for
 from sprayplan.setpoints import FlightSchedule
 from sprayplan.vehicle.flight import fly_plan
-from sprayplan.vehicle.offboard import FlightLog
+from sprayplan.vehicle.offboard import FlightLog, log_folder
 from sprayplan.vehicle.sim import SimAutopilot, SimConfig, free_udp_port, udp_link
 
 HELP = "plan a mission and fly it against the built-in simulated autopilot, then score it"
@@ -48,6 +49,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--mode", choices=("offboard", "mission"), default=None, help="default: flight.mode"
     )
     parser.add_argument("--no-plot", action="store_true", help="skip the plots")
+    parser.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        metavar="LOG",
+        help="continue the flight logged in LOG (a flight folder) from its first unfinished leg",
+    )
 
 
 def sim_config(spec: MissionSpec, flavor: str, faults: str) -> SimConfig:
@@ -73,6 +81,8 @@ async def _fly(
     out: Path,
     speedup: float,
     mode: str,
+    plan_sha256: str | None = None,
+    first_leg: int = 1,
 ) -> None:
     spec = plan.spec
     import mavsdk
@@ -80,7 +90,7 @@ async def _fly(
 
     mavsdk.log_subscribe(lambda *_: True)  # MAVSDK's own log stays out of the terminal
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-    log = FlightLog(out / "flight")
+    log = FlightLog(log_folder(out))
     try:
         async with Mavsdk(config) as sdk:
             await sdk.add_any_connection(f"udpin://127.0.0.1:{port}")
@@ -96,6 +106,8 @@ async def _fly(
                 ardupilot=sim.config.flavor == "ardupilot",
                 speedup=speedup,
                 vehicle_clock=lambda: sim.t_s,
+                plan_sha256=plan_sha256,
+                first_leg=first_leg,
             )
     finally:
         log.finish()
@@ -106,6 +118,16 @@ def run(args: argparse.Namespace) -> int:
     console = Console(stderr=True)
     ready = prepare(args.mission, out, plot=not args.no_plot)
     spec, plan, path, schedule = ready.spec, ready.plan, ready.path, ready.schedule
+    sha = plan_sha256(out / "plan.json")
+    first_leg = 1
+    if args.resume is not None:
+        resumed = resume_for(plan, path, schedule, sha, args.resume)
+        plan, path, schedule, first_leg = (
+            resumed.plan,
+            resumed.path,
+            resumed.schedule,
+            resumed.first_leg,
+        )
     flavor = args.flavor or spec.flight.autopilot
     port = free_udp_port()
     sim = SimAutopilot(sim_config(spec, flavor, args.faults), udp_link(f"udpout:127.0.0.1:{port}"))
@@ -115,13 +137,14 @@ def run(args: argparse.Namespace) -> int:
     )
     console.print(
         f"dry run: {spec.name} on the simulated {flavor} autopilot at {args.speedup:g}x "
-        f"(planned flight {schedule.duration_s:.0f} s)",
+        f"(planned flight {schedule.duration_s:.0f} s"
+        + (f", from spray leg {first_leg})" if first_leg > 1 else ")"),
         highlight=False,
     )
     thread.start()
     try:
         mode = args.mode or spec.flight.mode
-        asyncio.run(_fly(plan, schedule, sim, port, out, args.speedup, mode))
+        asyncio.run(_fly(plan, schedule, sim, port, out, args.speedup, mode, sha, first_leg))
     finally:
         stop.set()
         thread.join(10)

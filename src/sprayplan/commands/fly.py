@@ -17,11 +17,12 @@ from typing import Any
 
 from rich.console import Console
 
-from sprayplan.commands.plan import prepare
+from sprayplan.commands.plan import prepare, prepare_planned
 from sprayplan.errors import VehicleError
 from sprayplan.mission_items import mission_items
+from sprayplan.resume import plan_sha256, resume_for
 from sprayplan.vehicle.flight import fly_plan
-from sprayplan.vehicle.offboard import FlightLog
+from sprayplan.vehicle.offboard import FlightLog, log_folder
 
 HELP = "fly a mission on a vehicle through MAVSDK (offboard or as an uploaded mission)"
 
@@ -37,12 +38,25 @@ HEALTH_CHECKS = (
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("mission", type=Path, metavar="MISSION")
+    parser.add_argument(
+        "mission",
+        type=Path,
+        metavar="MISSION|PLANDIR",
+        help="a mission file, or a folder written by sprayplan plan (flown only if the "
+        "mission still gives exactly that plan)",
+    )
     parser.add_argument("--connect", default=None, help="MAVSDK URL (default: flight.connection)")
     parser.add_argument("--out", type=Path, default=None, help="default: out/<mission>-flight")
     parser.add_argument("--autopilot", choices=("px4", "ardupilot"), default=None)
     parser.add_argument("--mode", choices=("offboard", "mission"), default=None)
     parser.add_argument("--yes", action="store_true", help="do not ask before arming")
+    parser.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        metavar="LOG",
+        help="continue the flight logged in LOG (a flight folder) from its first unfinished leg",
+    )
 
 
 #: Checks the flight waits for; arming readiness is the autopilot's call when asked to arm
@@ -87,8 +101,22 @@ async def wait_healthy(tel: Any, console: Console, timeout_s: float = 60.0) -> N
 def run(args: argparse.Namespace) -> int:
     out: Path = args.out or Path("out") / f"{args.mission.stem}-flight"
     console = Console(stderr=True)
-    ready = prepare(args.mission, out / "plan", plot=False)
+    if args.mission.is_dir():
+        ready = prepare_planned(args.mission, out / "plan")
+    else:
+        ready = prepare(args.mission, out / "plan", plot=False)
     spec, plan, report, schedule = ready.spec, ready.plan, ready.report, ready.schedule
+    sha = plan_sha256(out / "plan" / "plan.json")
+    first_leg = 1
+    if args.resume is not None:
+        resumed = resume_for(plan, ready.path, schedule, sha, args.resume)
+        plan, schedule, first_leg = resumed.plan, resumed.schedule, resumed.first_leg
+        total = first_leg - 1 + len(schedule.spray_intervals_s)
+        console.print(
+            f"resuming from spray leg {first_leg} of {total} "
+            f"({schedule.duration_s:.0f} s left to fly)",
+            highlight=False,
+        )
     mode = args.mode or spec.flight.mode
     autopilot = args.autopilot or spec.flight.autopilot
     url = args.connect or spec.flight.connection
@@ -101,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
 
         mavsdk.log_subscribe(lambda *_: True)
         config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-        log = FlightLog(out / "flight")
+        log = FlightLog(folder)
         try:
             async with Mavsdk(config) as sdk:
                 await sdk.add_any_connection(url)
@@ -132,11 +160,19 @@ def run(args: argparse.Namespace) -> int:
                         console.print("not flown", highlight=False)
                         return
                 await fly_plan(
-                    system, spec, schedule, mission, log, ardupilot=autopilot == "ardupilot"
+                    system,
+                    spec,
+                    schedule,
+                    mission,
+                    log,
+                    ardupilot=autopilot == "ardupilot",
+                    plan_sha256=sha,
+                    first_leg=first_leg,
                 )
         finally:
             log.finish()
 
+    folder = log_folder(out)
     asyncio.run(go())
-    print(f"flight log in {out / 'flight'}", file=sys.stderr)
+    print(f"flight log in {folder}", file=sys.stderr)
     return 0

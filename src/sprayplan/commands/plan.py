@@ -22,9 +22,10 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from sprayplan.coverage import CoveragePlan, check_plan, plan_coverage
-from sprayplan.errors import PlanningError
+from sprayplan.errors import MissionError, PlanningError, Problem
 from sprayplan.flight_path import FlightPath, check_flight_path, plan_flight_path
 from sprayplan.footprint import check_footprint, flight_summary, footprint_figures
+from sprayplan.io import write_json_atomic
 from sprayplan.mission import MissionSpec, load_mission
 from sprayplan.mission_items import mission_items
 from sprayplan.output.geojson import write_plan_geojson
@@ -32,6 +33,7 @@ from sprayplan.output.mission_files import write_mission_files
 from sprayplan.output.plan_json import write_plan_json
 from sprayplan.output.plot import write_plan_png, write_profile_png
 from sprayplan.output.report import write_report
+from sprayplan.resume import plan_sha256
 from sprayplan.setpoints import FlightSchedule, build_schedule, spray_intervals
 
 HELP = "plan a mission: convex pieces, strips, route; write plan.json, report.json, maps"
@@ -130,6 +132,12 @@ def write_outputs(
     check_footprint(figures)
     flight = flight_summary(spec, path, schedule, figures)
     write_plan_json(plan, out / "plan.json", path, schedule)
+    # where the plan came from, beside it (plan.json itself stays the same wherever the
+    # mission lives): `sprayplan fly PLANDIR` re-plans from it and checks it is the same plan
+    source = str(spec.source.resolve()) if spec.source else None
+    write_json_atomic(
+        out / "source.json", {"mission": source, "plan_sha256": plan_sha256(out / "plan.json")}
+    )
     write_plan_geojson(plan, out / "plan.geojson", path)
     schedule.write_csv(out / "setpoints.csv")
     flight["mission_export"] = export_mission(plan, out)
@@ -138,6 +146,49 @@ def write_outputs(
         write_plan_png(plan, out / "plan.png", path)
         write_profile_png(spec, schedule, out / "profile.png")
     return report
+
+
+def planned_mission(plan_dir: Path) -> tuple[Path, str]:
+    """The mission a plan folder was planned from and its plan's fingerprint."""
+    source = plan_dir / "source.json"
+    try:
+        data = json.loads(source.read_text(encoding="utf-8"))
+        return Path(data["mission"]), str(data["plan_sha256"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise MissionError(
+            [
+                Problem(
+                    source,
+                    None,
+                    "mission",
+                    f"not a plan folder of sprayplan plan ({exc}); give the mission file, or "
+                    "the folder sprayplan plan wrote",
+                )
+            ]
+        ) from exc
+
+
+def prepare_planned(plan_dir: Path, out: Path) -> Prepared:
+    """Re-plan a plan folder's mission into ``out`` and insist it is the reviewed plan."""
+    mission, sha = planned_mission(plan_dir)
+    if not mission.exists():
+        raise MissionError(
+            [Problem(plan_dir / "source.json", None, "mission", f"{mission} is not there any more")]
+        )
+    ready = prepare(mission, out, plot=False)
+    if plan_sha256(out / "plan.json") != sha:
+        raise MissionError(
+            [
+                Problem(
+                    plan_dir / "plan.json",
+                    None,
+                    "plan",
+                    f"{mission} now gives a different plan than this folder holds (the mission "
+                    "or sprayplan changed since); run sprayplan plan again and review it",
+                )
+            ]
+        )
+    return ready
 
 
 def export_mission(plan: CoveragePlan, out: Path) -> dict[str, Any]:

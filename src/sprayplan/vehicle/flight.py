@@ -35,8 +35,20 @@ async def fly_plan(
     ardupilot: bool,
     speedup: float = 1.0,
     vehicle_clock: Callable[[], float] | None = None,
+    plan_sha256: str | None = None,
+    first_leg: int = 1,
 ) -> None:
-    """Upload and fly ``mission`` when given, else stream ``schedule`` offboard."""
+    """Upload and fly ``mission`` when given, else stream ``schedule`` offboard.
+
+    The log starts with the plan flown (its ``plan.json`` fingerprint and spray legs, as
+    ``fly --resume`` reads them); ``first_leg`` > 1 for a resumed flight.
+    """
+    log.event(
+        "plan",
+        sha256=plan_sha256,
+        legs=first_leg - 1 + len(schedule.spray_intervals_s),
+        first_leg=first_leg,
+    )
     if mission is not None:
         await fly_mission(system, spec, mission, log, speedup)
         return
@@ -50,4 +62,5 @@ async def fly_plan(
             ardupilot=ardupilot,
             vehicle_clock=vehicle_clock,
             progress=show,
+            first_leg=first_leg,
         )

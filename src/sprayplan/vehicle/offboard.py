@@ -99,6 +99,17 @@ class FlightLog:
         write_json_atomic(self.folder / "events.json", clean(self.events))
 
 
+def log_folder(out: Path) -> Path:
+    """``out/flight``, or ``out/flight-2``, ``-3`` ... if earlier flights logged there: a
+    flight never overwrites another's log (a resumed flight often flies into the same
+    folder)."""
+    folder, n = out / "flight", 1
+    while (folder / "events.json").exists():
+        n += 1
+        folder = out / f"flight-{n}"
+    return folder
+
+
 def actuator_value(spec: MissionSpec, fraction: float, ardupilot: bool = False) -> float:
     """The actuator value for a spray fraction: PX4 -1..1 between the mission's off and on
     values; ArduPilot a servo PWM, 1000 (off) to 2000 us (full)."""
