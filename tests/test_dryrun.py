@@ -371,3 +371,36 @@ def test_resume_flies_the_remaining_legs_only(tmp_path: Path) -> None:
     # resuming the finished flight is refused, naming the log
     code = main([*args[:-1], str(out / "flight")])
     assert code == 2
+
+
+@pytest.mark.timeout(90)
+def test_upload_verifies_the_items_and_leaves_the_vehicle_on_the_ground(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import threading
+
+    from sprayplan.commands.dryrun import sim_config
+    from sprayplan.mission import load_mission
+    from sprayplan.vehicle.sim import SimAutopilot, free_udp_port, udp_link
+
+    mission = MISSIONS / "nospray.yaml"
+    port = free_udp_port()
+    config = sim_config(load_mission(mission), "px4", "drop_items=1")
+    sim = SimAutopilot(config, udp_link(f"udpout:127.0.0.1:{port}"))
+    stop = threading.Event()
+    thread = threading.Thread(target=sim.run, kwargs={"stop": stop}, daemon=True)
+    thread.start()
+    try:
+        out = tmp_path / "up"
+        args = ["upload", str(mission), "--connect", f"udpin://127.0.0.1:{port}", "--out", str(out)]
+        assert main(args) == 0
+    finally:
+        stop.set()
+        thread.join(5)
+    err = capsys.readouterr().err
+    assert "items uploaded" in err and "verified item by item" in err
+    events = json.loads((out / "flight" / "events.json").read_text())
+    kinds = [e["event"] for e in events]
+    assert kinds.index("plan") < kinds.index("upload") < kinds.index("verified")
+    assert not sim.armed
+    assert len(sim.mission.items) == next(e for e in events if e["event"] == "upload")["items"]

@@ -7,7 +7,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from sprayplan.commands import dryrun, fly, plan, sim, validate
+from sprayplan.commands import dryrun, fly, plan, sim, upload, validate
 
 SubParsers = Any  # argparse._SubParsersAction is private
 
@@ -33,4 +33,5 @@ COMMANDS = (
     Command("sim", sim.HELP, sim.add_arguments, sim.run),
     Command("dry-run", dryrun.HELP, dryrun.add_arguments, dryrun.run),
     Command("fly", fly.HELP, fly.add_arguments, fly.run),
+    Command("upload", upload.HELP, upload.add_arguments, upload.run),
 )

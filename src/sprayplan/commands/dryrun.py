@@ -24,7 +24,6 @@ from sprayplan.asflown import score, truth_in_mission_frame
 from sprayplan.commands.plan import prepare
 from sprayplan.commands.sim import parse_faults
 from sprayplan.coverage import CoveragePlan
-from sprayplan.errors import VehicleError
 from sprayplan.io import write_bytes_atomic, write_json_atomic
 from sprayplan.mission.model import MissionSpec
 from sprayplan.mission_items import mission_items
@@ -32,7 +31,7 @@ from sprayplan.output.numbers import clean
 from sprayplan.output.plot import asflown_figure_png
 from sprayplan.resume import plan_sha256, resume_for
 from sprayplan.setpoints import FlightSchedule
-from sprayplan.vehicle.flight import fly_plan
+from sprayplan.vehicle.flight import connected, fly_plan
 from sprayplan.vehicle.offboard import FlightLog, log_folder
 from sprayplan.vehicle.sim import SimAutopilot, SimConfig, free_udp_port, udp_link
 
@@ -85,18 +84,9 @@ async def _fly(
     first_leg: int = 1,
 ) -> None:
     spec = plan.spec
-    import mavsdk
-    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
-
-    mavsdk.log_subscribe(lambda *_: True)  # MAVSDK's own log stays out of the terminal
-    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     log = FlightLog(log_folder(out))
     try:
-        async with Mavsdk(config) as sdk:
-            await sdk.add_any_connection(f"udpin://127.0.0.1:{port}")
-            system = await sdk.first_autopilot(timeout_s=15)
-            if system is None:
-                raise VehicleError("the simulated autopilot did not answer within 15 s")
+        async with connected(f"udpin://127.0.0.1:{port}", timeout_s=15) as system:
             await fly_plan(
                 system,
                 spec,

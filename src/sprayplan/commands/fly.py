@@ -17,11 +17,11 @@ from typing import Any
 
 from rich.console import Console
 
-from sprayplan.commands.plan import prepare, prepare_planned
+from sprayplan.commands.plan import prepare, prepare_planned, with_autopilot
 from sprayplan.errors import VehicleError
 from sprayplan.mission_items import mission_items
 from sprayplan.resume import plan_sha256, resume_for
-from sprayplan.vehicle.flight import fly_plan
+from sprayplan.vehicle.flight import connected, fly_plan, telemetry
 from sprayplan.vehicle.offboard import FlightLog, log_folder
 
 HELP = "fly a mission on a vehicle through MAVSDK (offboard or as an uploaded mission)"
@@ -117,29 +117,19 @@ def run(args: argparse.Namespace) -> int:
             f"({schedule.duration_s:.0f} s left to fly)",
             highlight=False,
         )
+    plan = with_autopilot(plan, args.autopilot)
+    spec = plan.spec
     mode = args.mode or spec.flight.mode
-    autopilot = args.autopilot or spec.flight.autopilot
+    autopilot = spec.flight.autopilot
     url = args.connect or spec.flight.connection
     mission = mission_items(plan) if mode == "mission" else None
 
     async def go() -> None:
-        import mavsdk
-        from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
-        from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
-
-        mavsdk.log_subscribe(lambda *_: True)
-        config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
         log = FlightLog(folder)
         try:
-            async with Mavsdk(config) as sdk:
-                await sdk.add_any_connection(url)
-                console.print(f"connecting to {url} ...", highlight=False)
-                system = await sdk.first_autopilot(timeout_s=30)
-                if system is None:
-                    raise VehicleError(
-                        f"no autopilot answered on {url} within 30 s; check the link"
-                    )
-                tel = TelemetryAsync(system)
+            console.print(f"connecting to {url} ...", highlight=False)
+            async with connected(url) as system:
+                tel = telemetry(system)
                 if autopilot == "ardupilot":  # it streams nothing until asked
                     await tel.set_rate_health(1.0)
                 console.print("waiting for the vehicle:", highlight=False)
@@ -147,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
                 battery = await tel.battery()
                 console.print(
                     f"{spec.name}: {report['target_area_m2']:.0f} m² to spray, flight "
-                    f"{report['flight_time_s']:.0f} s ({mode}), liquid "
+                    f"{schedule.duration_s:.0f} s ({mode}), liquid "
                     f"{report['liquid_l'] or 0:.1f} L, battery {battery.remaining_percent:.0f} %",
                     highlight=False,
                 )

@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -189,6 +189,14 @@ def prepare_planned(plan_dir: Path, out: Path) -> Prepared:
             ]
         )
     return ready
+
+
+def with_autopilot(plan: CoveragePlan, autopilot: str | None) -> CoveragePlan:
+    """The plan for another autopilot than the mission names (``--autopilot``)."""
+    if autopilot is None or autopilot == plan.spec.flight.autopilot:
+        return plan
+    flight = replace(plan.spec.flight, autopilot=autopilot)  # type: ignore[arg-type]
+    return replace(plan, spec=replace(plan.spec, flight=flight))
 
 
 def export_mission(plan: CoveragePlan, out: Path) -> dict[str, Any]:

@@ -3,16 +3,42 @@
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Callable, Iterator
+from collections.abc import AsyncIterator, Callable, Iterator
 from typing import Any
 
 from rich.console import Console
 
+from sprayplan.errors import VehicleError
 from sprayplan.mission.model import MissionSpec
 from sprayplan.mission_items import MissionPlan
 from sprayplan.setpoints import FlightSchedule
 from sprayplan.vehicle.mission_flight import fly_mission
 from sprayplan.vehicle.offboard import FlightLog, fly_offboard
+
+
+@contextlib.asynccontextmanager
+async def connected(url: str, timeout_s: float = 30.0) -> AsyncIterator[Any]:
+    """The first autopilot on ``url`` (a MAVSDK connection URL), as a ground station."""
+    import mavsdk
+    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+
+    mavsdk.log_subscribe(lambda *_: True)  # MAVSDK's own log stays out of the terminal
+    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    async with Mavsdk(config) as sdk:
+        await sdk.add_any_connection(url)
+        system = await sdk.first_autopilot(timeout_s=timeout_s)
+        if system is None:
+            raise VehicleError(
+                f"no autopilot answered on {url} within {timeout_s:g} s; check the link"
+            )
+        yield system
+
+
+def telemetry(system: Any) -> Any:
+    """The MAVSDK telemetry plugin of ``system``."""
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+    return TelemetryAsync(system)
 
 
 @contextlib.contextmanager

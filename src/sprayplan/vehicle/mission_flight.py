@@ -88,6 +88,33 @@ def differences(sent: list[Any], back: list[Any]) -> list[str]:
     return out
 
 
+async def upload_verified(mis: Any, items: list[Any], log: FlightLog) -> None:
+    """Upload the items, download them back and refuse on any difference."""
+    log.event("upload", items=len(items))
+    await mis.upload_mission(items)
+    back = list(await mis.download_mission())
+    diff = differences(items, back)
+    if diff:
+        log.event("verify_failed", differences=diff[:10])
+        raise VehicleError("the vehicle's mission differs from the plan: " + "; ".join(diff[:3]))
+    log.event("verified", items=len(back))
+
+
+async def upload_only(system: Any, mission: MissionPlan, log: FlightLog) -> int:
+    """``sprayplan upload``: the verified upload of mission mode, without flying."""
+    from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
+
+    items = mavsdk_items(mission)
+    try:
+        await upload_verified(MissionRawAsync(system), items, log)
+    except VehicleError:
+        raise
+    except Exception as exc:
+        log.event("upload_failed", why=str(exc))
+        raise VehicleError(f"upload failed: {exc}") from exc
+    return len(items)
+
+
 async def fly_mission(
     system: Any, spec: MissionSpec, mission: MissionPlan, log: FlightLog, speedup: float = 1.0
 ) -> None:
@@ -104,16 +131,7 @@ async def fly_mission(
     items = mavsdk_items(mission)
     started = done = False
     try:
-        log.event("upload", items=len(items))
-        await mis.upload_mission(items)
-        back = list(await mis.download_mission())
-        diff = differences(items, back)
-        if diff:
-            log.event("verify_failed", differences=diff[:10])
-            raise VehicleError(
-                "the vehicle's mission differs from the plan: " + "; ".join(diff[:3])
-            )
-        log.event("verified", items=len(back))
+        await upload_verified(mis, items, log)
         await asyncio.wait_for(until_healthy(tel), 30)
         log.event("arm")
         await explained("arming", act.arm(), seen, log)

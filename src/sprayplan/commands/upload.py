@@ -1,0 +1,67 @@
+"""``sprayplan upload MISSION|PLANDIR --connect URL``: mission mode without flying.
+
+Plans the mission (files in ``DIR/plan``), connects, uploads the mission items with their
+spray commands through MAVSDK's MissionRaw, downloads them back and compares them item by
+item; any difference is an error. Nothing is armed: the operator starts the mission from
+the ground station. The upload is logged in ``DIR/flight`` like a flight.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import sys
+from pathlib import Path
+
+from rich.console import Console
+
+from sprayplan.commands.plan import prepare, prepare_planned, with_autopilot
+from sprayplan.mission_items import mission_items
+from sprayplan.resume import plan_sha256
+from sprayplan.vehicle.flight import connected
+from sprayplan.vehicle.mission_flight import upload_only
+from sprayplan.vehicle.offboard import FlightLog, log_folder
+
+HELP = "upload a mission's items (spray commands included) and verify them, without flying"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "mission", type=Path, metavar="MISSION|PLANDIR", help="a mission file or a plan folder"
+    )
+    parser.add_argument("--connect", default=None, help="MAVSDK URL (default: flight.connection)")
+    parser.add_argument("--out", type=Path, default=None, help="default: out/<mission>-upload")
+    parser.add_argument("--autopilot", choices=("px4", "ardupilot"), default=None)
+
+
+def run(args: argparse.Namespace) -> int:
+    out: Path = args.out or Path("out") / f"{args.mission.stem}-upload"
+    if args.mission.is_dir():
+        ready = prepare_planned(args.mission, out / "plan")
+    else:
+        ready = prepare(args.mission, out / "plan", plot=False)
+    plan = with_autopilot(ready.plan, args.autopilot)
+    spec = plan.spec
+    mission = mission_items(plan)
+    url = args.connect or spec.flight.connection
+    console = Console(stderr=True)
+    folder = log_folder(out)
+
+    async def go() -> int:
+        log = FlightLog(folder)
+        log.event("plan", sha256=plan_sha256(out / "plan" / "plan.json"), upload_only=True)
+        try:
+            console.print(f"connecting to {url} ...", highlight=False)
+            async with connected(url) as system:
+                return await upload_only(system, mission, log)
+        finally:
+            log.finish()
+
+    count = asyncio.run(go())
+    console.print(
+        f"{spec.name}: {count} items uploaded to the {spec.flight.autopilot} autopilot and "
+        "verified item by item; start the mission from the ground station",
+        highlight=False,
+    )
+    print(f"upload log in {folder}", file=sys.stderr)
+    return 0
