@@ -35,6 +35,7 @@ from shapely.geometry import Polygon
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "src"))
 
+from sprayplan.commands.dryrun import sim_config  # noqa: E402
 from sprayplan.commands.plan import write_outputs  # noqa: E402
 from sprayplan.coverage import plan_coverage  # noqa: E402
 from sprayplan.decompose import convex_partition, hertel_mehlhorn  # noqa: E402
@@ -42,8 +43,12 @@ from sprayplan.flight_path import plan_flight_path  # noqa: E402
 from sprayplan.mission import MissionSpec, load_mission  # noqa: E402
 from sprayplan.mission.model import Area  # noqa: E402
 from sprayplan.regions import build_targets, cluster_points  # noqa: E402
+from sprayplan.setpoints import build_schedule  # noqa: E402
 from sprayplan.trajectory import min_snap  # noqa: E402
 from sprayplan.trajectory.solve import banded_min_snap  # noqa: E402
+from sprayplan.vehicle.flight import connected, fly_plan  # noqa: E402
+from sprayplan.vehicle.mission_flight import upload_verified  # noqa: E402
+from sprayplan.vehicle.offboard import FlightLog  # noqa: E402
 from sprayplan.vehicle.sim import SimAutopilot, SimConfig, free_udp_port, udp_link  # noqa: E402
 from sprayplan.vehicle.sim.autopilot import RATES_HZ  # noqa: E402
 
@@ -424,6 +429,168 @@ def bench_sim_realtime(_runs: int) -> Record:
     )
 
 
+def _in_process_sim(flavor: str, speedup: float) -> tuple[SimAutopilot, int, Any, Any]:
+    """A simulator on a free loopback port in a thread: (sim, port, stop event, thread)."""
+    import threading
+
+    port = free_udp_port()
+    spec = load_mission(ROOT / "missions" / "nospray.yaml")
+    sim = SimAutopilot(sim_config(spec, flavor, ""), udp_link(f"udpout:127.0.0.1:{port}"))
+    received: list[tuple[float, float, float]] = []
+    handle = sim._setpoint
+
+    def record(msg: Any) -> None:  # arrival time and content (to tell re-sends apart)
+        received.append((sim.t_s, float(msg.x), float(msg.y)))
+        handle(msg)
+
+    sim._setpoint = record  # type: ignore[method-assign]
+    sim.received = received  # type: ignore[attr-defined]
+    stop = threading.Event()
+    thread = threading.Thread(target=sim.run, kwargs={"speedup": speedup, "stop": stop})
+    thread.start()
+    return sim, port, stop, thread
+
+
+def _stream_60s(rate_hz: float) -> Record:
+    """The offboard driver's stream at ``rate_hz`` over 60 s of flight, measured where the
+    simulated vehicle receives it (real time, so the wall clock paces it)."""
+    import asyncio
+
+    spec = load_mission(ROOT / "missions" / "nospray.yaml")
+    spec = dataclasses.replace(
+        spec, planning=dataclasses.replace(spec.planning, setpoint_rate_hz=rate_hz)
+    )
+    plan = plan_coverage(spec)
+    full = build_schedule(spec, plan_flight_path(plan))
+    keep = full.t_s <= full.takeoff_s + 60.0
+    schedule = dataclasses.replace(
+        full,
+        t_s=full.t_s[keep],
+        position_ned_m=full.position_ned_m[keep],
+        velocity_ned_m_s=full.velocity_ned_m_s[keep],
+        accel_ned_m_s2=full.accel_ned_m_s2[keep],
+        yaw_deg=full.yaw_deg[keep],
+        spray=full.spray[keep],
+        commands=tuple(c for c in full.commands if c.t_s <= full.takeoff_s + 60.0),
+        spray_intervals_s=full.spray_intervals_s[
+            full.spray_intervals_s[:, 1] <= full.t_s[keep][-1]
+        ],
+    )
+    sim, port, stop, thread = _in_process_sim("px4", 1.0)
+    out = Path(tempfile.mkdtemp(prefix="sprayplan-bench-"))
+
+    async def fly() -> None:
+        log = FlightLog(out / "flight")
+        try:
+            async with connected(f"udpin://127.0.0.1:{port}", timeout_s=15) as system:
+                await fly_plan(system, spec, schedule, None, log, ardupilot=False)
+        finally:
+            log.finish()
+
+    try:
+        asyncio.run(fly())
+    finally:
+        stop.set()
+        thread.join(10)
+    got = np.asarray(sim.received)  # type: ignore[attr-defined]
+    # MAVSDK re-sends the last setpoint on its own timer; the stream is the new ones
+    fresh = np.r_[True, np.any(np.diff(got[:, 1:], axis=0) != 0, axis=1)]
+    arrivals = got[fresh, 0]
+    # the stream proper: 55 s from 1 s after the first setpoint (past the burst before the
+    # offboard switch, before the hold stream of the end)
+    start = float(arrivals[0]) + 1.0
+    body = arrivals[(arrivals >= start) & (arrivals <= start + 55.0)]
+    resent = int(np.sum(~fresh))
+    gaps = np.diff(body)
+    rate = (len(body) - 1) / (body[-1] - body[0])
+    p99 = float(np.percentile(gaps, 99)) * rate_hz
+    error = abs(rate / rate_hz - 1.0)
+    return Record(
+        f"offboard_stream_{rate_hz:g}hz_60s",
+        1,
+        error,
+        error,
+        error,
+        peak_rss_mb(),
+        0.01,
+        bool(error <= 0.01 and p99 <= 1.5),
+        "nominal rate",
+        rate / rate_hz,
+        f"mean {rate:.2f} Hz at the vehicle over {body[-1] - body[0]:.0f} s (error "
+        f"{100 * error:.2f} %, target <= 1 %); 99th-percentile gap {p99:.2f} periods "
+        f"(target <= 1.5); new setpoints only ({resent} re-sends by MAVSDK not counted)",
+    )
+
+
+def bench_offboard_stream_20(_runs: int) -> Record:
+    return _stream_60s(20.0)
+
+
+def bench_offboard_stream_50(_runs: int) -> Record:
+    return _stream_60s(50.0)
+
+
+def bench_upload_500(runs: int) -> Record:
+    """500 mission items uploaded and downloaded back through MAVSDK, item by item."""
+    import asyncio
+
+    from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync
+
+    sim, port, stop, thread = _in_process_sim("px4", 1.0)
+    items = [
+        MissionItem(
+            k,
+            6,
+            16,
+            int(k == 0),
+            1,
+            0.0,
+            0.0,
+            0.0,
+            float("nan"),
+            473977420 + 10 * k,
+            85455940 + 10 * (k % 7),
+            3.5,
+            0,
+        )
+        for k in range(500)
+    ]
+    times: list[float] = []
+    out = Path(tempfile.mkdtemp(prefix="sprayplan-bench-"))
+
+    async def go() -> None:
+        log = FlightLog(out / "flight")
+        try:
+            async with connected(f"udpin://127.0.0.1:{port}", timeout_s=15) as system:
+                mis = MissionRawAsync(system)
+                for _ in range(runs):
+                    t = time.perf_counter()
+                    await upload_verified(mis, items, log)
+                    times.append(time.perf_counter() - t)
+        finally:
+            log.finish()
+
+    try:
+        asyncio.run(go())
+    finally:
+        stop.set()
+        thread.join(10)
+    med = statistics.median(times)
+    return Record(
+        "mission_upload_verify_500_items",
+        len(times),
+        med,
+        min(times),
+        max(times),
+        peak_rss_mb(),
+        10.0,
+        med <= 10.0,
+        "itself",
+        1.0,
+        f"{len(sim.mission.items)} items on the vehicle, compared item by item; loopback UDP",
+    )
+
+
 BENCHMARKS: dict[str, Callable[[int], Record]] = {
     "cluster_100k_points": bench_cluster_100k,
     "exact_decomposition_150_vertices": bench_decompose_150,
@@ -435,6 +602,9 @@ BENCHMARKS: dict[str, Callable[[int], Record]] = {
     "plan_demo_mission_with_trajectory": bench_plan_demo,
     "sim_60s_flight_speedup_10": bench_sim_speedup,
     "sim_realtime_rates_with_50hz_setpoints": bench_sim_realtime,
+    "offboard_stream_20hz_60s": bench_offboard_stream_20,
+    "offboard_stream_50hz_60s": bench_offboard_stream_50,
+    "mission_upload_verify_500_items": bench_upload_500,
 }
 
 
