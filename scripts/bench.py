@@ -451,10 +451,32 @@ def _in_process_sim(flavor: str, speedup: float) -> tuple[SimAutopilot, int, Any
     return sim, port, stop, thread
 
 
+def _against_sim(body: Callable[[Any, FlightLog], Any]) -> SimAutopilot:
+    """Run ``await body(system, log)`` through MAVSDK against a real-time PX4 simulator."""
+    import asyncio
+
+    sim, port, stop, thread = _in_process_sim("px4", 1.0)
+    out = Path(tempfile.mkdtemp(prefix="sprayplan-bench-"))
+
+    async def go() -> None:
+        log = FlightLog(out / "flight")
+        try:
+            async with connected(f"udpin://127.0.0.1:{port}", timeout_s=15) as system:
+                await body(system, log)
+        finally:
+            log.finish()
+
+    try:
+        asyncio.run(go())
+    finally:
+        stop.set()
+        thread.join(10)
+    return sim
+
+
 def _stream_60s(rate_hz: float) -> Record:
     """The offboard driver's stream at ``rate_hz`` over 60 s of flight, measured where the
     simulated vehicle receives it (real time, so the wall clock paces it)."""
-    import asyncio
 
     spec = load_mission(ROOT / "missions" / "nospray.yaml")
     spec = dataclasses.replace(
@@ -476,22 +498,11 @@ def _stream_60s(rate_hz: float) -> Record:
             full.spray_intervals_s[:, 1] <= full.t_s[keep][-1]
         ],
     )
-    sim, port, stop, thread = _in_process_sim("px4", 1.0)
-    out = Path(tempfile.mkdtemp(prefix="sprayplan-bench-"))
 
-    async def fly() -> None:
-        log = FlightLog(out / "flight")
-        try:
-            async with connected(f"udpin://127.0.0.1:{port}", timeout_s=15) as system:
-                await fly_plan(system, spec, schedule, None, log, ardupilot=False)
-        finally:
-            log.finish()
+    async def fly(system: Any, log: FlightLog) -> None:
+        await fly_plan(system, spec, schedule, None, log, ardupilot=False)
 
-    try:
-        asyncio.run(fly())
-    finally:
-        stop.set()
-        thread.join(10)
+    sim = _against_sim(fly)
     got = np.asarray(sim.received)  # type: ignore[attr-defined]
     # MAVSDK re-sends the last setpoint on its own timer; the stream is the new ones
     fresh = np.r_[True, np.any(np.diff(got[:, 1:], axis=0) != 0, axis=1)]
@@ -532,11 +543,9 @@ def bench_offboard_stream_50(_runs: int) -> Record:
 
 def bench_upload_500(runs: int) -> Record:
     """500 mission items uploaded and downloaded back through MAVSDK, item by item."""
-    import asyncio
 
     from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync
 
-    sim, port, stop, thread = _in_process_sim("px4", 1.0)
     items = [
         MissionItem(
             k,
@@ -556,25 +565,15 @@ def bench_upload_500(runs: int) -> Record:
         for k in range(500)
     ]
     times: list[float] = []
-    out = Path(tempfile.mkdtemp(prefix="sprayplan-bench-"))
 
-    async def go() -> None:
-        log = FlightLog(out / "flight")
-        try:
-            async with connected(f"udpin://127.0.0.1:{port}", timeout_s=15) as system:
-                mis = MissionRawAsync(system)
-                for _ in range(runs):
-                    t = time.perf_counter()
-                    await upload_verified(mis, items, log)
-                    times.append(time.perf_counter() - t)
-        finally:
-            log.finish()
+    async def go(system: Any, log: FlightLog) -> None:
+        mis = MissionRawAsync(system)
+        for _ in range(runs):
+            t = time.perf_counter()
+            await upload_verified(mis, items, log)
+            times.append(time.perf_counter() - t)
 
-    try:
-        asyncio.run(go())
-    finally:
-        stop.set()
-        thread.join(10)
+    sim = _against_sim(go)
     med = statistics.median(times)
     return Record(
         "mission_upload_verify_500_items",

@@ -21,7 +21,7 @@ from rich.console import Console
 from rich.table import Table
 
 from sprayplan.asflown import score, truth_in_mission_frame
-from sprayplan.commands.plan import prepare
+from sprayplan.commands.plan import add_resume_argument, prepare
 from sprayplan.commands.sim import parse_faults
 from sprayplan.coverage import CoveragePlan
 from sprayplan.io import write_bytes_atomic, write_json_atomic
@@ -48,13 +48,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--mode", choices=("offboard", "mission"), default=None, help="default: flight.mode"
     )
     parser.add_argument("--no-plot", action="store_true", help="skip the plots")
-    parser.add_argument(
-        "--resume",
-        type=Path,
-        default=None,
-        metavar="LOG",
-        help="continue the flight logged in LOG (a flight folder) from its first unfinished leg",
-    )
+    add_resume_argument(parser)
 
 
 def sim_config(spec: MissionSpec, flavor: str, faults: str) -> SimConfig:

@@ -17,7 +17,12 @@ from typing import Any
 
 from rich.console import Console
 
-from sprayplan.commands.plan import prepare, prepare_planned, with_autopilot
+from sprayplan.commands.plan import (
+    add_resume_argument,
+    prepare,
+    prepare_planned,
+    with_autopilot,
+)
 from sprayplan.errors import VehicleError
 from sprayplan.mission_items import mission_items
 from sprayplan.resume import plan_sha256, resume_for
@@ -50,13 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--autopilot", choices=("px4", "ardupilot"), default=None)
     parser.add_argument("--mode", choices=("offboard", "mission"), default=None)
     parser.add_argument("--yes", action="store_true", help="do not ask before arming")
-    parser.add_argument(
-        "--resume",
-        type=Path,
-        default=None,
-        metavar="LOG",
-        help="continue the flight logged in LOG (a flight folder) from its first unfinished leg",
-    )
+    add_resume_argument(parser)
 
 
 #: Checks the flight waits for; arming readiness is the autopilot's call when asked to arm

@@ -191,6 +191,17 @@ def prepare_planned(plan_dir: Path, out: Path) -> Prepared:
     return ready
 
 
+def add_resume_argument(parser: argparse.ArgumentParser) -> None:
+    """``--resume LOG`` of fly and dry-run (see :mod:`sprayplan.resume`)."""
+    parser.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        metavar="LOG",
+        help="continue the flight logged in LOG (a flight folder) from its first unfinished leg",
+    )
+
+
 def with_autopilot(plan: CoveragePlan, autopilot: str | None) -> CoveragePlan:
     """The plan for another autopilot than the mission names (``--autopilot``)."""
     if autopilot is None or autopilot == plan.spec.flight.autopilot:
