@@ -49,7 +49,13 @@ from sprayplan.trajectory.solve import banded_min_snap  # noqa: E402
 from sprayplan.vehicle.flight import connected, fly_plan  # noqa: E402
 from sprayplan.vehicle.mission_flight import upload_verified  # noqa: E402
 from sprayplan.vehicle.offboard import FlightLog  # noqa: E402
-from sprayplan.vehicle.sim import SimAutopilot, SimConfig, free_udp_port, udp_link  # noqa: E402
+from sprayplan.vehicle.sim import (  # noqa: E402
+    SimAutopilot,
+    SimConfig,
+    free_udp_port,
+    running,
+    udp_link,
+)
 from sprayplan.vehicle.sim.autopilot import RATES_HZ  # noqa: E402
 
 
@@ -429,33 +435,24 @@ def bench_sim_realtime(_runs: int) -> Record:
     )
 
 
-def _in_process_sim(flavor: str, speedup: float) -> tuple[SimAutopilot, int, Any, Any]:
-    """A simulator on a free loopback port in a thread: (sim, port, stop event, thread)."""
-    import threading
+def _against_sim(body: Callable[[Any, FlightLog], Any]) -> SimAutopilot:
+    """Run ``await body(system, log)`` through MAVSDK against a real-time PX4 simulator in
+    this process; the simulator keeps every setpoint's arrival time and content
+    (``received``), to tell MAVSDK's re-sends apart."""
+    import asyncio
 
     port = free_udp_port()
     spec = load_mission(ROOT / "missions" / "nospray.yaml")
-    sim = SimAutopilot(sim_config(spec, flavor, ""), udp_link(f"udpout:127.0.0.1:{port}"))
+    sim = SimAutopilot(sim_config(spec, "px4", ""), udp_link(f"udpout:127.0.0.1:{port}"))
     received: list[tuple[float, float, float]] = []
     handle = sim._setpoint
 
-    def record(msg: Any) -> None:  # arrival time and content (to tell re-sends apart)
+    def record(msg: Any) -> None:
         received.append((sim.t_s, float(msg.x), float(msg.y)))
         handle(msg)
 
     sim._setpoint = record  # type: ignore[method-assign]
     sim.received = received  # type: ignore[attr-defined]
-    stop = threading.Event()
-    thread = threading.Thread(target=sim.run, kwargs={"speedup": speedup, "stop": stop})
-    thread.start()
-    return sim, port, stop, thread
-
-
-def _against_sim(body: Callable[[Any, FlightLog], Any]) -> SimAutopilot:
-    """Run ``await body(system, log)`` through MAVSDK against a real-time PX4 simulator."""
-    import asyncio
-
-    sim, port, stop, thread = _in_process_sim("px4", 1.0)
     out = Path(tempfile.mkdtemp(prefix="sprayplan-bench-"))
 
     async def go() -> None:
@@ -466,11 +463,8 @@ def _against_sim(body: Callable[[Any, FlightLog], Any]) -> SimAutopilot:
         finally:
             log.finish()
 
-    try:
+    with running(sim):
         asyncio.run(go())
-    finally:
-        stop.set()
-        thread.join(10)
     return sim
 
 

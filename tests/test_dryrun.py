@@ -11,6 +11,9 @@ import numpy as np
 import pytest
 
 from sprayplan.cli import main
+from sprayplan.commands.dryrun import sim_config
+from sprayplan.mission import MissionSpec
+from sprayplan.vehicle.sim import SimAutopilot, free_udp_port, running, udp_link
 from tests.conftest import MISSIONS
 
 ASFLOWN_KEYS = {
@@ -70,29 +73,17 @@ def test_dry_run_in_mission_mode_uploads_verifies_and_flies(tmp_path: Path) -> N
 def test_fly_checks_health_shows_the_summary_and_respects_a_no(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import threading
-
-    from sprayplan.commands.dryrun import sim_config
     from sprayplan.mission import load_mission
-    from sprayplan.vehicle.sim import SimAutopilot, free_udp_port, udp_link
 
     mission = MISSIONS / "nospray.yaml"
-    spec = load_mission(mission)
-    port = free_udp_port()
-    sim = SimAutopilot(sim_config(spec, "px4", ""), udp_link(f"udpout:127.0.0.1:{port}"))
-    stop = threading.Event()
-    thread = threading.Thread(target=sim.run, kwargs={"stop": stop}, daemon=True)
-    thread.start()
+    sim, port = loopback_sim(load_mission(mission))
     monkeypatch.setattr("builtins.input", lambda _prompt: "n")
     plan_dir = tmp_path / "reviewed"
     assert main(["plan", str(mission), "--out", str(plan_dir), "--no-plot"]) == 0
-    try:
+    with running(sim, join_s=5):
         out = tmp_path / "flight"
         args = ["fly", str(plan_dir), "--connect", f"udpin://127.0.0.1:{port}", "--out", str(out)]
         assert main(args) == 0
-    finally:
-        stop.set()
-        thread.join(5)
     err = capsys.readouterr().err
     assert "ok  global position" in err and "ok  armable" in err
     assert "to spray" in err and "not flown" in err
@@ -120,6 +111,15 @@ def test_fly_plandir_refuses_a_plan_whose_mission_changed(
     assert "plan.json" in err and "gives a different plan" in err
 
 
+def loopback_sim(
+    spec: MissionSpec, flavor: str = "px4", faults: str = ""
+) -> tuple[SimAutopilot, int]:
+    """A simulator for ``spec`` sending to a free loopback port: (sim, port)."""
+    port = free_udp_port()
+    sim = SimAutopilot(sim_config(spec, flavor, faults), udp_link(f"udpout:127.0.0.1:{port}"))
+    return sim, port
+
+
 class FaultFlight:
     """A prepared plan flown against the simulator in this process, with faults."""
 
@@ -131,16 +131,13 @@ class FaultFlight:
         faults: str = "",
         speedup: float = 8.0,
     ) -> None:
-        from sprayplan.commands.dryrun import sim_config
         from sprayplan.commands.plan import prepare
-        from sprayplan.vehicle.sim import SimAutopilot, free_udp_port, udp_link
 
         self.out = tmp_path
         self.speedup = speedup
         self.ready = prepare(MISSIONS / f"{mission}.yaml", tmp_path / "plan", plot=False)
-        self.config = sim_config(self.ready.spec, flavor, faults)
-        self.port = free_udp_port()
-        self.sim = SimAutopilot(self.config, udp_link(f"udpout:127.0.0.1:{self.port}"))
+        self.sim, self.port = loopback_sim(self.ready.spec, flavor, faults)
+        self.config = self.sim.config
 
     def fly(
         self,
@@ -167,10 +164,7 @@ class FaultFlight:
                 loop, task = loop_task
                 loop.call_soon_threadsafe(task.cancel)
 
-        stop = threading.Event()
-        thread = threading.Thread(
-            target=self.sim.run, kwargs={"speedup": self.speedup, "stop": stop}, daemon=True
-        )
+        stop = threading.Event()  # the watcher's
 
         def watch() -> None:
             while not stop.is_set():
@@ -181,9 +175,6 @@ class FaultFlight:
                 stop.wait(0.01)
 
         watcher = threading.Thread(target=watch, daemon=True)
-        thread.start()
-        if when_spraying is not None:
-            watcher.start()
         plan = self.ready.plan
         sha = plan_sha256(self.out / "plan" / "plan.json")
 
@@ -203,11 +194,13 @@ class FaultFlight:
             loop_task[:] = [asyncio.get_running_loop(), task]
             await task
 
-        try:
-            asyncio.run(main())
-        finally:
-            stop.set()
-            thread.join(5)
+        with running(self.sim, self.speedup, join_s=5):
+            if when_spraying is not None:
+                watcher.start()
+            try:
+                asyncio.run(main())
+            finally:
+                stop.set()
 
     @property
     def events(self) -> list[dict[str, Any]]:
@@ -377,26 +370,14 @@ def test_resume_flies_the_remaining_legs_only(tmp_path: Path) -> None:
 def test_upload_verifies_the_items_and_leaves_the_vehicle_on_the_ground(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import threading
-
-    from sprayplan.commands.dryrun import sim_config
     from sprayplan.mission import load_mission
-    from sprayplan.vehicle.sim import SimAutopilot, free_udp_port, udp_link
 
     mission = MISSIONS / "nospray.yaml"
-    port = free_udp_port()
-    config = sim_config(load_mission(mission), "px4", "drop_items=1")
-    sim = SimAutopilot(config, udp_link(f"udpout:127.0.0.1:{port}"))
-    stop = threading.Event()
-    thread = threading.Thread(target=sim.run, kwargs={"stop": stop}, daemon=True)
-    thread.start()
-    try:
+    sim, port = loopback_sim(load_mission(mission), faults="drop_items=1")
+    with running(sim, join_s=5):
         out = tmp_path / "up"
         args = ["upload", str(mission), "--connect", f"udpin://127.0.0.1:{port}", "--out", str(out)]
         assert main(args) == 0
-    finally:
-        stop.set()
-        thread.join(5)
     err = capsys.readouterr().err
     assert "items uploaded" in err and "verified item by item" in err
     events = json.loads((out / "flight" / "events.json").read_text())

@@ -97,7 +97,9 @@ def first_unfinished(progress: LogProgress, sha256: str, log: Path) -> int:
 
 @dataclass(frozen=True, slots=True, eq=False)
 class Resumed:
-    plan: CoveragePlan  # the original plan with the re-routed route
+    """A flight to fly: the plan (re-routed when resumed), its trajectory and schedule."""
+
+    plan: CoveragePlan  # the original plan, with the re-routed route when resumed
     path: FlightPath
     schedule: FlightSchedule
     first_leg: int
@@ -169,8 +171,15 @@ def _route_leg_of(
 
 
 def resume_for(
-    plan: CoveragePlan, path: FlightPath, schedule: FlightSchedule, sha256: str, log: Path
+    plan: CoveragePlan,
+    path: FlightPath,
+    schedule: FlightSchedule,
+    sha256: str,
+    log: Path | None,
 ) -> Resumed:
-    """The flight that continues the one logged in ``log`` (``fly``/``dry-run --resume``)."""
+    """The flight to fly: the one that continues the flight logged in ``log``
+    (``fly``/``dry-run --resume``), or with no log the whole plan from leg 1."""
+    if log is None:
+        return Resumed(plan, path, schedule, 1)
     progress = read_progress(log)
     return resume_from(plan, path, schedule, first_unfinished(progress, sha256, log))

@@ -3,10 +3,7 @@
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import math
-import threading
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +12,14 @@ import pytest
 from pymavlink.dialects.v20 import common as mav
 
 from sprayplan.vehicle.offboard import request_streams
-from sprayplan.vehicle.sim import Faults, SimAutopilot, SimConfig, free_udp_port, udp_link
+from sprayplan.vehicle.sim import (
+    Faults,
+    SimAutopilot,
+    SimConfig,
+    free_udp_port,
+    running,
+    udp_link,
+)
 from sprayplan.vehicle.sim.autopilot import PX4_HOLD, PX4_LAND, PX4_OFFBOARD, TRUTH_HEADER
 
 
@@ -164,21 +168,6 @@ def test_land_then_disarm_after_touchdown() -> None:
 # --- through the real MAVSDK ----------------------------------------------------------
 
 
-@contextlib.contextmanager
-def running(sim: SimAutopilot, speedup: float = 2.0) -> Iterator[SimAutopilot]:
-    """The simulator stepping in a thread for the duration of the block."""
-    stop = threading.Event()
-    thread = threading.Thread(
-        target=sim.run, kwargs={"speedup": speedup, "stop": stop}, daemon=True
-    )
-    thread.start()
-    try:
-        yield sim
-    finally:
-        stop.set()
-        thread.join(5)
-
-
 @pytest.mark.timeout(90)
 @pytest.mark.parametrize("flavor", ["px4", "ardupilot"])
 def test_mavsdk_flies_the_simulator_offboard_with_spray(flavor: str) -> None:
@@ -194,9 +183,6 @@ def test_mavsdk_flies_the_simulator_offboard_with_spray(flavor: str) -> None:
     spray_on, spray_off, actuator = (1.0, -1.0, 1) if flavor == "px4" else (1900.0, 1100.0, 9)
     config = SimConfig(flavor=flavor, spray_actuator=actuator)  # type: ignore[arg-type]
     sim = SimAutopilot(config, udp_link(f"udpout:127.0.0.1:{port}"))
-    stop = threading.Event()
-    thread = threading.Thread(target=sim.run, kwargs={"speedup": 2.0, "stop": stop}, daemon=True)
-    thread.start()
 
     async def fly() -> None:
         config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
@@ -219,7 +205,11 @@ def test_mavsdk_flies_the_simulator_offboard_with_spray(flavor: str) -> None:
             async for pos in tel.subscribe_position():
                 if pos.relative_altitude_m > 2.8:
                     break
-            await off.set_position_ned(PositionNedYaw(0.0, 0.0, -3.0, 0.0))
+            # PX4 wants the stream running for a while before the switch (one setpoint
+            # and MAVSDK's re-sends of it only sometimes reach 2 in the last second)
+            for _ in range(10):
+                await off.set_position_ned(PositionNedYaw(0.0, 0.0, -3.0, 0.0))
+                await asyncio.sleep(0.05)
             await off.start()
             assert sim.mode == PX4_OFFBOARD
             for _ in range(40):
@@ -235,11 +225,8 @@ def test_mavsdk_flies_the_simulator_offboard_with_spray(flavor: str) -> None:
                     break
                 await asyncio.sleep(0.2)
 
-    try:
+    with running(sim, speedup=2.0, join_s=5):
         asyncio.run(asyncio.wait_for(fly(), 60))
-    finally:
-        stop.set()
-        thread.join(5)
     values = [e.value for e in sim.spray_events]
     assert values[-2] > 0.8 and values[-1] < 0.2  # on, then off
     assert sim.landed and not sim.armed
@@ -343,9 +330,6 @@ def test_mavsdk_uploads_downloads_and_flies_a_mission_with_spray(flavor: str) ->
     if flavor == "ardupilot":  # item 0 is home there
         body.insert(0, (mav.MAV_CMD_NAV_WAYPOINT, (0, 0, 0, 0), 0, 0, 0.0))
     items = [wp(k, c, p, n, e, z) for k, (c, p, n, e, z) in enumerate(body)]
-    stop = threading.Event()
-    thread = threading.Thread(target=sim.run, kwargs={"speedup": 4.0, "stop": stop}, daemon=True)
-    thread.start()
 
     async def fly() -> list[Any]:
         config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
@@ -372,11 +356,8 @@ def test_mavsdk_uploads_downloads_and_flies_a_mission_with_spray(flavor: str) ->
                 await asyncio.sleep(0.2)
             return list(back)
 
-    try:
+    with running(sim, speedup=4.0, join_s=5):
         back = asyncio.run(asyncio.wait_for(fly(), 90))
-    finally:
-        stop.set()
-        thread.join(5)
     assert [(i.command, i.x, i.y) for i in back] == [(i.command, i.x, i.y) for i in items]
     values = [e.value for e in sim.spray_events]
     assert values[-2:] == [1.0, 0.0]
@@ -458,7 +439,7 @@ def test_mavsdk_raw_connection_in_process_refusal_carries_the_reason() -> None:
             sim = SimAutopilot(
                 SimConfig(faults=Faults(refuse_arming="pre-arm check failed")), RawLink(sdk._mavsdk)
             )
-            with running(sim):
+            with running(sim, speedup=2.0, join_s=5):
                 system = await sdk.first_autopilot(timeout_s=10)
                 assert system is not None
                 tel, act = TelemetryAsync(system), ActionAsync(system)
@@ -489,7 +470,7 @@ def test_mavsdk_upload_beyond_the_vehicle_storage_is_refused() -> None:
             await sdk.add_any_connection("raw://")
             sim = SimAutopilot(SimConfig(), RawLink(sdk._mavsdk))
             sim.params["MIS_ITEM_LIMIT"] = 10
-            with running(sim):
+            with running(sim, speedup=2.0, join_s=5):
                 system = await sdk.first_autopilot(timeout_s=10)
                 assert system is not None
                 items = [

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import threading
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +32,7 @@ from sprayplan.resume import plan_sha256, resume_for
 from sprayplan.setpoints import FlightSchedule
 from sprayplan.vehicle.flight import connected, fly_plan
 from sprayplan.vehicle.offboard import FlightLog, log_folder
-from sprayplan.vehicle.sim import SimAutopilot, SimConfig, free_udp_port, udp_link
+from sprayplan.vehicle.sim import SimAutopilot, SimConfig, free_udp_port, running, udp_link
 
 HELP = "plan a mission and fly it against the built-in simulated autopilot, then score it"
 
@@ -103,35 +102,22 @@ def run(args: argparse.Namespace) -> int:
     ready = prepare(args.mission, out, plot=not args.no_plot)
     spec, plan, path, schedule = ready.spec, ready.plan, ready.path, ready.schedule
     sha = plan_sha256(out / "plan.json")
-    first_leg = 1
-    if args.resume is not None:
-        resumed = resume_for(plan, path, schedule, sha, args.resume)
-        plan, path, schedule, first_leg = (
-            resumed.plan,
-            resumed.path,
-            resumed.schedule,
-            resumed.first_leg,
-        )
+    flight = resume_for(plan, path, schedule, sha, args.resume)
+    plan, path, schedule, first_leg = flight.plan, flight.path, flight.schedule, flight.first_leg
     flavor = args.flavor or spec.flight.autopilot
     port = free_udp_port()
     sim = SimAutopilot(sim_config(spec, flavor, args.faults), udp_link(f"udpout:127.0.0.1:{port}"))
-    stop = threading.Event()
-    thread = threading.Thread(
-        target=sim.run, kwargs={"speedup": args.speedup, "stop": stop}, daemon=True
-    )
     console.print(
         f"dry run: {spec.name} on the simulated {flavor} autopilot at {args.speedup:g}x "
         f"(planned flight {schedule.duration_s:.0f} s"
         + (f", from spray leg {first_leg})" if first_leg > 1 else ")"),
         highlight=False,
     )
-    thread.start()
     try:
-        mode = args.mode or spec.flight.mode
-        asyncio.run(_fly(plan, schedule, sim, port, out, args.speedup, mode, sha, first_leg))
+        with running(sim, args.speedup):
+            mode = args.mode or spec.flight.mode
+            asyncio.run(_fly(plan, schedule, sim, port, out, args.speedup, mode, sha, first_leg))
     finally:
-        stop.set()
-        thread.join(10)
         sim.write_truth(out / "truth.csv")
     truth = truth_in_mission_frame(sim.truth_array(), spec.home_m)
     result = score(plan, path, schedule, truth)

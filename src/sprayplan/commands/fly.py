@@ -17,12 +17,7 @@ from typing import Any
 
 from rich.console import Console
 
-from sprayplan.commands.plan import (
-    add_resume_argument,
-    prepare,
-    prepare_planned,
-    with_autopilot,
-)
+from sprayplan.commands.plan import add_resume_argument, prepare_flight, with_autopilot
 from sprayplan.errors import VehicleError
 from sprayplan.mission_items import mission_items
 from sprayplan.resume import plan_sha256, resume_for
@@ -100,16 +95,12 @@ async def wait_healthy(tel: Any, console: Console, timeout_s: float = 60.0) -> N
 def run(args: argparse.Namespace) -> int:
     out: Path = args.out or Path("out") / f"{args.mission.stem}-flight"
     console = Console(stderr=True)
-    if args.mission.is_dir():
-        ready = prepare_planned(args.mission, out / "plan")
-    else:
-        ready = prepare(args.mission, out / "plan", plot=False)
-    spec, plan, report, schedule = ready.spec, ready.plan, ready.report, ready.schedule
+    ready = prepare_flight(args.mission, out / "plan")
+    report = ready.report
     sha = plan_sha256(out / "plan" / "plan.json")
-    first_leg = 1
+    flight = resume_for(ready.plan, ready.path, ready.schedule, sha, args.resume)
+    plan, schedule, first_leg = flight.plan, flight.schedule, flight.first_leg
     if args.resume is not None:
-        resumed = resume_for(plan, ready.path, schedule, sha, args.resume)
-        plan, schedule, first_leg = resumed.plan, resumed.schedule, resumed.first_leg
         total = first_leg - 1 + len(schedule.spray_intervals_s)
         console.print(
             f"resuming from spray leg {first_leg} of {total} "

@@ -168,8 +168,12 @@ def planned_mission(plan_dir: Path) -> tuple[Path, str]:
         ) from exc
 
 
-def prepare_planned(plan_dir: Path, out: Path) -> Prepared:
-    """Re-plan a plan folder's mission into ``out`` and insist it is the reviewed plan."""
+def prepare_flight(target: Path, out: Path) -> Prepared:
+    """``MISSION|PLANDIR`` of fly and upload: plan a mission file into ``out``, or re-plan a
+    plan folder's mission there and insist it is the plan reviewed."""
+    if not target.is_dir():
+        return prepare(target, out, plot=False)
+    plan_dir = target
     mission, sha = planned_mission(plan_dir)
     if not mission.exists():
         raise MissionError(

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from rich.console import Console
 
-from sprayplan.commands.plan import prepare, prepare_planned, with_autopilot
+from sprayplan.commands.plan import prepare_flight, with_autopilot
 from sprayplan.mission_items import mission_items
 from sprayplan.resume import plan_sha256
 from sprayplan.vehicle.flight import connected
@@ -36,10 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     out: Path = args.out or Path("out") / f"{args.mission.stem}-upload"
-    if args.mission.is_dir():
-        ready = prepare_planned(args.mission, out / "plan")
-    else:
-        ready = prepare(args.mission, out / "plan", plot=False)
+    ready = prepare_flight(args.mission, out / "plan")
     plan = with_autopilot(ready.plan, args.autopilot)
     spec = plan.spec
     mission = mission_items(plan)

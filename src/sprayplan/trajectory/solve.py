@@ -137,12 +137,18 @@ class QPResult:
     active: npt.NDArray[np.bool_]  # (P,) pieces with a control point on a corridor side
 
 
-def _straight_reference(leg: IntArray, durations_s: FloatArray, length_m: FloatArray) -> FloatArray:
-    """(16 P,) control points of flying each leg straight at constant speed (zero snap)."""
+def _straight_reference(
+    leg: IntArray,
+    durations_s: FloatArray,
+    length_m: FloatArray,
+    first: npt.NDArray[np.bool_],
+    last: npt.NDArray[np.bool_],
+) -> FloatArray:
+    """(16 P,) control points of flying each leg straight at constant speed (zero snap);
+    ``first``/``last`` mark each leg's first and last piece."""
     per_leg = np.zeros(len(length_m))
     np.add.at(per_leg, leg, durations_s)
     end = np.cumsum(durations_s)
-    first = np.r_[True, leg[1:] != leg[:-1]]
     leg_start = np.maximum.accumulate(np.where(first, end - durations_s, 0.0))
     t_end = end - leg_start
     t_start = t_end - durations_s
@@ -152,7 +158,6 @@ def _straight_reference(leg: IntArray, durations_s: FloatArray, length_m: FloatA
     x = np.zeros((len(leg), 8, 2))
     x[:, :, 0] = u
     x[first, 0, 0] = 0.0
-    last = np.r_[leg[1:] != leg[:-1], True]
     x[last, 7, 0] = length_m[leg[last]]
     return x.reshape(-1)
 
@@ -275,9 +280,9 @@ def corridor_qp(
     # at (0, 0), its last ends at (L, 0)), which are then not variables, and it has zero
     # snap, so the cost has no linear term and stays of order one. Within a leg, P_0 of a
     # piece is P_7 of the one before: one variable.
-    x_ref = _straight_reference(leg, t, frames.length_m)
     first = np.r_[True, leg[1:] != leg[:-1]]
     last = np.r_[leg[1:] != leg[:-1], True]
+    x_ref = _straight_reference(leg, t, frames.length_m, first, last)
     fixed = np.zeros(nv, dtype=bool)
     for axis in (0, 1):
         fixed[var(np.flatnonzero(first), 0, axis)] = True

@@ -3,13 +3,15 @@
 Upload the items of :mod:`sprayplan.mission_items`, download them back and compare item by
 item — any difference and the flight is refused — then arm, start and follow the progress
 to the last item. ArduPilot keeps home as item 0, so it is prepended there. On every exit
-path the spray is turned off first; an aborted mission is left for hold and a landing.
+path the spray is turned off first (repeated until acknowledged, as offboard does); an
+aborted mission is left for hold and a landing.
 """
 
 from __future__ import annotations
 
 import asyncio
 import math
+import time
 from typing import Any
 
 from sprayplan.errors import VehicleError
@@ -27,6 +29,7 @@ from sprayplan.vehicle.offboard import (
     explained,
     record_telemetry,
     request_streams,
+    spray_off_until_acked,
     until_disarmed,
     until_healthy,
 )
@@ -156,12 +159,15 @@ async def fly_mission(
         log.event("aborted", why=str(exc))
         raise VehicleError(f"mission flight aborted: {exc}") from exc
     finally:
-        off = actuator_value(spec, 0.0, ardupilot)
-        try:
-            await act.set_actuator(spec.spray.actuator, off)
-            log.event("spray", fraction=0.0, value=off)
-        except Exception as exc:  # keep going to the landing
-            log.event("spray_off_failed", why=str(exc))
+        # an aborted mission may be mid-strip, with the autopilot's spray on
+        await spray_off_until_acked(
+            act,
+            spec.spray.actuator,
+            actuator_value(spec, 0.0, ardupilot),
+            log,
+            lambda: time.monotonic() * speedup,
+            was_on=started and not done,
+        )
         if started and not done:  # an aborted mission: hold, then come down
             try:
                 await act.hold()

@@ -160,40 +160,8 @@ async def fly_offboard(
     legs = schedule.spray_intervals_s
     last_leg = first_leg + len(legs) - 1
 
-    # Spray commands wait for an ack (and MAVSDK retries a lost one for a second or two),
-    # so they are sent by their own task and the stream never waits for them. Only the
-    # latest wish matters: a command that became stale while an earlier one was being
-    # retried is skipped, not sent late.
-    wanted: list[float] = []
-    changed = asyncio.Event()
-    sending: dict[str, Any] = {"since": None, "failed": None}
-
-    async def spray_sender() -> None:
-        sent: float | None = None
-        while True:
-            await changed.wait()
-            changed.clear()
-            fraction = wanted[-1]
-            if fraction == sent:
-                continue
-            value = actuator_value(spec, fraction, ardupilot)
-            sending["since"] = time.monotonic()
-            for attempt in range(SPRAY_ATTEMPTS):
-                try:
-                    await act.set_actuator(spec.spray.actuator, value)
-                    break
-                except Exception as exc:  # a lost ack: MAVSDK's retries are used up
-                    log.event("spray_retry", fraction=fraction, attempt=attempt + 1, why=str(exc))
-                    if attempt + 1 == SPRAY_ATTEMPTS:
-                        sending["failed"] = exc
-                        return
-            # how long the ack took (vehicle seconds): a lossy link shows here as late spray
-            ack_s = (time.monotonic() - sending["since"]) * clock_speedup
-            sending["since"] = None
-            sent = fraction
-            log.event("spray", fraction=fraction, value=value, ack_s=round(ack_s, 3))
-
-    sender = asyncio.create_task(spray_sender())
+    spray = _SpraySender(act, spec, ardupilot, log, clock_speedup)
+    sender = asyncio.create_task(spray.run())
 
     try:
         log.event("wait_health")
@@ -287,12 +255,11 @@ async def fly_offboard(
                     f"cross-track {error:.2f} m  battery {seen.get('battery', '?')} %"
                 )
             while next_cmd < len(commands) and commands[next_cmd].t_s <= now_s:
-                wanted.append(commands[next_cmd].fraction)
-                changed.set()
+                spray.want(commands[next_cmd].fraction)
                 spray_on = commands[next_cmd].fraction > 0  # as commanded: monitored now
                 next_cmd += 1
-            if sending["failed"] is not None:
-                raise VehicleError(f"a spray command was not acknowledged: {sending['failed']}")
+            if spray.failed is not None:
+                raise VehicleError(f"a spray command was not acknowledged: {spray.failed}")
             if k == len(times) - 1:
                 break
             # sleep until the next setpoint is due (vehicle time, slept in wall time)
@@ -315,14 +282,13 @@ async def fly_offboard(
         # must not leave it on, and a lost link must not either, so it is repeated until
         # acknowledged (the link is back)
         sender.cancel()
-        in_flight = sending["since"]
         off_value = actuator_value(spec, 0.0, ardupilot)
-        await _spray_off(act, spec, off_value, log, clock, was_on=spray_on)
-        if in_flight is not None:
+        await spray_off_until_acked(act, spec.spray.actuator, off_value, log, clock, spray_on)
+        if spray.since is not None:
             # MAVSDK may still be re-sending the command that was in flight: say off again
             # once its retries are over, so that off is the last word
-            await asyncio.sleep(max(0.0, in_flight + COMMAND_RETRY_WINDOW_S - time.monotonic()))
-            await _spray_off(act, spec, off_value, log, clock, was_on=spray_on)
+            await asyncio.sleep(max(0.0, spray.since + COMMAND_RETRY_WINDOW_S - time.monotonic()))
+            await spray_off_until_acked(act, spec.spray.actuator, off_value, log, clock, spray_on)
         try:
             if offboard:
                 await off.stop()  # hold
@@ -349,19 +315,70 @@ async def fly_offboard(
             w.cancel()
 
 
-async def _spray_off(
+class _SpraySender:
+    """Sends spray commands from its own task, so the setpoint stream never waits for them.
+
+    A command waits for its ack, and MAVSDK re-sends a lost one for a second or two. Only
+    the latest wish matters: one that became stale while an earlier command was being
+    retried is skipped, not sent late.
+    """
+
+    def __init__(
+        self, act: Any, spec: MissionSpec, ardupilot: bool, log: FlightLog, speedup: float
+    ) -> None:
+        self._act, self._spec, self._ardupilot = act, spec, ardupilot
+        self._log, self._speedup = log, speedup
+        self._wanted: float | None = None
+        self._changed = asyncio.Event()
+        self.since: float | None = None  # wall time the command in flight was first sent
+        self.failed: Exception | None = None  # a command never acknowledged
+
+    def want(self, fraction: float) -> None:
+        self._wanted = fraction
+        self._changed.set()
+
+    async def run(self) -> None:
+        sent: float | None = None
+        while True:
+            await self._changed.wait()
+            self._changed.clear()
+            fraction = self._wanted
+            if fraction is None or fraction == sent:
+                continue
+            value = actuator_value(self._spec, fraction, self._ardupilot)
+            self.since = time.monotonic()
+            for attempt in range(SPRAY_ATTEMPTS):
+                try:
+                    await self._act.set_actuator(self._spec.spray.actuator, value)
+                    break
+                except Exception as exc:  # a lost ack: MAVSDK's retries are used up
+                    self._log.event(
+                        "spray_retry", fraction=fraction, attempt=attempt + 1, why=str(exc)
+                    )
+                    if attempt + 1 == SPRAY_ATTEMPTS:
+                        self.failed = exc
+                        return
+            # how long the ack took (vehicle seconds): a lossy link shows here as late spray
+            ack_s = (time.monotonic() - self.since) * self._speedup
+            self.since = None
+            sent = fraction
+            self._log.event("spray", fraction=fraction, value=value, ack_s=round(ack_s, 3))
+
+
+async def spray_off_until_acked(
     act: Any,
-    spec: MissionSpec,
+    actuator: int,
     off_value: float,
     log: FlightLog,
     clock: Callable[[], float],
     was_on: bool,
 ) -> None:
-    """Spray off, repeated until acknowledged or :data:`SPRAY_OFF_PATIENCE_S` runs out."""
+    """Spray off, repeated until acknowledged (a lost link: as soon as it is back) or
+    :data:`SPRAY_OFF_PATIENCE_S` runs out; the first thing every exit path does."""
     patience_end = clock() + SPRAY_OFF_PATIENCE_S
     while True:
         try:
-            await act.set_actuator(spec.spray.actuator, off_value)
+            await act.set_actuator(actuator, off_value)
             log.event("spray", fraction=0.0, value=off_value, was_on=was_on)
             return
         except Exception as exc:

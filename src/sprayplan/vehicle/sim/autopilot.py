@@ -16,11 +16,14 @@ it against the wall clock with a speed-up factor, and tests can call :meth:`step
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import socket
+import threading
 import time
 from collections import deque
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -714,6 +717,24 @@ class _ItemCommand:
         if name == "param6":
             return float(self.item.y)
         return getattr(self.item, name)
+
+
+@contextlib.contextmanager
+def running(
+    sim: SimAutopilot, speedup: float = 1.0, join_s: float = 10.0
+) -> Iterator[SimAutopilot]:
+    """The simulator stepping in a background thread for the block; stopped and joined
+    on every exit path (dry runs, tests and benchmarks fly against it like this)."""
+    stop = threading.Event()
+    thread = threading.Thread(
+        target=sim.run, kwargs={"speedup": speedup, "stop": stop}, daemon=True
+    )
+    thread.start()
+    try:
+        yield sim
+    finally:
+        stop.set()
+        thread.join(join_s)
 
 
 def free_udp_port() -> int:
