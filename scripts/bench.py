@@ -46,9 +46,11 @@ from sprayplan.regions import build_targets, cluster_points  # noqa: E402
 from sprayplan.setpoints import build_schedule  # noqa: E402
 from sprayplan.trajectory import min_snap  # noqa: E402
 from sprayplan.trajectory.solve import banded_min_snap  # noqa: E402
-from sprayplan.vehicle.flight import connected, fly_plan  # noqa: E402
+from sprayplan.vehicle.flight import fly_plan  # noqa: E402
+from sprayplan.vehicle.flight_log import FlightLog  # noqa: E402
+from sprayplan.vehicle.interface import RawItem, Vehicle  # noqa: E402
+from sprayplan.vehicle.mavsdk_link import connected  # noqa: E402
 from sprayplan.vehicle.mission_flight import upload_verified  # noqa: E402
-from sprayplan.vehicle.offboard import FlightLog  # noqa: E402
 from sprayplan.vehicle.sim import (  # noqa: E402
     SimAutopilot,
     SimConfig,
@@ -458,8 +460,8 @@ def _against_sim(body: Callable[[Any, FlightLog], Any]) -> SimAutopilot:
     async def go() -> None:
         log = FlightLog(out / "flight")
         try:
-            async with connected(f"udpin://127.0.0.1:{port}", timeout_s=15) as system:
-                await body(system, log)
+            async with connected(f"udpin://127.0.0.1:{port}", timeout_s=15) as vehicle:
+                await body(vehicle, log)
         finally:
             log.finish()
 
@@ -493,8 +495,8 @@ def _stream_60s(rate_hz: float) -> Record:
         ],
     )
 
-    async def fly(system: Any, log: FlightLog) -> None:
-        await fly_plan(system, spec, schedule, None, log, ardupilot=False)
+    async def fly(vehicle: Vehicle, log: FlightLog) -> None:
+        await fly_plan(vehicle, spec, schedule, None, log, ardupilot=False)
 
     sim = _against_sim(fly)
     got = np.asarray(sim.received)  # type: ignore[attr-defined]
@@ -538,10 +540,8 @@ def bench_offboard_stream_50(_runs: int) -> Record:
 def bench_upload_500(runs: int) -> Record:
     """500 mission items uploaded and downloaded back through MAVSDK, item by item."""
 
-    from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync
-
     items = [
-        MissionItem(
+        RawItem(
             k,
             6,
             16,
@@ -554,17 +554,15 @@ def bench_upload_500(runs: int) -> Record:
             473977420 + 10 * k,
             85455940 + 10 * (k % 7),
             3.5,
-            0,
         )
         for k in range(500)
     ]
     times: list[float] = []
 
-    async def go(system: Any, log: FlightLog) -> None:
-        mis = MissionRawAsync(system)
+    async def go(vehicle: Vehicle, log: FlightLog) -> None:
         for _ in range(runs):
             t = time.perf_counter()
-            await upload_verified(mis, items, log)
+            await upload_verified(vehicle, items, log)
             times.append(time.perf_counter() - t)
 
     sim = _against_sim(go)

@@ -210,7 +210,7 @@ class FaultFlight:
         """Spray off first after ``cause``, then held or landed; the log is complete."""
         events = self.events
         kinds = [e["event"] for e in events if e["event"] != "statustext"]
-        at = kinds.index(cause)
+        at = len(kinds) - 1 - kinds[::-1].index(cause)  # the last one
         after = kinds[at + 1 :] if cause != "aborted" else kinds[at:]
         assert after[0] == "aborted"
         first_command = next(k for k in after[1:] if k not in ("spray_off_retry",))
@@ -226,17 +226,58 @@ class FaultFlight:
         assert len(rows) > 10 and not (self.out / "flight" / "telemetry.csv.part").exists()
 
 
-@pytest.mark.timeout(120)
-def test_losing_the_track_while_spraying_aborts_with_the_spray_off_first(tmp_path: Path) -> None:
+@pytest.mark.timeout(180)
+def test_a_vehicle_that_cannot_hold_the_track_is_re_flown_then_brought_down(
+    tmp_path: Path,
+) -> None:
+    """It cannot follow the corners at all: each stretch lost is re-flown on the planned
+    track (spray off meanwhile), and when the re-flights are used up the flight aborts
+    with the spray off first."""
     from sprayplan.errors import VehicleError
 
     flight = FaultFlight(tmp_path)
     flight.config.dynamics.max_accel_m_s2 = 0.4  # a vehicle that cannot follow the corners
-    with pytest.raises(VehicleError, match="cross-track error"):
+    with pytest.raises(VehicleError, match=r"cross-track error .* after 2 re-flights"):
         flight.fly()
+    kinds = [e["event"] for e in flight.events]
+    assert kinds.count("refly") == 2 and kinds.count("tracking_lost") == 3
     flight.assert_safe_end("tracking_lost")
-    assert "end_land" in [e["event"] for e in flight.events]
+    assert "end_land" in kinds
     assert flight.sim.spray_fraction(flight.sim.t_s) == 0.0
+
+
+@pytest.mark.timeout(180)
+def test_a_gust_off_the_track_mid_leg_is_re_flown_to_full_coverage(tmp_path: Path) -> None:
+    """A 2 s gust across the strip pushes the vehicle about 1.5 m off track while it
+    sprays: the stretch is re-flown on the planned track and the field is still covered
+    (scored from the simulator's truth, as the dry run scores it)."""
+    import time
+
+    from sprayplan.asflown import score, truth_in_mission_frame
+
+    flight = FaultFlight(tmp_path, mission="geodetic")
+    wind = flight.config.dynamics.wind_m_s
+
+    def gust(sim: Any) -> None:
+        start = sim.t_s + 1.0
+        while sim.t_s < start:
+            time.sleep(0.002)
+        v = sim.body.velocity_m_s[:2]
+        across = np.array([-v[1], v[0]]) / max(float(np.hypot(*v)), 1e-6)
+        sim.config.dynamics.wind_m_s = tuple(np.asarray(wind) + 30.0 * across)
+        while sim.t_s < start + 2.0:
+            time.sleep(0.002)
+        sim.config.dynamics.wind_m_s = wind
+
+    flight.fly(when_spraying=gust)
+    kinds = [e["event"] for e in flight.events]
+    assert kinds.count("refly") == 1 and "refly_done" in kinds and "aborted" not in kinds
+    ready = flight.ready
+    truth = truth_in_mission_frame(flight.sim.truth_array(), ready.spec.home_m)
+    result = score(ready.plan, ready.path, ready.schedule, truth)
+    assert result["asflown_coverage_ratio"] >= 0.995
+    assert result["no_spray_intrusion_m2"] == 0.0
+    assert result["max_cross_track_m"] > ready.spec.vehicle.tracking_tolerance_m  # it was off
 
 
 @pytest.mark.timeout(120)

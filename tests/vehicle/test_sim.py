@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mav
 
-from sprayplan.vehicle.offboard import request_streams
+from sprayplan.vehicle.mavsdk_link import STREAM_RATES_HZ
 from sprayplan.vehicle.sim import (
     Faults,
     SimAutopilot,
@@ -21,6 +21,12 @@ from sprayplan.vehicle.sim import (
     udp_link,
 )
 from sprayplan.vehicle.sim.autopilot import PX4_HOLD, PX4_LAND, PX4_OFFBOARD, TRUTH_HEADER
+
+
+async def request_streams(tel: Any) -> None:
+    """What sprayplan asks of ArduPilot, which streams nothing until asked."""
+    for name, hz in STREAM_RATES_HZ.items():
+        await getattr(tel, f"set_rate_{name}")(hz)
 
 
 class FakeLink:

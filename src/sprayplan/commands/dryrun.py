@@ -30,8 +30,9 @@ from sprayplan.output.numbers import clean
 from sprayplan.output.plot import asflown_figure_png
 from sprayplan.resume import plan_sha256, resume_for
 from sprayplan.setpoints import FlightSchedule
-from sprayplan.vehicle.flight import connected, fly_plan
-from sprayplan.vehicle.offboard import FlightLog, log_folder
+from sprayplan.vehicle.flight import fly_plan
+from sprayplan.vehicle.flight_log import FlightLog, log_folder
+from sprayplan.vehicle.mavsdk_link import connected
 from sprayplan.vehicle.sim import SimAutopilot, SimConfig, free_udp_port, running, udp_link
 
 HELP = "plan a mission and fly it against the built-in simulated autopilot, then score it"
@@ -79,9 +80,9 @@ async def _fly(
     spec = plan.spec
     log = FlightLog(log_folder(out))
     try:
-        async with connected(f"udpin://127.0.0.1:{port}", timeout_s=15) as system:
+        async with connected(f"udpin://127.0.0.1:{port}", timeout_s=15) as vehicle:
             await fly_plan(
-                system,
+                vehicle,
                 spec,
                 schedule,
                 mission_items(plan) if mode == "mission" else None,

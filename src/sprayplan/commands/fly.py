@@ -13,7 +13,6 @@ import argparse
 import asyncio
 import sys
 from pathlib import Path
-from typing import Any
 
 from rich.console import Console
 
@@ -21,8 +20,10 @@ from sprayplan.commands.plan import add_resume_argument, prepare_flight, with_au
 from sprayplan.errors import VehicleError
 from sprayplan.mission_items import mission_items
 from sprayplan.resume import plan_sha256, resume_for
-from sprayplan.vehicle.flight import connected, fly_plan, telemetry
-from sprayplan.vehicle.offboard import FlightLog, log_folder
+from sprayplan.vehicle.flight import fly_plan
+from sprayplan.vehicle.flight_log import FlightLog, log_folder
+from sprayplan.vehicle.interface import Vehicle, first
+from sprayplan.vehicle.mavsdk_link import connected
 
 HELP = "fly a mission on a vehicle through MAVSDK (offboard or as an uploaded mission)"
 
@@ -60,7 +61,7 @@ REQUIRED = tuple(attr for attr, _ in HEALTH_CHECKS if attr != "is_armable")
 ARMABLE_WAIT_S = 3.0
 
 
-async def wait_healthy(tel: Any, console: Console, timeout_s: float = 60.0) -> None:
+async def wait_healthy(vehicle: Vehicle, console: Console, timeout_s: float = 60.0) -> None:
     """A status line per health check as it changes; VehicleError naming what never came."""
     shown: dict[str, bool] = {}
     ready_at: float | None = None
@@ -68,7 +69,7 @@ async def wait_healthy(tel: Any, console: Console, timeout_s: float = 60.0) -> N
 
     async def watch() -> None:
         nonlocal ready_at
-        async for health in tel.subscribe_health():
+        async for health in vehicle.health():
             for attr, label in HEALTH_CHECKS:
                 ok = bool(getattr(health, attr))
                 if shown.get(attr) != ok:
@@ -118,17 +119,16 @@ def run(args: argparse.Namespace) -> int:
         log = FlightLog(folder)
         try:
             console.print(f"connecting to {url} ...", highlight=False)
-            async with connected(url) as system:
-                tel = telemetry(system)
+            async with connected(url) as vehicle:
                 if autopilot == "ardupilot":  # it streams nothing until asked
-                    await tel.set_rate_health(1.0)
+                    await vehicle.request_streams()
                 console.print("waiting for the vehicle:", highlight=False)
-                await wait_healthy(tel, console)
-                battery = await tel.battery()
+                await wait_healthy(vehicle, console)
+                battery_percent = await first(vehicle.battery_percent())
                 console.print(
                     f"{spec.name}: {report['target_area_m2']:.0f} m² to spray, flight "
                     f"{schedule.duration_s:.0f} s ({mode}), liquid "
-                    f"{report['liquid_l'] or 0:.1f} L, battery {battery.remaining_percent:.0f} %",
+                    f"{report['liquid_l'] or 0:.1f} L, battery {battery_percent:.0f} %",
                     highlight=False,
                 )
                 if not args.yes:
@@ -140,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
                         console.print("not flown", highlight=False)
                         return
                 await fly_plan(
-                    system,
+                    vehicle,
                     spec,
                     schedule,
                     mission,

@@ -18,9 +18,9 @@ from rich.console import Console
 from sprayplan.commands.plan import prepare_flight, with_autopilot
 from sprayplan.mission_items import mission_items
 from sprayplan.resume import plan_sha256
-from sprayplan.vehicle.flight import connected
+from sprayplan.vehicle.flight_log import FlightLog, log_folder
+from sprayplan.vehicle.mavsdk_link import connected
 from sprayplan.vehicle.mission_flight import upload_only
-from sprayplan.vehicle.offboard import FlightLog, log_folder
 
 HELP = "upload a mission's items (spray commands included) and verify them, without flying"
 
@@ -49,8 +49,8 @@ def run(args: argparse.Namespace) -> int:
         log.event("plan", sha256=plan_sha256(out / "plan" / "plan.json"), upload_only=True)
         try:
             console.print(f"connecting to {url} ...", highlight=False)
-            async with connected(url) as system:
-                return await upload_only(system, mission, log)
+            async with connected(url) as vehicle:
+                return await upload_only(vehicle, mission, log)
         finally:
             log.finish()
 

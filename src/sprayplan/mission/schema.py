@@ -185,6 +185,19 @@ class FlightConfig:
     end: Literal["land", "rtl", "hold"] = Field(
         default="land", description="What the vehicle does after the last leg."
     )
+    on_tracking_loss: Literal["refly", "abort"] = Field(
+        default="refly",
+        description="Off track beyond tracking_tolerance_m while spraying (offboard): spray "
+        "off and hold, then re-fly the stretch on the planned track from just before it went "
+        "off track (refly), or come down (abort).",
+    )
+    refly_attempts: int = Field(
+        default=2,
+        ge=0,
+        le=10,
+        strict=True,
+        description="Re-flights per leg before a tracking loss aborts the flight.",
+    )
     mission_item_limit: int = Field(
         default=500,
         ge=10,

@@ -3,42 +3,17 @@
 from __future__ import annotations
 
 import contextlib
-from collections.abc import AsyncIterator, Callable, Iterator
-from typing import Any
+from collections.abc import Callable, Iterator
 
 from rich.console import Console
 
-from sprayplan.errors import VehicleError
 from sprayplan.mission.model import MissionSpec
 from sprayplan.mission_items import MissionPlan
 from sprayplan.setpoints import FlightSchedule
+from sprayplan.vehicle.flight_log import FlightLog
+from sprayplan.vehicle.interface import Vehicle
 from sprayplan.vehicle.mission_flight import fly_mission
-from sprayplan.vehicle.offboard import FlightLog, fly_offboard
-
-
-@contextlib.asynccontextmanager
-async def connected(url: str, timeout_s: float = 30.0) -> AsyncIterator[Any]:
-    """The first autopilot on ``url`` (a MAVSDK connection URL), as a ground station."""
-    import mavsdk
-    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
-
-    mavsdk.log_subscribe(lambda *_: True)  # MAVSDK's own log stays out of the terminal
-    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-    async with Mavsdk(config) as sdk:
-        await sdk.add_any_connection(url)
-        system = await sdk.first_autopilot(timeout_s=timeout_s)
-        if system is None:
-            raise VehicleError(
-                f"no autopilot answered on {url} within {timeout_s:g} s; check the link"
-            )
-        yield system
-
-
-def telemetry(system: Any) -> Any:
-    """The MAVSDK telemetry plugin of ``system``."""
-    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
-
-    return TelemetryAsync(system)
+from sprayplan.vehicle.offboard import fly_offboard
 
 
 @contextlib.contextmanager
@@ -53,7 +28,7 @@ def live_status() -> Iterator[Callable[[str], None] | None]:
 
 
 async def fly_plan(
-    system: Any,
+    vehicle: Vehicle,
     spec: MissionSpec,
     schedule: FlightSchedule,
     mission: MissionPlan | None,
@@ -76,11 +51,12 @@ async def fly_plan(
         first_leg=first_leg,
     )
     if mission is not None:
-        await fly_mission(system, spec, mission, log, speedup)
+        legs = len(schedule.spray_intervals_s)
+        await fly_mission(vehicle, spec, mission, log, speedup, first_leg, legs)
         return
     with live_status() as show:
         await fly_offboard(
-            system,
+            vehicle,
             spec,
             schedule,
             log,

@@ -1,8 +1,10 @@
-"""Flying a plan as an uploaded mission through MAVSDK's MissionRaw (mission mode).
+"""Flying a plan as an uploaded mission (mission mode), through the vehicle interface.
 
 Upload the items of :mod:`sprayplan.mission_items`, download them back and compare item by
 item — any difference and the flight is refused — then arm, start and follow the progress
-to the last item. ArduPilot keeps home as item 0, so it is prepended there. On every exit
+to the last item. ArduPilot keeps home as item 0, so it is prepended there. Each spray
+stretch whose spray-off item the vehicle has passed is logged as ``leg_done``, as offboard
+flights log them, so ``fly --resume`` works after a mission flight too. On every exit
 path the spray is turned off first (repeated until acknowledged, as offboard does); an
 aborted mission is left for hold and a landing.
 """
@@ -11,37 +13,31 @@ from __future__ import annotations
 
 import asyncio
 import math
-import time
 from typing import Any
 
 from sprayplan.errors import VehicleError
 from sprayplan.mission.model import MissionSpec
 from sprayplan.mission_items import (
+    DO_SET_ACTUATOR,
+    DO_SPRAYER,
     FRAME_GLOBAL,
     FRAME_GLOBAL_RELATIVE_ALT,
     NAV_WAYPOINT,
     Item,
     MissionPlan,
 )
-from sprayplan.vehicle.offboard import (
-    FlightLog,
-    actuator_value,
-    explained,
-    record_telemetry,
-    request_streams,
-    spray_off_until_acked,
-    until_disarmed,
-    until_healthy,
-)
+from sprayplan.vehicle.acks import actuator_value, explained, spray_off_until_acked, until_acked
+from sprayplan.vehicle.flight_log import FlightLog, now_s, record_telemetry, stopped
+from sprayplan.vehicle.interface import RawItem, Vehicle
+from sprayplan.vehicle.waits import until_disarmed, until_healthy
 
 #: MAVLink's integer-position frame for the same relative altitudes (MISSION_ITEM_INT).
 FRAME_GLOBAL_RELATIVE_ALT_INT = 6
 FRAME_GLOBAL_INT = 5
 
 
-def mavsdk_items(mission: MissionPlan) -> list[Any]:
-    from mavsdk.asyncio.plugins.mission_raw import MissionItem
-
+def raw_items(mission: MissionPlan) -> list[RawItem]:
+    """The items as the vehicle stores them (ArduPilot: home first), MISSION_ITEM_INT."""
     items: list[Item] = list(mission.items)
     if mission.autopilot == "ardupilot":
         home = Item(
@@ -62,10 +58,21 @@ def mavsdk_items(mission: MissionPlan) -> list[Any]:
         x = round(it.lat_deg * 1e7) if it.is_nav else 0
         y = round(it.lon_deg * 1e7) if it.is_nav else 0
         out.append(
-            MissionItem(
-                seq, frame, it.command, int(seq == 0), 1, *it.params, x, y, float(it.alt_m), 0
-            )
+            RawItem(seq, frame, it.command, int(seq == 0), 1, *it.params, x, y, float(it.alt_m))
         )
+    return out
+
+
+def spray_off_items(items: list[RawItem], off_value: float, actuator: int) -> list[int]:
+    """Sequence numbers of the items that turn the spray off: one per spray stretch."""
+    out = []
+    for it in items:
+        if it.command == DO_SPRAYER and it.param1 == 0.0:
+            out.append(it.seq)
+        elif it.command == DO_SET_ACTUATOR:
+            value = (it.param1, it.param2, it.param3, it.param4)[actuator - 1]
+            if not math.isnan(value) and value == off_value:
+                out.append(it.seq)
     return out
 
 
@@ -91,11 +98,11 @@ def differences(sent: list[Any], back: list[Any]) -> list[str]:
     return out
 
 
-async def upload_verified(mis: Any, items: list[Any], log: FlightLog) -> None:
+async def upload_verified(vehicle: Vehicle, items: list[RawItem], log: FlightLog) -> None:
     """Upload the items, download them back and refuse on any difference."""
     log.event("upload", items=len(items))
-    await mis.upload_mission(items)
-    back = list(await mis.download_mission())
+    await vehicle.upload_mission(items)
+    back = await vehicle.download_mission()
     diff = differences(items, back)
     if diff:
         log.event("verify_failed", differences=diff[:10])
@@ -103,13 +110,11 @@ async def upload_verified(mis: Any, items: list[Any], log: FlightLog) -> None:
     log.event("verified", items=len(back))
 
 
-async def upload_only(system: Any, mission: MissionPlan, log: FlightLog) -> int:
+async def upload_only(vehicle: Vehicle, mission: MissionPlan, log: FlightLog) -> int:
     """``sprayplan upload``: the verified upload of mission mode, without flying."""
-    from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
-
-    items = mavsdk_items(mission)
+    items = raw_items(mission)
     try:
-        await upload_verified(MissionRawAsync(system), items, log)
+        await upload_verified(vehicle, items, log)
     except VehicleError:
         raise
     except Exception as exc:
@@ -119,36 +124,49 @@ async def upload_only(system: Any, mission: MissionPlan, log: FlightLog) -> int:
 
 
 async def fly_mission(
-    system: Any, spec: MissionSpec, mission: MissionPlan, log: FlightLog, speedup: float = 1.0
+    vehicle: Vehicle,
+    spec: MissionSpec,
+    mission: MissionPlan,
+    log: FlightLog,
+    speedup: float = 1.0,
+    first_leg: int = 1,
+    legs: int | None = None,
 ) -> None:
-    from mavsdk.asyncio.plugins.action import ActionAsync
-    from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
-    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
-
-    tel, act, mis = TelemetryAsync(system), ActionAsync(system), MissionRawAsync(system)
+    """Upload, verify and fly ``mission`` (see the module docstring); ``legs``: the spray
+    legs the plan has, checked against the mission's spray-off items before they are
+    used as leg ends."""
     ardupilot = mission.autopilot == "ardupilot"
     if ardupilot:
-        await request_streams(tel)
+        await vehicle.request_streams()
     seen: dict[str, Any] = {}
-    recorder = asyncio.create_task(record_telemetry(tel, log, speedup, seen))
-    items = mavsdk_items(mission)
+    recorder = asyncio.create_task(record_telemetry(vehicle, log, speedup, seen))
+    items = raw_items(mission)
+    off_value = actuator_value(spec, 0.0, ardupilot)
+    ends = spray_off_items(items, spec.spray.off_value, spec.spray.actuator)
+    if legs is not None and len(ends) != legs:
+        log.event("legs_unmatched", legs=legs, spray_off_items=len(ends))
+        ends = []
     started = done = False
     try:
-        await upload_verified(mis, items, log)
-        await asyncio.wait_for(until_healthy(tel), 30)
+        await upload_verified(vehicle, items, log)
+        await asyncio.wait_for(until_healthy(vehicle), 30)
         log.event("arm")
-        await explained("arming", act.arm(), seen, log)
-        await explained("the mission start", mis.start_mission(), seen, log)
+        await explained("arming", vehicle.arm(), seen, log)
+        await explained("the mission start", vehicle.start_mission(), seen, log)
         started = True
         log.event("mission_start")
-        async for progress in mis.subscribe_mission_progress():
+        legs_done = 0
+        async for progress in vehicle.mission_progress():
             log.event("progress", current=progress.current, total=progress.total)
+            while legs_done < len(ends) and progress.current > ends[legs_done]:
+                log.event("leg_done", leg=first_leg + legs_done, item=ends[legs_done])
+                legs_done += 1
             if progress.current >= progress.total:
                 break
         done = True
         log.event("mission_done")
         if spec.flight.end in ("land", "rtl"):
-            await asyncio.wait_for(until_disarmed(tel), 300)
+            await asyncio.wait_for(until_disarmed(vehicle), 300)
             log.event("disarmed")
     except (asyncio.CancelledError, KeyboardInterrupt):
         log.event("aborted", why="interrupted")
@@ -161,18 +179,18 @@ async def fly_mission(
     finally:
         # an aborted mission may be mid-strip, with the autopilot's spray on
         await spray_off_until_acked(
-            act,
+            vehicle,
             spec.spray.actuator,
-            actuator_value(spec, 0.0, ardupilot),
+            off_value,
             log,
-            lambda: time.monotonic() * speedup,
+            lambda: now_s() * speedup,
             was_on=started and not done,
         )
         if started and not done:  # an aborted mission: hold, then come down
             try:
-                await act.hold()
-                await act.land()
+                await until_acked("hold", vehicle.hold, log)
+                await until_acked("land", vehicle.land, log)
                 log.event("abort_land")
             except Exception as exc:  # keep going to the landing
                 log.event("abort_land_failed", why=str(exc))
-        recorder.cancel()
+        await stopped(recorder)

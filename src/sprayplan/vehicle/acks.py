@@ -1,0 +1,155 @@
+"""Commands that must get through: the spray sender, spray off until acknowledged, retried
+end-of-flight commands, and refusals explained with the autopilot's STATUSTEXT.
+
+A command sent through the vehicle interface raises when the vehicle refuses it or when
+its acknowledgement never came (MAVSDK re-sends for about a second first). On a lossy link
+the second case is common — 20 % loss each way loses a command and its retries about once
+in twenty — so nothing the flight depends on is sent only once.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Awaitable, Callable
+from typing import Any, TypeVar
+
+from sprayplan.errors import VehicleError
+from sprayplan.mission.model import MissionSpec
+from sprayplan.vehicle.flight_log import FlightLog, now_s
+from sprayplan.vehicle.interface import Vehicle
+
+T = TypeVar("T")
+
+#: Attempts per spray command before the flight is aborted (each is MAVSDK's own retries).
+SPRAY_ATTEMPTS = 3
+#: Attempts per end-of-flight command (offboard stop, land, return, hold).
+END_ATTEMPTS = 6
+#: How long (vehicle seconds) the abort keeps repeating spray off while the link is down.
+SPRAY_OFF_PATIENCE_S = 300.0
+#: How long (wall seconds) MAVSDK keeps re-sending an unacknowledged command.
+COMMAND_RETRY_WINDOW_S = 2.0
+#: How long (wall seconds) a refusal waits for the autopilot's STATUSTEXT saying why.
+REASON_WAIT_S = 0.5
+
+
+def actuator_value(spec: MissionSpec, fraction: float, ardupilot: bool = False) -> float:
+    """The actuator value for a spray fraction: PX4 -1..1 between the mission's off and on
+    values; ArduPilot a servo PWM, 1000 (off) to 2000 us (full)."""
+    if ardupilot:
+        return 1000.0 + 1000.0 * fraction
+    s = spec.spray
+    return s.off_value + (s.on_value - s.off_value) * fraction
+
+
+async def until_acked(
+    what: str, call: Callable[[], Awaitable[T]], log: FlightLog, attempts: int = END_ATTEMPTS
+) -> T:
+    """``call()`` until it succeeds, ``attempts`` times at most (then its error is raised);
+    each failure is logged as ``retry``."""
+    for attempt in range(1, attempts + 1):
+        try:
+            return await call()
+        except Exception as exc:
+            if attempt == attempts:
+                raise
+            log.event("retry", command=what, attempt=attempt, why=str(exc))
+    raise AssertionError("unreachable")
+
+
+async def spray_off_until_acked(
+    vehicle: Vehicle,
+    actuator: int,
+    off_value: float,
+    log: FlightLog,
+    clock: Callable[[], float],
+    was_on: bool,
+) -> bool:
+    """Spray off, repeated until acknowledged (a lost link: as soon as it is back) or
+    :data:`SPRAY_OFF_PATIENCE_S` runs out; the first thing every exit path does. True when
+    the vehicle acknowledged it."""
+    patience_end = clock() + SPRAY_OFF_PATIENCE_S
+    while True:
+        try:
+            await vehicle.set_actuator(actuator, off_value)
+            log.event("spray", fraction=0.0, value=off_value, was_on=was_on)
+            return True
+        except Exception as exc:
+            if clock() > patience_end:
+                log.event("spray_off_failed", why=str(exc))
+                return False
+            log.event("spray_off_retry", why=str(exc))
+
+
+class SpraySender:
+    """Sends spray commands from its own task, so the setpoint stream never waits for them.
+
+    A command waits for its ack, and MAVSDK re-sends a lost one for a second or two. Only
+    the latest wish matters: one that became stale while an earlier command was being
+    retried is skipped, not sent late.
+    """
+
+    def __init__(
+        self, vehicle: Vehicle, spec: MissionSpec, ardupilot: bool, log: FlightLog, speedup: float
+    ) -> None:
+        self._vehicle, self._spec, self._ardupilot = vehicle, spec, ardupilot
+        self._log, self._speedup = log, speedup
+        self._wanted: float | None = None
+        self._changed = asyncio.Event()
+        self.since: float | None = None  # loop time the command in flight was first sent
+        self.failed: Exception | None = None  # a command never acknowledged
+
+    def want(self, fraction: float) -> None:
+        self._wanted = fraction
+        self._changed.set()
+
+    async def run(self) -> None:
+        sent: float | None = None
+        while True:
+            await self._changed.wait()
+            self._changed.clear()
+            fraction = self._wanted
+            if fraction is None or fraction == sent:
+                continue
+            value = actuator_value(self._spec, fraction, self._ardupilot)
+            self.since = now_s()
+            for attempt in range(SPRAY_ATTEMPTS):
+                try:
+                    await self._vehicle.set_actuator(self._spec.spray.actuator, value)
+                    break
+                except Exception as exc:  # a lost ack: MAVSDK's retries are used up
+                    self._log.event(
+                        "spray_retry", fraction=fraction, attempt=attempt + 1, why=str(exc)
+                    )
+                    if attempt + 1 == SPRAY_ATTEMPTS:
+                        self.failed = exc
+                        return
+            # how long the ack took (vehicle seconds): a lossy link shows here as late spray
+            ack_s = (now_s() - self.since) * self._speedup
+            self.since = None
+            sent = fraction
+            self._log.event("spray", fraction=fraction, value=value, ack_s=round(ack_s, 3))
+
+
+async def explained(what: str, call: Awaitable[Any], seen: dict[str, Any], log: FlightLog) -> Any:
+    """Await a command; if the autopilot refuses it, raise a VehicleError with its reason.
+
+    The reason is the autopilot's latest STATUSTEXT since just before the command (the
+    telemetry recorder keeps them in ``seen["texts"]``); it can arrive just after the
+    refusal.
+    """
+    asked = now_s() - 1.0
+    try:
+        return await call
+    except Exception as exc:
+        deadline = now_s() + REASON_WAIT_S
+        texts: list[str] = []
+        while not texts and now_s() < deadline:
+            texts = [t for at, t in seen.get("texts", []) if at >= asked]
+            await asyncio.sleep(0.05)
+        reason = texts[-1] if texts else None
+        log.event("refused", command=what, why=str(exc), statustext=reason)
+        raise VehicleError(
+            f"the autopilot refused {what}: {reason}"
+            if reason
+            else f"{what} failed ({exc}); the autopilot gave no reason"
+        ) from exc

@@ -1,0 +1,138 @@
+"""The small interface the flight procedures fly against.
+
+The procedures (:mod:`sprayplan.vehicle.offboard`, :mod:`sprayplan.vehicle.mission_flight`)
+talk to a :class:`Vehicle`: a few telemetry streams and commands in sprayplan's own terms
+and units. :class:`sprayplan.vehicle.mavsdk_link.MavsdkVehicle` implements it with
+MAVSDK 4.x (the only module that imports mavsdk); the unit tests implement it with a
+recording fake on a virtual clock, so every failsafe path can be driven deterministically
+and in milliseconds, besides the integration tests against the simulated autopilot.
+
+Time: the procedures read the time from the running asyncio loop (``loop.time()``, the
+monotonic clock by default), so a loop on virtual time runs them on virtual time.
+
+Commands raise an exception when the vehicle refuses one or never acknowledges it (MAVSDK
+has retried by then); the procedures decide whether to retry, explain or abort.
+"""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from dataclasses import dataclass
+from typing import Protocol, TypeVar
+
+T = TypeVar("T")
+
+
+@dataclass(frozen=True, slots=True)
+class Setpoint:
+    """One offboard setpoint in the vehicle's local NED frame."""
+
+    position_ned_m: tuple[float, float, float]
+    velocity_ned_m_s: tuple[float, float, float]
+    accel_ned_m_s2: tuple[float, float, float]
+    yaw_deg: float
+
+    def at_rest(self) -> Setpoint:
+        """The same position with zero velocity and acceleration (a hold)."""
+        zero = (0.0, 0.0, 0.0)
+        return Setpoint(self.position_ned_m, zero, zero, self.yaw_deg)
+
+
+@dataclass(frozen=True, slots=True)
+class Odometry:
+    """Local position and velocity (NED, about where the vehicle booted)."""
+
+    north_m: float
+    east_m: float
+    down_m: float
+    vn_m_s: float
+    ve_m_s: float
+    vd_m_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class GlobalPosition:
+    lat_deg: float
+    lon_deg: float
+    relative_altitude_m: float
+
+
+@dataclass(frozen=True, slots=True)
+class Health:
+    """The autopilot's health flags (named as MAVSDK names them)."""
+
+    is_gyrometer_calibration_ok: bool = True
+    is_accelerometer_calibration_ok: bool = True
+    is_magnetometer_calibration_ok: bool = True
+    is_local_position_ok: bool = True
+    is_global_position_ok: bool = True
+    is_home_position_ok: bool = True
+    is_armable: bool = True
+
+
+@dataclass(frozen=True, slots=True)
+class StatusText:
+    text: str
+    severity: str
+
+
+@dataclass(frozen=True, slots=True)
+class RawItem:
+    """A MAVLink MISSION_ITEM_INT as uploaded (positions in 1e-7 degrees)."""
+
+    seq: int
+    frame: int
+    command: int
+    current: int
+    autocontinue: int
+    param1: float
+    param2: float
+    param3: float
+    param4: float
+    x: int
+    y: int
+    z: float
+
+
+@dataclass(frozen=True, slots=True)
+class MissionProgress:
+    current: int
+    total: int
+
+
+class Vehicle(Protocol):
+    """What a flight needs from a vehicle (see the module docstring)."""
+
+    # telemetry
+    def odometry(self) -> AsyncIterator[Odometry]: ...
+    def global_positions(self) -> AsyncIterator[GlobalPosition]: ...
+    def armed(self) -> AsyncIterator[bool]: ...
+    def flight_modes(self) -> AsyncIterator[str]: ...
+    def battery_percent(self) -> AsyncIterator[float]: ...
+    def status_texts(self) -> AsyncIterator[StatusText]: ...
+    def health(self) -> AsyncIterator[Health]: ...
+    def mission_progress(self) -> AsyncIterator[MissionProgress]: ...
+    async def request_streams(self) -> None:
+        """Ask for the telemetry a flight needs (ArduPilot streams nothing until asked)."""
+
+    # commands
+    async def set_takeoff_altitude(self, altitude_m: float) -> None: ...
+    async def arm(self) -> None: ...
+    async def takeoff(self) -> None: ...
+    async def land(self) -> None: ...
+    async def return_to_launch(self) -> None: ...
+    async def hold(self) -> None: ...
+    async def set_actuator(self, index: int, value: float) -> None: ...
+    async def set_setpoint(self, setpoint: Setpoint) -> None: ...
+    async def start_offboard(self) -> None: ...
+    async def stop_offboard(self) -> None: ...
+    async def upload_mission(self, items: list[RawItem]) -> None: ...
+    async def download_mission(self) -> list[RawItem]: ...
+    async def start_mission(self) -> None: ...
+
+
+async def first(stream: AsyncIterator[T]) -> T:
+    """The next item of a telemetry stream."""
+    async for item in stream:
+        return item
+    raise ConnectionError("the telemetry stream ended")

@@ -1,0 +1,145 @@
+"""The :class:`~sprayplan.vehicle.interface.Vehicle` of a real (or simulated) autopilot,
+through MAVSDK 4.x: the only module of sprayplan that imports mavsdk."""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+from collections.abc import AsyncIterator
+from typing import Any
+
+from sprayplan.errors import VehicleError
+from sprayplan.vehicle.interface import (
+    GlobalPosition,
+    Health,
+    MissionProgress,
+    Odometry,
+    RawItem,
+    Setpoint,
+    StatusText,
+)
+
+#: Telemetry rates (Hz) asked of an autopilot that streams nothing until asked (ArduPilot);
+#: the local position feeds the cross-track monitor.
+STREAM_RATES_HZ = {"health": 1.0, "position": 5.0, "gps_info": 1.0, "position_velocity_ned": 10.0}
+
+
+class MavsdkVehicle:
+    """A connected MAVSDK ``System`` behind sprayplan's vehicle interface."""
+
+    def __init__(self, system: Any) -> None:
+        from mavsdk.asyncio.plugins.action import ActionAsync
+        from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
+        from mavsdk.asyncio.plugins.offboard import OffboardAsync
+        from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+        self._tel, self._act = TelemetryAsync(system), ActionAsync(system)
+        self._off, self._mis = OffboardAsync(system), MissionRawAsync(system)
+
+    async def odometry(self) -> AsyncIterator[Odometry]:
+        async for pv in self._tel.subscribe_position_velocity_ned():
+            p, v = pv.position, pv.velocity
+            yield Odometry(p.north_m, p.east_m, p.down_m, v.north_m_s, v.east_m_s, v.down_m_s)
+
+    async def global_positions(self) -> AsyncIterator[GlobalPosition]:
+        async for p in self._tel.subscribe_position():
+            yield GlobalPosition(p.latitude_deg, p.longitude_deg, p.relative_altitude_m)
+
+    async def armed(self) -> AsyncIterator[bool]:
+        async for a in self._tel.subscribe_armed():
+            yield bool(a)
+
+    async def flight_modes(self) -> AsyncIterator[str]:
+        async for m in self._tel.subscribe_flight_mode():
+            yield str(getattr(m, "name", m))
+
+    async def battery_percent(self) -> AsyncIterator[float]:
+        async for b in self._tel.subscribe_battery():
+            yield float(b.remaining_percent)
+
+    async def status_texts(self) -> AsyncIterator[StatusText]:
+        async for s in self._tel.subscribe_status_text():
+            yield StatusText(s.text, str(getattr(s.type, "name", "")))
+
+    async def health(self) -> AsyncIterator[Health]:
+        async for h in self._tel.subscribe_health():
+            yield Health(**{name: bool(getattr(h, name)) for name in Health.__slots__})
+
+    async def mission_progress(self) -> AsyncIterator[MissionProgress]:
+        async for p in self._mis.subscribe_mission_progress():
+            yield MissionProgress(p.current, p.total)
+
+    async def request_streams(self) -> None:
+        for name, hz in STREAM_RATES_HZ.items():
+            await getattr(self._tel, f"set_rate_{name}")(hz)
+
+    async def set_takeoff_altitude(self, altitude_m: float) -> None:
+        await self._act.set_takeoff_altitude(altitude_m)
+
+    async def arm(self) -> None:
+        await self._act.arm()
+
+    async def takeoff(self) -> None:
+        await self._act.takeoff()
+
+    async def land(self) -> None:
+        await self._act.land()
+
+    async def return_to_launch(self) -> None:
+        await self._act.return_to_launch()
+
+    async def hold(self) -> None:
+        await self._act.hold()
+
+    async def set_actuator(self, index: int, value: float) -> None:
+        await self._act.set_actuator(index, value)
+
+    async def set_setpoint(self, setpoint: Setpoint) -> None:
+        from mavsdk.asyncio.plugins.offboard import AccelerationNed, PositionNedYaw, VelocityNedYaw
+
+        yaw = setpoint.yaw_deg
+        await self._off.set_position_velocity_acceleration_ned(
+            PositionNedYaw(*setpoint.position_ned_m, yaw),
+            VelocityNedYaw(*setpoint.velocity_ned_m_s, yaw),
+            AccelerationNed(*setpoint.accel_ned_m_s2),
+        )
+
+    async def start_offboard(self) -> None:
+        await self._off.start()
+
+    async def stop_offboard(self) -> None:
+        await self._off.stop()
+
+    async def upload_mission(self, items: list[RawItem]) -> None:
+        from mavsdk.asyncio.plugins.mission_raw import MissionItem
+
+        mission_type = 0  # a mission (not a geofence or rally points)
+        await self._mis.upload_mission(
+            [MissionItem(*dataclasses.astuple(i), mission_type) for i in items]
+        )
+
+    async def download_mission(self) -> list[RawItem]:
+        names = [f.name for f in dataclasses.fields(RawItem)]
+        back = await self._mis.download_mission()
+        return [RawItem(*(getattr(i, n) for n in names)) for i in back]
+
+    async def start_mission(self) -> None:
+        await self._mis.start_mission()
+
+
+@contextlib.asynccontextmanager
+async def connected(url: str, timeout_s: float = 30.0) -> AsyncIterator[MavsdkVehicle]:
+    """The first autopilot on ``url`` (a MAVSDK connection URL), as a ground station."""
+    import mavsdk
+    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+
+    mavsdk.log_subscribe(lambda *_: True)  # MAVSDK's own log stays out of the terminal
+    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    async with Mavsdk(config) as sdk:
+        await sdk.add_any_connection(url)
+        system = await sdk.first_autopilot(timeout_s=timeout_s)
+        if system is None:
+            raise VehicleError(
+                f"no autopilot answered on {url} within {timeout_s:g} s; check the link"
+            )
+        yield MavsdkVehicle(system)

@@ -1,0 +1,192 @@
+"""Re-flying a spray stretch after a tracking loss, on the planned track only.
+
+When the vehicle drifts beyond ``tracking_tolerance_m`` while spraying (a gust, a weak
+position estimate), the flight does not improvise a path. It re-uses the plan's own
+trajectory, which lies inside the corridors and clear of every obstacle, and changes only
+*when* each point of it is flown: plan time ``s`` becomes a smooth function of flight time
+``tau`` (a time warp). Setpoints are then ``p(s)``, ``p'(s) ds/dtau`` and
+``p''(s) (ds/dtau)^2 + p'(s) d2s/dtau2``, so the vehicle is always told a point of the
+planned track (between two setpoint samples, the chord; at 20 Hz and 5 m/s the chord is
+within micrometres of the curve) and moves no faster than planned.
+
+The manoeuvre, with the spray off:
+
+1. brake along the track (``ds/dtau`` 1 -> 0) and hold there for :data:`HOLD_S`;
+2. back up along the track at :data:`RETRACE_RATE` of the planned speed to a point before
+   the stretch to re-spray, and hold there briefly;
+3. accelerate along the track (``ds/dtau`` 0 -> 1) and carry on with the plan.
+
+What is re-sprayed: from :data:`OVERLAP_S` of plan time before the vehicle left the
+tolerance, not the whole leg, so the part sprayed on track gets no second dose. The spray
+goes on again at the planned place (commands are keyed to plan time, which the warp keeps
+in step with the position), early by the nozzle latency as always.
+
+Every ramp is a smoothstep of ``ds/dtau`` over :func:`ramp_s`, chosen so that the
+acceleration the warp adds along the track stays within about half the vehicle's limit
+(sized for the fastest planned speed on the stretch; the vehicle's own acceleration
+limit still applies on top).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sprayplan.mission.model import MissionSpec
+from sprayplan.setpoints import FlightSchedule, SprayCommand
+from sprayplan.vehicle.interface import Setpoint
+
+#: Hold time (vehicle seconds) after braking, so the vehicle settles on the track.
+HOLD_S = 2.0
+#: Hold time before re-entering the stretch.
+SETTLE_S = 1.0
+#: Backing-up speed as a share of the planned speed.
+RETRACE_RATE = 0.5
+#: Plan time re-sprayed before the moment the vehicle left the tolerance.
+OVERLAP_S = 1.0
+#: Plan time at full speed before the spray goes on again.
+RUN_IN_S = 1.0
+
+
+def ramp_s(speed_m_s: float, max_accel_m_s2: float) -> float:
+    """Duration of a speed ramp where the plan flies at up to ``speed_m_s``: the warp's own
+    along-track acceleration, at most 1.5 speed / ramp, stays within half the limit."""
+    return max(1.0, 3.0 * speed_m_s / max_accel_m_s2)
+
+
+@dataclass(frozen=True, slots=True)
+class _Phase:
+    name: str
+    tau0: float
+    duration_s: float
+    s0: float
+    rate0: float
+    rate1: float
+
+
+@dataclass(frozen=True, slots=True)
+class Warp:
+    """Plan time as a function of flight time, phase by phase (see the module docstring)."""
+
+    phases: tuple[_Phase, ...]
+
+    @property
+    def duration_s(self) -> float:
+        last = self.phases[-1]
+        return last.tau0 + last.duration_s
+
+    @property
+    def end_s(self) -> float:
+        """Plan time at the end (where the plan carries on at full speed)."""
+        return self.at(self.duration_s)[0]
+
+    def at(self, tau: float) -> tuple[float, float, float, str]:
+        """Plan time, its first and second derivative in flight time, and the phase name."""
+        phase = self.phases[-1]
+        for p in self.phases:
+            if tau < p.tau0 + p.duration_s:
+                phase = p
+                break
+        x = min(max((tau - phase.tau0) / phase.duration_s, 0.0), 1.0)
+        dr = phase.rate1 - phase.rate0
+        s = phase.s0 + phase.duration_s * (phase.rate0 * x + dr * (x**3 - 0.5 * x**4))
+        rate = phase.rate0 + dr * (3 * x**2 - 2 * x**3)
+        rate_dot = dr * 6 * x * (1 - x) / phase.duration_s
+        return s, rate, rate_dot, phase.name
+
+
+def _phases(s_lost: float, s_back: float, ramp: float) -> tuple[_Phase, ...]:
+    out: list[_Phase] = []
+
+    def add(name: str, duration_s: float, rate0: float, rate1: float) -> None:
+        tau0 = out[-1].tau0 + out[-1].duration_s if out else 0.0
+        s0 = s_lost
+        if out:
+            last = out[-1]
+            s0 = last.s0 + last.duration_s * 0.5 * (last.rate0 + last.rate1)
+        out.append(_Phase(name, tau0, duration_s, s0, rate0, rate1))
+
+    add("brake", ramp, 1.0, 0.0)
+    add("hold", HOLD_S, 0.0, 0.0)
+    distance = s_lost + 0.5 * ramp - s_back  # plan seconds to back up
+    rate = min(RETRACE_RATE, distance / ramp)
+    add("retrace", ramp, 0.0, -rate)
+    cruise = (distance - rate * ramp) / rate
+    if cruise > 1e-9:
+        add("retrace", cruise, -rate, -rate)
+    add("retrace", ramp, -rate, 0.0)
+    add("settle", SETTLE_S, 0.0, 0.0)
+    add("reenter", ramp, 0.0, 1.0)
+    return tuple(out)
+
+
+@dataclass(frozen=True, slots=True)
+class Refly:
+    """How a stretch is re-flown: the warp, and the spray commands from there on."""
+
+    leg_index: int  # 0-based index into the schedule's spray legs
+    warp: Warp
+    respray_from_s: float  # plan time of the renewed spray-on command
+    commands: tuple[SprayCommand, ...]  # still to issue, from the re-entry on
+
+
+def plan_refly(
+    spec: MissionSpec, schedule: FlightSchedule, s_lost: float, off_track_since_s: float
+) -> Refly:
+    """The re-fly of the stretch that went off track at plan time ``off_track_since_s``
+    (detected at ``s_lost``)."""
+    lead = spec.spray.latency_s
+    legs = schedule.spray_intervals_s
+    # the leg being sprayed: commands are early by the lead, and so is the monitoring
+    i = int(np.searchsorted(legs[:, 1] - lead, off_track_since_s, side="right"))
+    i = min(i, len(legs) - 1)
+    leg_on_s = float(legs[i, 0]) - lead
+    respray = max(leg_on_s, off_track_since_s - OVERLAP_S - lead)
+    earliest = max(float(schedule.takeoff_s), float(legs[i - 1, 1]) - lead if i > 0 else 0.0)
+    v = spec.vehicle
+
+    def back_to(ramp: float) -> float:
+        return min(max(earliest, respray - 0.5 * ramp - RUN_IN_S), respray)
+
+    # the ramps are sized for the fastest planned speed on the stretch flown
+    ramp = ramp_s(v.spray_speed_m_s, v.max_accel_m_s2)
+    t = schedule.t_s
+    span = (t >= back_to(ramp)) & (t <= s_lost + 0.5 * ramp)
+    speed = np.hypot(*schedule.velocity_ned_m_s[span, :2].T) if span.any() else np.zeros(1)
+    ramp = ramp_s(max(v.spray_speed_m_s, float(np.max(speed))), v.max_accel_m_s2)
+    s_back = back_to(ramp)
+    commands = schedule.commands
+    before = [c for c in commands if c.t_s <= respray]
+    fraction = before[-1].fraction if before else 0.0
+    later = tuple(c for c in commands if c.t_s > respray)
+    again = (SprayCommand(respray, fraction),) if fraction > 0 else ()
+    return Refly(i, Warp(_phases(s_lost, s_back, ramp)), respray, again + later)
+
+
+def warped_setpoint(
+    schedule: FlightSchedule,
+    offset_ned_m: np.ndarray,
+    s: float,
+    rate: float,
+    rate_dot: float,
+) -> Setpoint:
+    """The setpoint of plan time ``s`` flown at ``rate`` (ds/dtau) changing by ``rate_dot``."""
+    t = schedule.t_s
+    s = min(max(s, float(t[0])), float(t[-1]))
+
+    def at(values: np.ndarray) -> np.ndarray:
+        return np.array([np.interp(s, t, values[:, j]) for j in range(values.shape[1])])
+
+    p = at(schedule.position_ned_m) - offset_ned_m
+    v = at(schedule.velocity_ned_m_s)
+    a = at(schedule.accel_ned_m_s2)
+    yaw = float(np.interp(s, t, np.unwrap(schedule.yaw_deg, period=360.0)))
+    vel = v * rate
+    acc = a * rate * rate + v * rate_dot
+    return Setpoint(
+        (float(p[0]), float(p[1]), float(p[2])),
+        (float(vel[0]), float(vel[1]), float(vel[2])),
+        (float(acc[0]), float(acc[1]), float(acc[2])),
+        (yaw + 180.0) % 360.0 - 180.0,
+    )

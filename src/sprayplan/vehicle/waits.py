@@ -1,0 +1,27 @@
+"""Waiting for the vehicle: health, altitude, disarm (both flight modes use them)."""
+
+from __future__ import annotations
+
+from sprayplan.vehicle.interface import Vehicle
+
+
+async def until_healthy(vehicle: Vehicle) -> None:
+    """Until local and global position and home are known. Whether the vehicle may arm is
+    the autopilot's call when asked (MAVSDK arms even when ``is_armable`` is false), and
+    its refusal says why (:func:`sprayplan.vehicle.acks.explained`), which waiting would
+    not."""
+    async for h in vehicle.health():
+        if h.is_local_position_ok and h.is_global_position_ok and h.is_home_position_ok:
+            return
+
+
+async def until_disarmed(vehicle: Vehicle) -> None:
+    async for armed in vehicle.armed():
+        if not armed:
+            return
+
+
+async def until_climbed(vehicle: Vehicle, altitude_m: float) -> None:
+    async for pos in vehicle.global_positions():
+        if pos.relative_altitude_m >= altitude_m:
+            return

@@ -1,0 +1,248 @@
+"""A recording fake vehicle on a virtual clock, for unit tests of the flight procedures.
+
+:class:`VirtualTimeLoop` is an asyncio loop whose clock jumps to the next timer instead of
+waiting for it, so a ten-minute flight runs in a second and every time in it is exact and
+repeatable. :class:`FakeVehicle` implements :class:`sprayplan.vehicle.interface.Vehicle`:
+it is wherever its last setpoint puts it (plus an injectable disturbance), records every
+command and setpoint with its virtual time, and can lose commands or the whole link.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import selectors
+from collections.abc import AsyncIterator, Callable, Coroutine
+from dataclasses import dataclass, field
+from typing import Any, TypeVar
+
+import numpy as np
+
+from sprayplan.mission.model import MissionSpec
+from sprayplan.vehicle.interface import (
+    GlobalPosition,
+    Health,
+    MissionProgress,
+    Odometry,
+    RawItem,
+    Setpoint,
+    StatusText,
+)
+
+T = TypeVar("T")
+
+
+class _AdvancingSelector(selectors.DefaultSelector):
+    """Never blocks: a wait for the next timer moves the loop's virtual clock there."""
+
+    def __init__(self, loop: VirtualTimeLoop) -> None:
+        super().__init__()
+        self._loop = loop
+
+    def select(self, timeout: float | None = None) -> list[Any]:
+        ready = super().select(0)
+        if ready:
+            return ready
+        if timeout is None:
+            raise RuntimeError("the flight waits for nothing that will ever happen")
+        self._loop.now_s += max(timeout, 0.0)
+        return ready
+
+
+class VirtualTimeLoop(asyncio.SelectorEventLoop):
+    """An event loop on virtual time (starting at 0 s)."""
+
+    def __init__(self) -> None:
+        self.now_s = 0.0
+        super().__init__(selector=_AdvancingSelector(self))
+
+    def time(self) -> float:
+        return self.now_s
+
+
+def run_virtual(loop: VirtualTimeLoop, coro: Coroutine[Any, Any, T]) -> T:
+    """Run ``coro`` to the end on ``loop``, then cancel what is left and close the loop
+    (as ``asyncio.run`` does)."""
+    try:
+        return loop.run_until_complete(coro)
+    finally:
+        left = asyncio.all_tasks(loop)
+        for task in left:
+            task.cancel()
+
+        async def drained() -> None:
+            await asyncio.gather(*left, return_exceptions=True)
+
+        loop.run_until_complete(drained())
+        loop.run_until_complete(loop.shutdown_asyncgens())
+        loop.close()
+
+
+class CommandLostError(Exception):
+    """What a command raises when its acknowledgement never comes."""
+
+
+@dataclass
+class FakeVehicle:
+    """The vehicle; ``disturbance(t_s)`` pushes it off its setpoint by (north, east) m."""
+
+    spec: MissionSpec
+    disturbance: Callable[[float], tuple[float, float]] = lambda _t: (0.0, 0.0)
+    #: command name -> how many of its next calls are lost
+    lose: dict[str, int] = field(default_factory=dict)
+    #: (start, end) loop times with no traffic either way
+    outage_s: tuple[float, float] | None = None
+    odometry_hz: float = 10.0
+    calls: list[tuple[float, str, Any]] = field(default_factory=list)
+    setpoints: list[tuple[float, Setpoint]] = field(default_factory=list)
+    spray: list[tuple[float, float]] = field(default_factory=list)  # (t, actuator value)
+    mission: list[RawItem] = field(default_factory=list)
+    armed_now: bool = False
+    mode: str = "HOLD"
+    altitude_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        x, y = self.spec.home_m
+        self.home_ne = np.array([float(y), float(x)])  # the fake's frame is the mission's
+        self._texts: asyncio.Queue[StatusText] = asyncio.Queue()
+
+    # -- state ---------------------------------------------------------------------------
+    @staticmethod
+    def now() -> float:
+        return asyncio.get_running_loop().time()
+
+    def link_up(self) -> bool:
+        t = self.now()
+        return self.outage_s is None or not self.outage_s[0] <= t < self.outage_s[1]
+
+    def position_ne(self) -> np.ndarray:
+        base = self.home_ne
+        if self.setpoints:
+            base = np.array(self.setpoints[-1][1].position_ned_m[:2])
+        return np.asarray(base + np.array(self.disturbance(self.now())))
+
+    async def _command(self, name: str, *args: Any) -> None:
+        """Record the command; lose it if told to, or if the link is down."""
+        await asyncio.sleep(0.02)  # the round trip
+        if not self.link_up() or self.lose.get(name, 0) > 0:
+            if self.lose.get(name, 0) > 0:
+                self.lose[name] -= 1
+            await asyncio.sleep(1.0)  # MAVSDK's retries
+            self.calls.append((self.now(), f"{name}:lost", args))
+            raise CommandLostError(f"{name}: no acknowledgement")
+        self.calls.append((self.now(), name, args))
+
+    def names(self) -> list[str]:
+        return [name for _, name, _ in self.calls]
+
+    # -- telemetry -----------------------------------------------------------------------
+    async def _every(self, hz: float) -> AsyncIterator[None]:
+        while True:
+            await asyncio.sleep(1.0 / hz)
+            if self.link_up():
+                yield None
+
+    async def odometry(self) -> AsyncIterator[Odometry]:
+        async for _ in self._every(self.odometry_hz):
+            n, e = self.position_ne()
+            v = self.setpoints[-1][1].velocity_ned_m_s if self.setpoints else (0.0, 0.0, 0.0)
+            yield Odometry(float(n), float(e), -self.altitude_m, *v)
+
+    async def global_positions(self) -> AsyncIterator[GlobalPosition]:
+        async for _ in self._every(5.0):
+            n, e = self.position_ne()
+            lon, lat = self.spec.frame.to_geodetic([[e, n]])[0]
+            yield GlobalPosition(float(lat), float(lon), self.altitude_m)
+
+    async def armed(self) -> AsyncIterator[bool]:
+        async for _ in self._every(5.0):
+            yield self.armed_now
+
+    async def flight_modes(self) -> AsyncIterator[str]:
+        async for _ in self._every(2.0):
+            yield self.mode
+
+    async def battery_percent(self) -> AsyncIterator[float]:
+        async for _ in self._every(1.0):
+            yield 90.0
+
+    async def status_texts(self) -> AsyncIterator[StatusText]:
+        while True:
+            yield await self._texts.get()
+
+    async def health(self) -> AsyncIterator[Health]:
+        async for _ in self._every(2.0):
+            yield Health()
+
+    async def mission_progress(self) -> AsyncIterator[MissionProgress]:
+        total = len(self.mission)
+        for current in range(total + 1):
+            await asyncio.sleep(0.5)
+            if current == total and self.mission[-1].command in (20, 21):  # RTL, land
+                asyncio.get_running_loop().call_later(3.0, self._landed)
+            yield MissionProgress(current, total)
+
+    async def request_streams(self) -> None:
+        await self._command("request_streams")
+
+    # -- commands ------------------------------------------------------------------------
+    async def set_takeoff_altitude(self, altitude_m: float) -> None:
+        await self._command("set_takeoff_altitude", altitude_m)
+        self.takeoff_altitude_m = altitude_m
+
+    async def arm(self) -> None:
+        await self._command("arm")
+        self.armed_now = True
+
+    async def takeoff(self) -> None:
+        await self._command("takeoff")
+        self.mode = "TAKEOFF"
+        asyncio.get_running_loop().call_later(3.0, self._climbed)
+
+    def _climbed(self) -> None:
+        self.altitude_m = self.takeoff_altitude_m
+        self.mode = "HOLD"
+
+    async def land(self) -> None:
+        await self._command("land")
+        self.mode = "LAND"
+        asyncio.get_running_loop().call_later(3.0, self._landed)
+
+    async def return_to_launch(self) -> None:
+        await self._command("return_to_launch")
+        self.mode = "RTL"
+        asyncio.get_running_loop().call_later(6.0, self._landed)
+
+    def _landed(self) -> None:
+        self.altitude_m, self.armed_now = 0.0, False
+
+    async def hold(self) -> None:
+        await self._command("hold")
+        self.mode = "HOLD"
+
+    async def set_actuator(self, index: int, value: float) -> None:
+        await self._command("set_actuator", index, value)
+        self.spray.append((self.now(), value))
+
+    async def set_setpoint(self, setpoint: Setpoint) -> None:
+        if self.link_up():  # a setpoint is fire and forget
+            self.setpoints.append((self.now(), setpoint))
+
+    async def start_offboard(self) -> None:
+        await self._command("start_offboard")
+        self.mode = "OFFBOARD"
+
+    async def stop_offboard(self) -> None:
+        await self._command("stop_offboard")
+        self.mode = "HOLD"
+
+    async def upload_mission(self, items: list[RawItem]) -> None:
+        await self._command("upload_mission", len(items))
+        self.mission = list(items)
+
+    async def download_mission(self) -> list[RawItem]:
+        await self._command("download_mission")
+        return list(self.mission)
+
+    async def start_mission(self) -> None:
+        await self._command("start_mission")
+        self.mode = "MISSION"

@@ -1,0 +1,280 @@
+"""The flight procedures against the recording fake on virtual time: exact, fast, and
+every failsafe path on demand (the integration tests fly the same code through MAVSDK
+against the simulated autopilot)."""
+
+from __future__ import annotations
+
+import dataclasses
+import tempfile
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from sprayplan.coverage import plan_coverage
+from sprayplan.errors import VehicleError
+from sprayplan.flight_path import plan_flight_path
+from sprayplan.mission import MissionSpec, load_mission
+from sprayplan.mission_items import mission_items
+from sprayplan.setpoints import FlightSchedule, build_schedule
+from sprayplan.vehicle.acks import actuator_value
+from sprayplan.vehicle.flight import fly_plan
+from sprayplan.vehicle.flight_log import FlightLog
+from sprayplan.vehicle.offboard import LINK_LOSS_S, TRACKING_GRACE_S
+from tests.conftest import MISSIONS
+from tests.vehicle.fake import FakeVehicle, VirtualTimeLoop, run_virtual
+
+MISSION = MISSIONS / "geodetic.yaml"  # 10 spray legs, 161 s
+
+
+@cache
+def _planned() -> tuple[MissionSpec, Any, FlightSchedule]:
+    spec = load_mission(MISSION)
+    flight = dataclasses.replace(spec.flight, end="land", autopilot="px4", mode="offboard")
+    spec = dataclasses.replace(spec, flight=flight)
+    plan = plan_coverage(spec)
+    return spec, plan, build_schedule(spec, plan_flight_path(plan))
+
+
+def _spec(**flight: Any) -> MissionSpec:
+    spec = _planned()[0]
+    return dataclasses.replace(spec, flight=dataclasses.replace(spec.flight, **flight))
+
+
+def fly(
+    tmp_path: Path, vehicle: FakeVehicle, mode: str = "offboard"
+) -> tuple[list[dict[str, Any]], BaseException | None]:
+    """Fly the plan on ``vehicle`` on virtual time; the events and the error, if any."""
+    _, plan, schedule = _planned()
+    loop = VirtualTimeLoop()
+    log = FlightLog(tmp_path / "flight", clock=loop.time)
+    mission = mission_items(plan) if mode == "mission" else None
+    error: BaseException | None = None
+    try:
+        run_virtual(loop, fly_plan(vehicle, vehicle.spec, schedule, mission, log, ardupilot=False))
+    except VehicleError as exc:
+        error = exc
+    finally:
+        log.finish()
+    return log.events, error
+
+
+def kinds(events: list[dict[str, Any]]) -> list[str]:
+    return [e["event"] for e in events if e["event"] != "statustext"]
+
+
+def spray_on_intervals(vehicle: FakeVehicle, spec: MissionSpec) -> list[tuple[float, float]]:
+    """(start, end) loop times when the fake's spray was on."""
+    off = actuator_value(spec, 0.0)
+    out, since = [], None
+    for t, value in vehicle.spray:
+        if value != off and since is None:
+            since = t
+        elif value == off and since is not None:
+            out.append((since, t))
+            since = None
+    return out
+
+
+def test_a_nominal_flight_streams_on_time_and_sprays_every_leg(tmp_path: Path) -> None:
+    spec, _, schedule = _planned()
+    vehicle = FakeVehicle(spec)
+    events, error = fly(tmp_path, vehicle)
+    assert error is None
+    order = kinds(events)
+    for a, b in [("arm", "takeoff"), ("takeoff", "offboard_start"), ("stream_done", "end_land")]:
+        assert order.index(a) < order.index(b)
+    assert order[-1] == "disarmed"
+    # PX4 wants setpoints before the switch
+    switch = next(t for t, name, _ in vehicle.calls if name == "start_offboard")
+    assert sum(1 for t, _ in vehicle.setpoints if t < switch) >= 10
+    # one setpoint per period on the virtual clock, no drift
+    t = np.array([t for t, _ in vehicle.setpoints if t > switch + 0.5])
+    period = 1.0 / spec.planning.setpoint_rate_hz
+    streamed = t[: np.searchsorted(t, t[0] + schedule.duration_s - schedule.takeoff_s - 2.0)]
+    assert np.allclose(np.diff(streamed), period, atol=1e-6)
+    # every leg done, and sprayed once
+    legs = len(schedule.spray_intervals_s)
+    assert [e["leg"] for e in events if e["event"] == "leg_done"] == list(range(1, legs + 1))
+    assert len(spray_on_intervals(vehicle, spec)) == legs
+    assert vehicle.spray[-1][1] == actuator_value(spec, 0.0)
+
+
+def _gust(start_s: float, north_m: float, east_m: float, duration_s: float) -> Any:
+    def push(t: float) -> tuple[float, float]:
+        return (north_m, east_m) if start_s <= t < start_s + duration_s else (0.0, 0.0)
+
+    return push
+
+
+@cache
+def _nominal_sprays() -> list[tuple[float, float]]:
+    spec, _, _ = _planned()
+    vehicle = FakeVehicle(spec)
+    fly(Path(tempfile.mkdtemp(prefix="sprayplan-test-")), vehicle)
+    return spray_on_intervals(vehicle, spec)
+
+
+def _mid_leg(leg: int) -> float:
+    """Loop time halfway through spray leg ``leg`` (0-based) of an undisturbed flight."""
+    on, off = _nominal_sprays()[leg]
+    return 0.5 * (on + off)
+
+
+def sprayed_on_track(vehicle: FakeVehicle, spec: MissionSpec) -> np.ndarray:
+    """Where liquid reached the ground while the vehicle was on its track: the setpoint
+    positions at times with the spray on (commanded the latency earlier) and no push."""
+    times = np.array([t for t, _ in vehicle.spray])
+    values = np.array([v for _, v in vehicle.spray])
+    off = actuator_value(spec, 0.0)
+    out = []
+    for t, sp in vehicle.setpoints:
+        i = int(np.searchsorted(times, t - spec.spray.latency_s, side="right")) - 1
+        if i >= 0 and values[i] != off and vehicle.disturbance(t) == (0.0, 0.0):
+            out.append(sp.position_ned_m[:2])
+    return np.array(out)
+
+
+def test_a_tracking_loss_re_flies_the_stretch_on_the_planned_track(tmp_path: Path) -> None:
+    """Pushed 1 m off track for 3 s mid-leg: spray off, brake, back up and re-spray from
+    just before the stretch that went off track; every setpoint meanwhile is on the planned
+    track, and the ground sprayed on track covers every leg."""
+    spec, _, schedule = _planned()
+    at = _mid_leg(3)
+    vehicle = FakeVehicle(spec, disturbance=_gust(at, 0.7, 0.7, 3.0))
+    events, error = fly(tmp_path, vehicle)
+    assert error is None, error
+    order = kinds(events)
+    assert order.count("tracking_lost") == 1 and order.count("refly") == 1
+    assert order.index("tracking_lost") < order.index("refly") < order.index("refly_done")
+    refly = next(e for e in events if e["event"] == "refly")
+    assert refly["leg"] == 4 and refly["attempt"] == 1
+    # the spray went off at the loss (within the grace and an ack), on again for the re-fly
+    lost_t = next(e["t_s"] for e in events if e["event"] == "tracking_lost")
+    sprays = spray_on_intervals(vehicle, spec)
+    assert len(sprays) == len(schedule.spray_intervals_s) + 1
+    cut = next(i for i, (a, b) in enumerate(sprays) if a < lost_t <= b + 0.1)
+    assert sprays[cut][1] - at <= TRACKING_GRACE_S + 0.3
+    # every setpoint of the manoeuvre is a point of the planned track (its polyline)
+    track = schedule.position_ned_m[:, :2]
+    done_t = next(e["t_s"] for e in events if e["event"] == "refly_done")
+    during = [sp for t, sp in vehicle.setpoints if lost_t <= t <= done_t]
+    assert len(during) > 100
+    pts = np.array([sp.position_ned_m[:2] for sp in during])
+    a, b = track[:-1], track[1:]
+    d = b - a
+    for p in pts[::5]:
+        u = np.clip(np.einsum("ij,ij->i", p - a, d) / np.maximum((d * d).sum(1), 1e-12), 0, 1)
+        assert np.min(np.hypot(*(a + u[:, None] * d - p).T)) <= 1e-3
+    # no faster than planned
+    speeds = np.array([np.hypot(*sp.velocity_ned_m_s[:2]) for sp in during])
+    assert speeds.max() <= np.hypot(*schedule.velocity_ned_m_s[:, :2].T).max() + 1e-9
+    # what was sprayed on track covers every leg (setpoints 0.15 m apart at 3 m/s)
+    legs = schedule.spray_intervals_s
+    t = schedule.t_s[:, None]
+    inside = np.any((t >= legs[:, 0]) & (t <= legs[:, 1]), axis=1)
+    gaps, _ = cKDTree(sprayed_on_track(vehicle, spec)).query(schedule.position_ned_m[inside, :2])
+    assert gaps.max() <= 0.25
+    # and the re-flight cost little spray: the leg re-sprayed from shortly before the loss
+    extra = sum(b - a for a, b in sprays) - sum(b - a for a, b in _nominal_sprays())
+    assert 0.0 < extra <= TRACKING_GRACE_S + 3.0 + 2.5
+
+
+def test_repeated_tracking_losses_abort_after_the_re_flights(tmp_path: Path) -> None:
+    spec = _spec(refly_attempts=2)
+    at = _mid_leg(2)
+    vehicle = FakeVehicle(spec, disturbance=_gust(at, 0.7, 0.7, 1e9))  # never recovers
+    events, error = fly(tmp_path, vehicle)
+    assert isinstance(error, VehicleError) and "after 2 re-flights" in str(error)
+    order = kinds(events)
+    assert order.count("refly") == 2 and order.count("tracking_lost") == 3
+    after = order[order.index("aborted") :]
+    assert after[1] == "spray" and "end_land" in after
+    assert vehicle.spray[-1][1] == actuator_value(spec, 0.0)
+
+
+def test_on_tracking_loss_abort_aborts_at_the_first_loss(tmp_path: Path) -> None:
+    spec = _spec(on_tracking_loss="abort")
+    vehicle = FakeVehicle(spec, disturbance=_gust(_mid_leg(1), 0.7, 0.7, 5.0))
+    events, error = fly(tmp_path, vehicle)
+    assert isinstance(error, VehicleError) and "cross-track error" in str(error)
+    order = kinds(events)
+    assert "refly" not in order
+    assert order[order.index("tracking_lost") + 1] == "aborted"
+
+
+def test_lost_end_commands_are_retried_and_the_stream_lives_until_offboard_is_left(
+    tmp_path: Path,
+) -> None:
+    spec, _, _ = _planned()
+    vehicle = FakeVehicle(spec, lose={"stop_offboard": 2, "land": 1})
+    events, error = fly(tmp_path, vehicle)
+    assert error is None
+    names = vehicle.names()
+    assert names.count("stop_offboard:lost") == 2 and names.count("land:lost") == 1
+    retries = [e["command"] for e in events if e["event"] == "retry"]
+    assert retries == ["offboard stop", "offboard stop", "land"]
+    # between the end of the stream and the acknowledged stop, setpoints kept coming
+    done = next(t for t, name, _ in vehicle.calls if name == "stop_offboard")
+    first_try = next(t for t, name, _ in vehicle.calls if name == "stop_offboard:lost")
+    held = np.array([t for t, _ in vehicle.setpoints if first_try - 1.0 <= t <= done])
+    assert held[-1] >= done - 0.1 and np.max(np.diff(held)) <= 0.06
+    assert kinds(events)[-1] == "disarmed"
+
+
+def test_an_end_command_never_confirmed_fails_the_flight_with_the_spray_off(
+    tmp_path: Path,
+) -> None:
+    spec, _, _ = _planned()
+    vehicle = FakeVehicle(spec, lose={"stop_offboard": 99, "land": 99})
+    events, error = fly(tmp_path, vehicle)
+    assert isinstance(error, VehicleError)
+    assert "did not confirm leaving offboard" in str(error) and "take over" in str(error)
+    assert vehicle.spray[-1][1] == actuator_value(spec, 0.0)
+    assert [e["command"] for e in events if e["event"] == "end_failed"] == ["offboard stop", "land"]
+
+
+def test_a_link_outage_aborts_and_spray_off_goes_through_once_it_is_back(tmp_path: Path) -> None:
+    spec, _, _ = _planned()
+    at = _mid_leg(4)
+    vehicle = FakeVehicle(spec, outage_s=(at, at + 6.0))
+    events, error = fly(tmp_path, vehicle)
+    assert isinstance(error, VehicleError) and "no telemetry" in str(error)
+    lost = next(e for e in events if e["event"] == "link_lost")
+    assert lost["spray_on"] is True
+    assert at + LINK_LOSS_S - 0.15 <= lost["t_s"] <= at + LINK_LOSS_S + 0.2
+    off_t = next(t for t, name, _ in vehicle.calls if name == "set_actuator" and t > at)
+    assert at + 6.0 <= off_t <= at + 6.0 + 1.2  # the first attempt after the link is back
+    assert vehicle.spray[-1][1] == actuator_value(spec, 0.0)
+    assert "spray_off_retry" in kinds(events) and "end_land" in kinds(events)
+
+
+def test_mission_mode_logs_each_leg_as_its_spray_off_item_is_passed(tmp_path: Path) -> None:
+    spec, _, schedule = _planned()
+    vehicle = FakeVehicle(spec)
+    events, error = fly(tmp_path, vehicle, mode="mission")
+    assert error is None
+    legs = [e for e in events if e["event"] == "leg_done"]
+    assert [e["leg"] for e in legs] == list(range(1, len(schedule.spray_intervals_s) + 1))
+    off = actuator_value(spec, 0.0)
+    for e in legs:  # the item passed is a spray-off command
+        item = vehicle.mission[e["item"]]
+        assert item.command == 187 and off in (item.param1, item.param2, item.param3, item.param4)
+
+
+def test_a_mission_that_comes_back_different_is_not_flown(tmp_path: Path) -> None:
+    spec, _, _ = _planned()
+    vehicle = FakeVehicle(spec)
+    download = vehicle.download_mission
+
+    async def altered() -> Any:
+        items = await download()
+        items[3] = dataclasses.replace(items[3], z=items[3].z + 5.0)
+        return items
+
+    vehicle.download_mission = altered  # type: ignore[method-assign]
+    _, error = fly(tmp_path, vehicle, mode="mission")
+    assert isinstance(error, VehicleError) and "item 3: z differ" in str(error)
+    assert "arm" not in vehicle.names()
