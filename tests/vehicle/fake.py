@@ -19,6 +19,7 @@ import numpy as np
 
 from sprayplan.mission.model import MissionSpec
 from sprayplan.vehicle.interface import (
+    CommandTimeoutError,
     GlobalPosition,
     Health,
     MissionProgress,
@@ -77,7 +78,7 @@ def run_virtual(loop: VirtualTimeLoop, coro: Coroutine[Any, Any, T]) -> T:
         loop.close()
 
 
-class CommandLostError(Exception):
+class CommandLostError(CommandTimeoutError):
     """What a command raises when its acknowledgement never comes."""
 
 
@@ -89,6 +90,8 @@ class FakeVehicle:
     disturbance: Callable[[float], tuple[float, float]] = lambda _t: (0.0, 0.0)
     #: command name -> how many of its next calls are lost
     lose: dict[str, int] = field(default_factory=dict)
+    #: command name -> the STATUSTEXT of its refusal (every call is refused)
+    refuse: dict[str, str] = field(default_factory=dict)
     #: (start, end) loop times with no traffic either way
     outage_s: tuple[float, float] | None = None
     odometry_hz: float = 10.0
@@ -129,6 +132,10 @@ class FakeVehicle:
             await asyncio.sleep(1.0)  # MAVSDK's retries
             self.calls.append((self.now(), f"{name}:lost", args))
             raise CommandLostError(f"{name}: no acknowledgement")
+        if name in self.refuse:
+            self.calls.append((self.now(), f"{name}:refused", args))
+            self._texts.put_nowait(StatusText(self.refuse[name], "CRITICAL"))
+            raise RuntimeError(f"{name}: COMMAND_DENIED")
         self.calls.append((self.now(), name, args))
 
     def names(self) -> list[str]:

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 from scipy.spatial import cKDTree
 
 from sprayplan.coverage import plan_coverage
@@ -278,3 +279,60 @@ def test_a_mission_that_comes_back_different_is_not_flown(tmp_path: Path) -> Non
     _, error = fly(tmp_path, vehicle, mode="mission")
     assert isinstance(error, VehicleError) and "item 3: z differ" in str(error)
     assert "arm" not in vehicle.names()
+
+
+def test_a_mission_flight_cut_short_resumes_from_its_first_unfinished_leg(
+    tmp_path: Path,
+) -> None:
+    """The link drops at item 30: legs whose spray-off item was passed are logged done,
+    the status line counts them, and ``--resume`` reads the log to continue after them."""
+    from sprayplan.resume import first_unfinished, read_progress
+    from sprayplan.vehicle.mission_flight import fly_mission, raw_items, spray_off_items
+
+    spec, plan, schedule = _planned()
+    vehicle = FakeVehicle(spec)
+    progress_of = vehicle.mission_progress
+
+    async def cut_at_30() -> Any:
+        async for at in progress_of():
+            if at.current == 30:
+                raise ConnectionError("link lost")
+            yield at
+
+    vehicle.mission_progress = cut_at_30  # type: ignore[method-assign]
+    loop = VirtualTimeLoop()
+    log = FlightLog(tmp_path / "flight", clock=loop.time)
+    log.event("plan", sha256="abc", legs=len(schedule.spray_intervals_s), first_leg=1)
+    shown: list[str] = []
+    mission = mission_items(plan)
+    legs = len(schedule.spray_intervals_s)
+    with pytest.raises(VehicleError, match="link lost"):
+        run_virtual(loop, fly_mission(vehicle, spec, mission, log, 1.0, 1, legs, shown.append))
+    log.finish()
+    ends = spray_off_items(raw_items(mission), spec.spray.off_value, spec.spray.actuator)
+    passed = sum(1 for seq in ends if seq < 29)
+    assert 0 < passed < legs
+    progress = read_progress(tmp_path / "flight")
+    assert progress.done == frozenset(range(1, passed + 1))
+    assert first_unfinished(progress, "abc", tmp_path / "flight") == passed + 1
+    assert f"legs done {passed} of {legs}" in shown[-1]
+    assert vehicle.spray[-1][1] == actuator_value(spec, 0.0)  # off on the way out
+
+
+def test_unacknowledged_start_commands_are_sent_again_and_refusals_explained(
+    tmp_path: Path,
+) -> None:
+    spec, _, _ = _planned()
+    vehicle = FakeVehicle(spec, lose={"arm": 1, "takeoff": 1, "start_offboard": 2})
+    events, error = fly(tmp_path / "lossy", vehicle)
+    assert error is None
+    retried = [e["command"] for e in events if e["event"] == "retry"]
+    assert retried == ["arming", "the take-off", "offboard mode", "offboard mode"]
+    assert kinds(events)[-1] == "disarmed"
+
+    refusing = FakeVehicle(spec, refuse={"arm": "Arming denied: Preflight Fail: baro"})
+    events, error = fly(tmp_path / "refused", refusing)
+    assert isinstance(error, VehicleError)
+    assert "refused arming: Arming denied: Preflight Fail: baro" in str(error)
+    assert refusing.names().count("arm:refused") == 1  # a refusal is not asked again
+    assert "takeoff" not in refusing.names() and "start_offboard" not in refusing.names()

@@ -16,7 +16,7 @@ from typing import Any, TypeVar
 from sprayplan.errors import VehicleError
 from sprayplan.mission.model import MissionSpec
 from sprayplan.vehicle.flight_log import FlightLog, now_s
-from sprayplan.vehicle.interface import Vehicle
+from sprayplan.vehicle.interface import CommandTimeoutError, Vehicle
 
 T = TypeVar("T")
 
@@ -24,6 +24,8 @@ T = TypeVar("T")
 SPRAY_ATTEMPTS = 3
 #: Attempts per end-of-flight command (offboard stop, land, return, hold).
 END_ATTEMPTS = 6
+#: Attempts per unacknowledged command before the flight starts (arming, a mode switch).
+COMMAND_ATTEMPTS = 3
 #: How long (vehicle seconds) the abort keeps repeating spray off while the link is down.
 SPRAY_OFF_PATIENCE_S = 300.0
 #: How long (wall seconds) MAVSDK keeps re-sending an unacknowledged command.
@@ -42,18 +44,21 @@ def actuator_value(spec: MissionSpec, fraction: float, ardupilot: bool = False) 
 
 
 async def until_acked(
-    what: str, call: Callable[[], Awaitable[T]], log: FlightLog, attempts: int = END_ATTEMPTS
+    what: str,
+    call: Callable[[], Awaitable[T]],
+    log: FlightLog,
+    attempts: int = END_ATTEMPTS,
+    retry_on: type[Exception] = Exception,
 ) -> T:
     """``call()`` until it succeeds, ``attempts`` times at most (then its error is raised);
-    each failure is logged as ``retry``."""
-    for attempt in range(1, attempts + 1):
+    each failure of kind ``retry_on`` is logged as ``retry``, any other raised at once.
+    The end of a flight retries whatever the failure: the alternative is giving up."""
+    for attempt in range(1, attempts):
         try:
             return await call()
-        except Exception as exc:
-            if attempt == attempts:
-                raise
+        except retry_on as exc:
             log.event("retry", command=what, attempt=attempt, why=str(exc))
-    raise AssertionError("unreachable")
+    return await call()
 
 
 async def spray_off_until_acked(
@@ -130,16 +135,33 @@ class SpraySender:
             self._log.event("spray", fraction=fraction, value=value, ack_s=round(ack_s, 3))
 
 
-async def explained(what: str, call: Awaitable[Any], seen: dict[str, Any], log: FlightLog) -> Any:
-    """Await a command; if the autopilot refuses it, raise a VehicleError with its reason.
+async def explained(
+    what: str,
+    call: Callable[[], Awaitable[T]],
+    seen: dict[str, Any],
+    log: FlightLog,
+    attempts: int = COMMAND_ATTEMPTS,
+) -> T:
+    """``call()``, sent again when unacknowledged (``attempts`` times at most); if the
+    autopilot refuses it, a VehicleError with the autopilot's reason.
 
     The reason is the autopilot's latest STATUSTEXT since just before the command (the
     telemetry recorder keeps them in ``seen["texts"]``); it can arrive just after the
-    refusal.
+    refusal. Only commands that are safe to repeat go through here (arm, a mode switch).
     """
     asked = now_s() - 1.0
     try:
-        return await call
+        for attempt in range(1, attempts):
+            try:
+                return await call()
+            except CommandTimeoutError as exc:
+                log.event("retry", command=what, attempt=attempt, why=str(exc))
+        return await call()
+    except CommandTimeoutError as exc:
+        log.event("unacknowledged", command=what, attempts=attempts, why=str(exc))
+        raise VehicleError(
+            f"{what}: no acknowledgement from the vehicle after {attempts} attempts; check the link"
+        ) from exc
     except Exception as exc:
         deadline = now_s() + REASON_WAIT_S
         texts: list[str] = []

@@ -50,11 +50,11 @@ async def fly_plan(
         legs=first_leg - 1 + len(schedule.spray_intervals_s),
         first_leg=first_leg,
     )
-    if mission is not None:
-        legs = len(schedule.spray_intervals_s)
-        await fly_mission(vehicle, spec, mission, log, speedup, first_leg, legs)
-        return
     with live_status() as show:
+        if mission is not None:
+            legs = len(schedule.spray_intervals_s)
+            await fly_mission(vehicle, spec, mission, log, speedup, first_leg, legs, show)
+            return
         await fly_offboard(
             vehicle,
             spec,

@@ -10,8 +10,9 @@ and in milliseconds, besides the integration tests against the simulated autopil
 Time: the procedures read the time from the running asyncio loop (``loop.time()``, the
 monotonic clock by default), so a loop on virtual time runs them on virtual time.
 
-Commands raise an exception when the vehicle refuses one or never acknowledges it (MAVSDK
-has retried by then); the procedures decide whether to retry, explain or abort.
+Commands raise :class:`CommandTimeoutError` when the vehicle never acknowledged one (MAVSDK
+has re-sent it by then) and any other exception when the vehicle refused it; the
+procedures decide whether to retry, explain or abort.
 """
 
 from __future__ import annotations
@@ -21,6 +22,11 @@ from dataclasses import dataclass
 from typing import Protocol, TypeVar
 
 T = TypeVar("T")
+
+
+class CommandTimeoutError(ConnectionError):
+    """No acknowledgement came (a lossy or lost link): the vehicle may or may not have
+    acted on the command, so only commands that are safe to repeat are sent again."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -5,11 +5,12 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-from collections.abc import AsyncIterator
-from typing import Any
+from collections.abc import AsyncIterator, Awaitable
+from typing import Any, TypeVar
 
 from sprayplan.errors import VehicleError
 from sprayplan.vehicle.interface import (
+    CommandTimeoutError,
     GlobalPosition,
     Health,
     MissionProgress,
@@ -22,6 +23,20 @@ from sprayplan.vehicle.interface import (
 #: Telemetry rates (Hz) asked of an autopilot that streams nothing until asked (ArduPilot);
 #: the local position feeds the cross-track monitor.
 STREAM_RATES_HZ = {"health": 1.0, "position": 5.0, "gps_info": 1.0, "position_velocity_ned": 10.0}
+#: MAVSDK results that mean no acknowledgement came (rather than a refusal).
+UNACKNOWLEDGED = frozenset({"TIMEOUT", "NO_SYSTEM", "CONNECTION_ERROR"})
+
+T = TypeVar("T")
+
+
+async def _acked(call: Awaitable[T]) -> T:
+    """``await call``, with MAVSDK's lost acknowledgements raised as CommandTimeoutError."""
+    try:
+        return await call
+    except Exception as exc:
+        if getattr(getattr(exc, "result", None), "name", "") in UNACKNOWLEDGED:
+            raise CommandTimeoutError(str(exc)) from exc
+        raise
 
 
 class MavsdkVehicle:
@@ -71,28 +86,28 @@ class MavsdkVehicle:
 
     async def request_streams(self) -> None:
         for name, hz in STREAM_RATES_HZ.items():
-            await getattr(self._tel, f"set_rate_{name}")(hz)
+            await _acked(getattr(self._tel, f"set_rate_{name}")(hz))
 
     async def set_takeoff_altitude(self, altitude_m: float) -> None:
-        await self._act.set_takeoff_altitude(altitude_m)
+        await _acked(self._act.set_takeoff_altitude(altitude_m))
 
     async def arm(self) -> None:
-        await self._act.arm()
+        await _acked(self._act.arm())
 
     async def takeoff(self) -> None:
-        await self._act.takeoff()
+        await _acked(self._act.takeoff())
 
     async def land(self) -> None:
-        await self._act.land()
+        await _acked(self._act.land())
 
     async def return_to_launch(self) -> None:
-        await self._act.return_to_launch()
+        await _acked(self._act.return_to_launch())
 
     async def hold(self) -> None:
-        await self._act.hold()
+        await _acked(self._act.hold())
 
     async def set_actuator(self, index: int, value: float) -> None:
-        await self._act.set_actuator(index, value)
+        await _acked(self._act.set_actuator(index, value))
 
     async def set_setpoint(self, setpoint: Setpoint) -> None:
         from mavsdk.asyncio.plugins.offboard import AccelerationNed, PositionNedYaw, VelocityNedYaw
@@ -105,26 +120,28 @@ class MavsdkVehicle:
         )
 
     async def start_offboard(self) -> None:
-        await self._off.start()
+        await _acked(self._off.start())
 
     async def stop_offboard(self) -> None:
-        await self._off.stop()
+        await _acked(self._off.stop())
 
     async def upload_mission(self, items: list[RawItem]) -> None:
         from mavsdk.asyncio.plugins.mission_raw import MissionItem
 
         mission_type = 0  # a mission (not a geofence or rally points)
-        await self._mis.upload_mission(
-            [MissionItem(*dataclasses.astuple(i), mission_type) for i in items]
+        await _acked(
+            self._mis.upload_mission(
+                [MissionItem(*dataclasses.astuple(i), mission_type) for i in items]
+            )
         )
 
     async def download_mission(self) -> list[RawItem]:
         names = [f.name for f in dataclasses.fields(RawItem)]
-        back = await self._mis.download_mission()
+        back = await _acked(self._mis.download_mission())
         return [RawItem(*(getattr(i, n) for n in names)) for i in back]
 
     async def start_mission(self) -> None:
-        await self._mis.start_mission()
+        await _acked(self._mis.start_mission())
 
 
 @contextlib.asynccontextmanager

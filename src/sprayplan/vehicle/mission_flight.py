@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import asyncio
 import math
+from collections.abc import Callable
 from typing import Any
 
 from sprayplan.errors import VehicleError
@@ -28,9 +29,11 @@ from sprayplan.mission_items import (
 )
 from sprayplan.vehicle.acks import actuator_value, explained, spray_off_until_acked, until_acked
 from sprayplan.vehicle.flight_log import FlightLog, now_s, record_telemetry, stopped
-from sprayplan.vehicle.interface import RawItem, Vehicle
+from sprayplan.vehicle.interface import CommandTimeoutError, RawItem, Vehicle
 from sprayplan.vehicle.waits import until_disarmed, until_healthy
 
+#: Attempts per mission transfer that times out as a whole.
+UPLOAD_ATTEMPTS = 3
 #: MAVLink's integer-position frame for the same relative altitudes (MISSION_ITEM_INT).
 FRAME_GLOBAL_RELATIVE_ALT_INT = 6
 FRAME_GLOBAL_INT = 5
@@ -101,8 +104,14 @@ def differences(sent: list[Any], back: list[Any]) -> list[str]:
 async def upload_verified(vehicle: Vehicle, items: list[RawItem], log: FlightLog) -> None:
     """Upload the items, download them back and refuse on any difference."""
     log.event("upload", items=len(items))
-    await vehicle.upload_mission(items)
-    back = await vehicle.download_mission()
+    # a whole transfer that timed out is started again (the protocol restarts cleanly)
+    lost = CommandTimeoutError
+
+    async def upload() -> None:
+        await vehicle.upload_mission(items)
+
+    await until_acked("upload", upload, log, UPLOAD_ATTEMPTS, lost)
+    back = await until_acked("download", vehicle.download_mission, log, UPLOAD_ATTEMPTS, lost)
     diff = differences(items, back)
     if diff:
         log.event("verify_failed", differences=diff[:10])
@@ -131,13 +140,14 @@ async def fly_mission(
     speedup: float = 1.0,
     first_leg: int = 1,
     legs: int | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> None:
     """Upload, verify and fly ``mission`` (see the module docstring); ``legs``: the spray
     legs the plan has, checked against the mission's spray-off items before they are
-    used as leg ends."""
+    used as leg ends; ``progress`` gets a status line at every mission item."""
     ardupilot = mission.autopilot == "ardupilot"
     if ardupilot:
-        await vehicle.request_streams()
+        await until_acked("telemetry rates", vehicle.request_streams, log)
     seen: dict[str, Any] = {}
     recorder = asyncio.create_task(record_telemetry(vehicle, log, speedup, seen))
     items = raw_items(mission)
@@ -151,17 +161,23 @@ async def fly_mission(
         await upload_verified(vehicle, items, log)
         await asyncio.wait_for(until_healthy(vehicle), 30)
         log.event("arm")
-        await explained("arming", vehicle.arm(), seen, log)
-        await explained("the mission start", vehicle.start_mission(), seen, log)
+        await explained("arming", vehicle.arm, seen, log)
+        await explained("the mission start", vehicle.start_mission, seen, log)
         started = True
         log.event("mission_start")
         legs_done = 0
-        async for progress in vehicle.mission_progress():
-            log.event("progress", current=progress.current, total=progress.total)
-            while legs_done < len(ends) and progress.current > ends[legs_done]:
+        async for at in vehicle.mission_progress():
+            log.event("progress", current=at.current, total=at.total)
+            while legs_done < len(ends) and at.current > ends[legs_done]:
                 log.event("leg_done", leg=first_leg + legs_done, item=ends[legs_done])
                 legs_done += 1
-            if progress.current >= progress.total:
+            if progress is not None:
+                progress(
+                    f"item {at.current} of {at.total}  "
+                    f"legs done {first_leg - 1 + legs_done} of {first_leg - 1 + len(ends)}  "
+                    f"battery {seen.get('battery', '?')} %"
+                )
+            if at.current >= at.total:
                 break
         done = True
         log.event("mission_done")

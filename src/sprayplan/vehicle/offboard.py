@@ -96,7 +96,7 @@ async def fly_offboard(
     """
     clock = vehicle_clock or (lambda: now_s() * clock_speedup)
     if ardupilot:
-        await vehicle.request_streams()
+        await until_acked("telemetry rates", vehicle.request_streams, log)
     run = _Run(vehicle, spec, schedule, log, clock, clock_speedup, ardupilot, first_leg)
     watchers = [asyncio.create_task(record_telemetry(vehicle, log, clock_speedup, run.seen, clock))]
     sender = asyncio.create_task(run.spray.run())
@@ -111,14 +111,14 @@ async def fly_offboard(
         # the take-off altitude is set before arming: an autopilot disarms again when
         # nothing follows the arming for a few seconds
         alt = spec.vehicle.spray_altitude_m
-        await vehicle.set_takeoff_altitude(alt)
+        await until_acked("take-off altitude", lambda: vehicle.set_takeoff_altitude(alt), log)
         log.event("arm")
-        await explained("arming", vehicle.arm(), run.seen, log)
+        await explained("arming", vehicle.arm, run.seen, log)
         # take off with the autopilot's own mode, then hand over to the stream at the
         # point of the schedule where the climb ends (ArduPilot will not lift off in
         # GUIDED without it; PX4 could, but its take-off is the tested path)
         log.event("takeoff", altitude_m=alt)
-        await vehicle.takeoff()
+        await explained("the take-off", vehicle.takeoff, run.seen, log)
         await asyncio.wait_for(until_climbed(vehicle, alt - 0.3), 60)
         k = int(np.searchsorted(schedule.t_s, schedule.takeoff_s))
         # PX4 wants the stream running before the switch
@@ -126,7 +126,7 @@ async def fly_offboard(
         for _ in range(PRE_STREAM):
             await vehicle.set_setpoint(run.last)
             await asyncio.sleep(0.05 / clock_speedup)
-        await explained("offboard mode", vehicle.start_offboard(), run.seen, log)
+        await explained("offboard mode", vehicle.start_offboard, run.seen, log)
         run.offboard = True
         log.event("offboard_start")
         await run.follow(k, progress)
