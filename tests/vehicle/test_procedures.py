@@ -103,7 +103,10 @@ def test_a_nominal_flight_streams_on_time_and_sprays_every_leg(tmp_path: Path) -
     assert vehicle.spray[-1][1] == actuator_value(spec, 0.0)
 
 
-def _gust(start_s: float, north_m: float, east_m: float, duration_s: float) -> Any:
+def _gust(start_s: float, metres: float, duration_s: float) -> Any:
+    """A push square to the track for ``duration_s`` from loop time ``start_s``."""
+    north_m, east_m = _across(start_s, metres)
+
     def push(t: float) -> tuple[float, float]:
         return (north_m, east_m) if start_s <= t < start_s + duration_s else (0.0, 0.0)
 
@@ -111,11 +114,24 @@ def _gust(start_s: float, north_m: float, east_m: float, duration_s: float) -> A
 
 
 @cache
-def _nominal_sprays() -> list[tuple[float, float]]:
-    spec, _, _ = _planned()
-    vehicle = FakeVehicle(spec)
+def _nominal() -> FakeVehicle:
+    """The fake after an undisturbed flight."""
+    vehicle = FakeVehicle(_planned()[0])
     fly(Path(tempfile.mkdtemp(prefix="sprayplan-test-")), vehicle)
-    return spray_on_intervals(vehicle, spec)
+    return vehicle
+
+
+def _nominal_sprays() -> list[tuple[float, float]]:
+    return spray_on_intervals(_nominal(), _planned()[0])
+
+
+def _across(at: float, metres: float) -> tuple[float, float]:
+    """(north, east) ``metres`` square to the track at loop time ``at``."""
+    vehicle = _nominal()
+    i = int(np.searchsorted([t for t, _ in vehicle.setpoints], at))
+    vn, ve, _ = vehicle.setpoints[i][1].velocity_ned_m_s
+    speed = float(np.hypot(vn, ve))
+    return (-ve / speed * metres, vn / speed * metres)
 
 
 def _mid_leg(leg: int) -> float:
@@ -138,13 +154,17 @@ def sprayed_on_track(vehicle: FakeVehicle, spec: MissionSpec) -> np.ndarray:
     return np.array(out)
 
 
-def test_a_tracking_loss_re_flies_the_stretch_on_the_planned_track(tmp_path: Path) -> None:
-    """Pushed 1 m off track for 3 s mid-leg: spray off, brake, back up and re-spray from
-    just before the stretch that went off track; every setpoint meanwhile is on the planned
-    track, and the ground sprayed on track covers every leg."""
+@pytest.mark.parametrize(("push_m", "declared_after_s"), [(1.0, 0.0), (0.45, TRACKING_GRACE_S)])
+def test_a_tracking_loss_re_flies_the_stretch_on_the_planned_track(
+    tmp_path: Path, push_m: float, declared_after_s: float
+) -> None:
+    """Pushed off track (1 m: at once; 0.45 m: after the grace) for 3 s mid-leg: spray
+    off, brake, back up and re-spray from just before the stretch that went off track;
+    every setpoint meanwhile is on the planned track, and the ground sprayed on track
+    covers every leg."""
     spec, _, schedule = _planned()
     at = _mid_leg(3)
-    vehicle = FakeVehicle(spec, disturbance=_gust(at, 0.7, 0.7, 3.0))
+    vehicle = FakeVehicle(spec, disturbance=_gust(at, push_m, 3.0))
     events, error = fly(tmp_path, vehicle)
     assert error is None, error
     order = kinds(events)
@@ -154,6 +174,7 @@ def test_a_tracking_loss_re_flies_the_stretch_on_the_planned_track(tmp_path: Pat
     assert refly["leg"] == 4 and refly["attempt"] == 1
     # the spray went off at the loss (within the grace and an ack), on again for the re-fly
     lost_t = next(e["t_s"] for e in events if e["event"] == "tracking_lost")
+    assert declared_after_s <= lost_t - at <= declared_after_s + 0.2
     sprays = spray_on_intervals(vehicle, spec)
     assert len(sprays) == len(schedule.spray_intervals_s) + 1
     cut = next(i for i, (a, b) in enumerate(sprays) if a < lost_t <= b + 0.1)
@@ -186,7 +207,7 @@ def test_a_tracking_loss_re_flies_the_stretch_on_the_planned_track(tmp_path: Pat
 def test_repeated_tracking_losses_abort_after_the_re_flights(tmp_path: Path) -> None:
     spec = _spec(refly_attempts=2)
     at = _mid_leg(2)
-    vehicle = FakeVehicle(spec, disturbance=_gust(at, 0.7, 0.7, 1e9))  # never recovers
+    vehicle = FakeVehicle(spec, disturbance=_gust(at, 1.0, 1e9))  # never recovers
     events, error = fly(tmp_path, vehicle)
     assert isinstance(error, VehicleError) and "after 2 re-flights" in str(error)
     order = kinds(events)
@@ -198,7 +219,7 @@ def test_repeated_tracking_losses_abort_after_the_re_flights(tmp_path: Path) -> 
 
 def test_on_tracking_loss_abort_aborts_at_the_first_loss(tmp_path: Path) -> None:
     spec = _spec(on_tracking_loss="abort")
-    vehicle = FakeVehicle(spec, disturbance=_gust(_mid_leg(1), 0.7, 0.7, 5.0))
+    vehicle = FakeVehicle(spec, disturbance=_gust(_mid_leg(1), 1.0, 5.0))
     events, error = fly(tmp_path, vehicle)
     assert isinstance(error, VehicleError) and "cross-track error" in str(error)
     order = kinds(events)

@@ -503,3 +503,23 @@ def test_mavsdk_upload_beyond_the_vehicle_storage_is_refused() -> None:
 
     message = asyncio.run(asyncio.wait_for(upload(), 40))
     assert "TOO_MANY_MISSION_ITEMS" in message or "NO_SPACE" in message
+
+
+def test_a_gust_fault_pushes_the_vehicle_off_its_setpoint_only_while_it_blows() -> None:
+    from sprayplan.commands.sim import parse_faults
+    from sprayplan.vehicle.sim.dynamics import DynamicsConfig, PointMass, Target
+
+    faults = parse_faults("gust=1:3:0:30")
+    assert faults.gust == (1.0, 3.0, 0.0, 30.0)
+    body = PointMass(DynamicsConfig(), np.random.default_rng(0))
+    body.position_m[:] = (0.0, 0.0, -5.0)
+    hold = Target(position_m=np.array([0.0, 0.0, -5.0]))
+    east = []
+    for k in range(600):  # 6 s at 100 Hz
+        t = k / 100
+        start, end, north, east_m_s = faults.gust
+        body.extra_wind_m_s = (north, east_m_s) if start <= t < end else None
+        body.step(0.01, hold, on_ground=False)
+        east.append(body.position_m[1])
+    assert max(east[100:300]) > 1.0  # pushed east by the gust
+    assert abs(east[-1]) < 0.1  # and back on the setpoint once it is over

@@ -8,7 +8,8 @@ early by the nozzle latency), then stop offboard and land, return or hold per
 ``flight.end``. Written against :class:`sprayplan.vehicle.interface.Vehicle`.
 
 Monitoring: while spraying, the vehicle's distance from the planned track must stay within
-``tracking_tolerance_m``. Beyond it for :data:`TRACKING_GRACE_S`, the spray goes off and,
+``tracking_tolerance_m``. Beyond it for :data:`TRACKING_GRACE_S`, or at once beyond
+:data:`HARD_FACTOR` tolerances, the spray goes off and,
 with ``flight.on_tracking_loss: refly`` (the default), the stretch is re-flown on the
 planned track (:mod:`sprayplan.vehicle.refly`) up to ``flight.refly_attempts`` times per
 leg; otherwise, or when the attempts are used up, the flight is aborted. No telemetry for
@@ -59,8 +60,12 @@ from sprayplan.vehicle.refly import Refly, Warp, plan_refly, warped_setpoint
 from sprayplan.vehicle.waits import until_climbed, until_disarmed, until_healthy
 
 #: Off the planned track by more than the tracking tolerance for this long (plan seconds)
-#: while spraying is a tracking loss.
+#: while spraying is a tracking loss (shorter excursions are estimate noise)...
 TRACKING_GRACE_S = 1.0
+#: ... and off by more than this many tolerances (at least :data:`HARD_MARGIN_M` beyond
+#: it) is one at once: no noise goes that far, and every moment sprays off the strip.
+HARD_FACTOR = 2.0
+HARD_MARGIN_M = 0.25
 #: A progress line every this many setpoints.
 PROGRESS_EVERY = 10
 #: Setpoints either side of the current one that the cross-track check measures against.
@@ -188,6 +193,7 @@ class _Run:
         track = sch.position_ned_m[:, :2] - self.offset[:2]  # the plan in the vehicle's frame
         off_track_since: float | None = None
         limit = self.spec.vehicle.tracking_tolerance_m
+        hard = max(HARD_FACTOR * limit, limit + HARD_MARGIN_M)
         period_s = 1.0 / self.spec.planning.setpoint_rate_hz
         done = 0  # legs flown to their end
         reflown = [0] * len(legs)
@@ -227,7 +233,7 @@ class _Run:
             error = cross_track_m(track, k, self.seen.get("ne")) if age_s <= FRESH_S else 0.0
             if self.spray_on and error > limit:
                 off_track_since = s if off_track_since is None else off_track_since
-                if s - off_track_since >= TRACKING_GRACE_S:
+                if s - off_track_since >= TRACKING_GRACE_S or error > hard:
                     refly = self._tracking_lost(error, s, off_track_since, reflown)
                     commands, next_cmd = refly.commands, 0
                     warp, warp_start, off_track_since = refly.warp, clock(), None
@@ -288,8 +294,8 @@ class _Run:
         leg = self.first_leg + refly.leg_index
         limit = self.spec.vehicle.tracking_tolerance_m
         lost = (
-            f"cross-track error {error:.2f} m beyond the {limit:g} m tracking tolerance for "
-            f"{TRACKING_GRACE_S:g} s at plan time {s:.1f} s (leg {leg})"
+            f"cross-track error {error:.2f} m beyond the {limit:g} m tracking tolerance "
+            f"(for {s - since:.1f} s) at plan time {s:.1f} s (leg {leg})"
         )
         if flight.on_tracking_loss == "abort":
             raise VehicleError(f"{lost}: spray off, holding and coming down")

@@ -136,6 +136,7 @@ class Faults:
     loss_rx: float = 0.0  # share of incoming packets dropped
     loss_tx: float = 0.0  # share of outgoing packets dropped
     outage_s: tuple[float, float] | None = None  # no traffic either way in [start, end)
+    gust: tuple[float, float, float, float] | None = None  # start, end, north, east m/s
     drop_mission_items: tuple[int, ...] = ()  # upload items lost once (by seq)
     latency_s: float = 0.0  # added to everything the vehicle sends
 
@@ -247,6 +248,9 @@ class SimAutopilot:
         missions.tick(self, self.mission)
         self._control()
         self.body.config.max_speed_m_s = self.params["MPC_XY_VEL_MAX"]
+        gust = self.config.faults.gust
+        active = gust is not None and gust[0] <= self.t_s < gust[1]
+        self.body.extra_wind_m_s = (gust[2], gust[3]) if gust is not None and active else None
         self.body.step(dt, self.target, self.landed)
         self.t_s += dt
         if self.armed and not self.landed:

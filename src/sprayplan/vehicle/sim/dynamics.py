@@ -47,6 +47,7 @@ class PointMass:
     velocity_m_s: FloatArray = field(default_factory=lambda: np.zeros(3))
     accel_m_s2: FloatArray = field(default_factory=lambda: np.zeros(3))
     gust: FloatArray = field(default_factory=lambda: np.zeros(3))
+    extra_wind_m_s: tuple[float, float] | None = None  # a gust fault (north, east)
 
     def step(self, dt: float, target: Target | None, on_ground: bool) -> None:
         c = self.config
@@ -80,6 +81,8 @@ class PointMass:
             v[:2] *= c.max_speed_m_s / speed
         v[2] = float(np.clip(v[2], -c.max_climb_m_s, c.max_climb_m_s))
         wind = np.array([c.wind_m_s[0], c.wind_m_s[1], 0.0]) + self.gust
+        if self.extra_wind_m_s is not None:
+            wind[:2] += self.extra_wind_m_s
         # wind pushes the airframe; the controller sees it as a disturbance on velocity
         self.position_m += (0.5 * (self.velocity_m_s + v) + 0.05 * wind) * dt
         self.velocity_m_s = v
