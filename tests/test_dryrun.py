@@ -37,7 +37,7 @@ def test_dry_run_covers_the_target_and_keeps_out_of_no_spray(name: str, tmp_path
     assert result.keys() >= ASFLOWN_KEYS
     assert result["asflown_coverage_ratio"] >= 0.999
     assert result["no_spray_intrusion_m2"] == 0.0
-    assert result["spray_on_over_transit_s"] <= 1.0
+    assert result["spray_on_over_transit_s"] <= 0.2  # measured 0.0; a few truth samples
     assert result["max_cross_track_m"] <= 0.3  # the tracking tolerance
     assert result["flight_time_s"] == pytest.approx(result["planned_flight_time_s"], rel=0.1)
     for name_ in (
@@ -57,13 +57,16 @@ def test_dry_run_covers_the_target_and_keeps_out_of_no_spray(name: str, tmp_path
 
 
 @pytest.mark.timeout(120)
-def test_dry_run_in_mission_mode_uploads_verifies_and_flies(tmp_path: Path) -> None:
+@pytest.mark.parametrize("flavor", ["ardupilot", "px4"])  # the mission's own, and --flavor
+def test_dry_run_in_mission_mode_uploads_verifies_and_flies(tmp_path: Path, flavor: str) -> None:
+    """geodetic.yaml names ArduPilot; ``--flavor px4`` flies PX4's items (DO_SET_ACTUATOR
+    for the spray) on a PX4 simulator."""
     out = tmp_path / "run"
     args = ["dry-run", str(MISSIONS / "geodetic.yaml"), "--out", str(out), "--mode", "mission"]
-    assert main([*args, "--speedup", "8", "--no-plot"]) == 0
+    assert main([*args, "--speedup", "8", "--no-plot", "--flavor", flavor]) == 0
     result = json.loads((out / "asflown.json").read_text())
-    # an autopilot's own waypoint navigation cuts corners: looser than offboard, still covered
-    assert result["asflown_coverage_ratio"] >= 0.99
+    assert result["asflown_coverage_ratio"] >= 0.995
+    assert result["no_spray_intrusion_m2"] == 0.0
     events = [e["event"] for e in json.loads((out / "flight" / "events.json").read_text())]
     assert events.index("upload") < events.index("verified") < events.index("mission_start")
     assert "mission_done" in events and "disarmed" in events
@@ -366,7 +369,7 @@ def test_mission_mode_survives_lost_upload_items_on_px4(tmp_path: Path) -> None:
     args = ["dry-run", str(MISSIONS / "nospray.yaml"), "--out", str(out), "--mode", "mission"]
     assert main([*args, "--speedup", "8", "--no-plot", "--faults", "drop_items=2:5"]) == 0
     result = json.loads((out / "asflown.json").read_text())
-    assert result["asflown_coverage_ratio"] >= 0.99
+    assert result["asflown_coverage_ratio"] >= 0.995
     events = json.loads((out / "flight" / "events.json").read_text())
     kinds = [e["event"] for e in events]
     assert kinds.index("upload") < kinds.index("verified") < kinds.index("mission_start")

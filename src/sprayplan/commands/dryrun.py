@@ -20,7 +20,7 @@ from rich.console import Console
 from rich.table import Table
 
 from sprayplan.asflown import score, truth_in_mission_frame
-from sprayplan.commands.plan import add_resume_argument, prepare
+from sprayplan.commands.plan import add_resume_argument, prepare, with_autopilot
 from sprayplan.commands.sim import parse_faults
 from sprayplan.coverage import CoveragePlan
 from sprayplan.io import write_bytes_atomic, write_json_atomic
@@ -106,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
     flight = resume_for(plan, path, schedule, sha, args.resume)
     plan, path, schedule, first_leg = flight.plan, flight.path, flight.schedule, flight.first_leg
     flavor = args.flavor or spec.flight.autopilot
+    plan = with_autopilot(plan, flavor)  # mission items and spray commands for that autopilot
     port = free_udp_port()
     sim = SimAutopilot(sim_config(spec, flavor, args.faults), udp_link(f"udpout:127.0.0.1:{port}"))
     console.print(

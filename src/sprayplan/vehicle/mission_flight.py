@@ -30,7 +30,7 @@ from sprayplan.mission_items import (
 from sprayplan.vehicle.acks import actuator_value, explained, spray_off_until_acked, until_acked
 from sprayplan.vehicle.flight_log import FlightLog, now_s, record_telemetry, stopped
 from sprayplan.vehicle.interface import CommandTimeoutError, RawItem, Vehicle
-from sprayplan.vehicle.waits import until_disarmed, until_healthy
+from sprayplan.vehicle.waits import until_disarmed, until_healthy, within
 
 #: Attempts per mission transfer that times out as a whole.
 UPLOAD_ATTEMPTS = 3
@@ -159,7 +159,7 @@ async def fly_mission(
     started = done = False
     try:
         await upload_verified(vehicle, items, log)
-        await asyncio.wait_for(until_healthy(vehicle), 30)
+        await within(30, "position and home from the vehicle", until_healthy(vehicle))
         log.event("arm")
         await explained("arming", vehicle.arm, seen, log)
         await explained("the mission start", vehicle.start_mission, seen, log)
@@ -182,16 +182,17 @@ async def fly_mission(
         done = True
         log.event("mission_done")
         if spec.flight.end in ("land", "rtl"):
-            await asyncio.wait_for(until_disarmed(vehicle), 300)
+            await within(300, "disarm after the mission's end", until_disarmed(vehicle))
             log.event("disarmed")
     except (asyncio.CancelledError, KeyboardInterrupt):
         log.event("aborted", why="interrupted")
         raise
-    except VehicleError:
+    except VehicleError as exc:
+        log.event("aborted", why=str(exc))
         raise
     except Exception as exc:
-        log.event("aborted", why=str(exc))
-        raise VehicleError(f"mission flight aborted: {exc}") from exc
+        log.event("aborted", why=str(exc) or type(exc).__name__)
+        raise VehicleError(f"mission flight aborted: {str(exc) or type(exc).__name__}") from exc
     finally:
         # an aborted mission may be mid-strip, with the autopilot's spray on
         await spray_off_until_acked(

@@ -57,7 +57,7 @@ from sprayplan.vehicle.acks import (
 from sprayplan.vehicle.flight_log import FlightLog, now_s, record_telemetry, stopped
 from sprayplan.vehicle.interface import Setpoint, Vehicle, first
 from sprayplan.vehicle.refly import Refly, Warp, plan_refly, warped_setpoint
-from sprayplan.vehicle.waits import until_climbed, until_disarmed, until_healthy
+from sprayplan.vehicle.waits import until_climbed, until_disarmed, until_healthy, within
 
 #: Off the planned track by more than the tracking tolerance for this long (plan seconds)
 #: while spraying is a tracking loss (shorter excursions are estimate noise)...
@@ -108,7 +108,7 @@ async def fly_offboard(
     flown = False
     try:
         log.event("wait_health")
-        await asyncio.wait_for(until_healthy(vehicle), 30)
+        await within(30, "position and home from the vehicle", until_healthy(vehicle))
         # the vehicle's local frame is about where it booted, the plan's about the
         # mission origin: measure the offset once, from where the vehicle is now
         run.offset = await _frame_offset(vehicle, spec)
@@ -124,7 +124,8 @@ async def fly_offboard(
         # GUIDED without it; PX4 could, but its take-off is the tested path)
         log.event("takeoff", altitude_m=alt)
         await explained("the take-off", vehicle.takeoff, run.seen, log)
-        await asyncio.wait_for(until_climbed(vehicle, alt - 0.3), 60)
+        climbed = until_climbed(vehicle, alt - 0.3)
+        await within(60, f"climb to {alt:g} m after the take-off", climbed)
         k = int(np.searchsorted(schedule.t_s, schedule.takeoff_s))
         # PX4 wants the stream running before the switch
         run.last = run.setpoint(k)
@@ -140,8 +141,9 @@ async def fly_offboard(
         log.event("aborted", why="interrupted")
         raise
     except Exception as exc:  # a refused command or a lost link
-        log.event("aborted", why=str(exc))
-        raise VehicleError(f"flight aborted: {exc}") from exc
+        why = str(exc) or type(exc).__name__
+        log.event("aborted", why=why)
+        raise VehicleError(f"flight aborted: {why}") from exc
     finally:
         await stopped(sender)
         try:

@@ -2,7 +2,22 @@
 
 from __future__ import annotations
 
+import asyncio
+from collections.abc import Awaitable
+from typing import TypeVar
+
+from sprayplan.errors import VehicleError
 from sprayplan.vehicle.interface import Vehicle
+
+T = TypeVar("T")
+
+
+async def within(seconds: float, what: str, waiting: Awaitable[T]) -> T:
+    """``waiting``, or a VehicleError saying ``no {what} within {seconds} s``."""
+    try:
+        return await asyncio.wait_for(waiting, seconds)
+    except TimeoutError as exc:
+        raise VehicleError(f"no {what} within {seconds:g} s") from exc
 
 
 async def until_healthy(vehicle: Vehicle) -> None:
