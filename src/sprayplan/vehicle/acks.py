@@ -151,12 +151,7 @@ async def explained(
     """
     asked = now_s() - 1.0
     try:
-        for attempt in range(1, attempts):
-            try:
-                return await call()
-            except CommandTimeoutError as exc:
-                log.event("retry", command=what, attempt=attempt, why=str(exc))
-        return await call()
+        return await until_acked(what, call, log, attempts, CommandTimeoutError)
     except CommandTimeoutError as exc:
         log.event("unacknowledged", command=what, attempts=attempts, why=str(exc))
         raise VehicleError(
