@@ -146,8 +146,6 @@ async def fly_mission(
     legs the plan has, checked against the mission's spray-off items before they are
     used as leg ends; ``progress`` gets a status line at every mission item."""
     ardupilot = mission.autopilot == "ardupilot"
-    if ardupilot:
-        await until_acked("telemetry rates", vehicle.request_streams, log)
     seen: dict[str, Any] = {}
     recorder = asyncio.create_task(record_telemetry(vehicle, log, speedup, seen))
     items = raw_items(mission)
@@ -158,6 +156,8 @@ async def fly_mission(
         ends = []
     started = done = False
     try:
+        if ardupilot:  # it streams nothing until asked
+            await until_acked("telemetry rates", vehicle.request_streams, log)
         await upload_verified(vehicle, items, log)
         await within(30, "position and home from the vehicle", until_healthy(vehicle))
         log.event("arm")

@@ -9,10 +9,10 @@ early by the nozzle latency), then stop offboard and land, return or hold per
 
 Monitoring: while spraying, the vehicle's distance from the planned track must stay within
 ``tracking_tolerance_m``. Beyond it for :data:`TRACKING_GRACE_S`, or at once beyond
-:data:`HARD_FACTOR` tolerances, the spray goes off and,
-with ``flight.on_tracking_loss: refly`` (the default), the stretch is re-flown on the
-planned track (:mod:`sprayplan.vehicle.refly`) up to ``flight.refly_attempts`` times per
-leg; otherwise, or when the attempts are used up, the flight is aborted. No telemetry for
+:data:`HARD_FACTOR` tolerances, the spray goes off and, with ``flight.on_tracking_loss:
+refly`` (the default), the stretch is re-flown on the planned track
+(:mod:`sprayplan.vehicle.refly`) up to ``flight.refly_attempts`` times per leg; otherwise,
+or when the attempts are used up, the flight is aborted. No telemetry for
 :data:`LINK_LOSS_S` is a lost link: the flight is aborted, and the spray-off command is
 repeated until the vehicle acknowledges it, which is as soon as the link is back (the
 autopilot's own offboard-loss failsafe holds or lands meanwhile).
@@ -100,13 +100,13 @@ async def fly_offboard(
     the whole plan).
     """
     clock = vehicle_clock or (lambda: now_s() * clock_speedup)
-    if ardupilot:
-        await until_acked("telemetry rates", vehicle.request_streams, log)
     run = _Run(vehicle, spec, schedule, log, clock, clock_speedup, ardupilot, first_leg)
     watchers = [asyncio.create_task(record_telemetry(vehicle, log, clock_speedup, run.seen, clock))]
     sender = asyncio.create_task(run.spray.run())
     flown = False
     try:
+        if ardupilot:  # it streams nothing until asked
+            await until_acked("telemetry rates", vehicle.request_streams, log)
         log.event("wait_health")
         await within(30, "position and home from the vehicle", until_healthy(vehicle))
         # the vehicle's local frame is about where it booted, the plan's about the
