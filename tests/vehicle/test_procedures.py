@@ -357,3 +357,16 @@ def test_unacknowledged_start_commands_are_sent_again_and_refusals_explained(
     assert "refused arming: Arming denied: Preflight Fail: baro" in str(error)
     assert refusing.names().count("arm:refused") == 1  # a refusal is not asked again
     assert "takeoff" not in refusing.names() and "start_offboard" not in refusing.names()
+
+
+def test_an_ardupilot_flight_asks_for_its_telemetry_and_sprays_in_pwm(tmp_path: Path) -> None:
+    spec, _, schedule = _planned()
+    vehicle = FakeVehicle(spec)
+    loop = VirtualTimeLoop()
+    log = FlightLog(tmp_path / "flight", clock=loop.time)
+    run_virtual(loop, fly_plan(vehicle, spec, schedule, None, log, ardupilot=True))
+    log.finish()
+    assert vehicle.names()[0] == "request_streams"  # before anything else is asked
+    values = {v for _, v in vehicle.spray}
+    assert values == {1000.0, 2000.0}  # servo PWM: off and full
+    assert vehicle.spray[-1][1] == 1000.0

@@ -24,6 +24,7 @@ from sprayplan.vehicle.flight import fly_plan
 from sprayplan.vehicle.flight_log import FlightLog, log_folder
 from sprayplan.vehicle.interface import Vehicle, first
 from sprayplan.vehicle.mavsdk_link import connected
+from sprayplan.vehicle.waits import within
 
 HELP = "fly a mission on a vehicle through MAVSDK (offboard or as an uploaded mission)"
 
@@ -124,7 +125,8 @@ def run(args: argparse.Namespace) -> int:
                     await vehicle.request_streams()
                 console.print("waiting for the vehicle:", highlight=False)
                 await wait_healthy(vehicle, console)
-                battery_percent = await first(vehicle.battery_percent())
+                battery = first(vehicle.battery_percent())
+                battery_percent = await within(10, "battery state from the vehicle", battery)
                 console.print(
                     f"{spec.name}: {report['target_area_m2']:.0f} m² to spray, flight "
                     f"{schedule.duration_s:.0f} s ({mode}), liquid "
