@@ -20,9 +20,10 @@ from sprayplan.commands.plan import add_resume_argument, prepare_flight, with_au
 from sprayplan.errors import VehicleError
 from sprayplan.mission_items import mission_items
 from sprayplan.resume import plan_sha256, resume_for
+from sprayplan.vehicle.acks import until_acked
 from sprayplan.vehicle.flight import fly_plan
 from sprayplan.vehicle.flight_log import FlightLog, log_folder
-from sprayplan.vehicle.interface import Vehicle, first
+from sprayplan.vehicle.interface import CommandTimeoutError, Vehicle, first
 from sprayplan.vehicle.mavsdk_link import connected
 from sprayplan.vehicle.waits import within
 
@@ -122,7 +123,13 @@ def run(args: argparse.Namespace) -> int:
             console.print(f"connecting to {url} ...", highlight=False)
             async with connected(url) as vehicle:
                 if autopilot == "ardupilot":  # it streams nothing until asked
-                    await vehicle.request_streams()
+                    try:
+                        await until_acked("telemetry rates", vehicle.request_streams, log)
+                    except CommandTimeoutError as exc:
+                        raise VehicleError(
+                            f"the vehicle did not answer the telemetry requests ({exc}); "
+                            "check the link"
+                        ) from exc
                 console.print("waiting for the vehicle:", highlight=False)
                 await wait_healthy(vehicle, console)
                 battery = first(vehicle.battery_percent())
