@@ -23,8 +23,8 @@ in step with the position), early by the nozzle latency as always.
 
 Every ramp is a smoothstep of ``ds/dtau`` over :func:`ramp_s`, chosen so that the
 acceleration the warp adds along the track stays within about half the vehicle's limit
-(sized for the fastest planned speed on the stretch; the vehicle's own acceleration
-limit still applies on top).
+(each ramp sized for the fastest planned speed where it is flown; the vehicle's own
+acceleration limit still applies on top).
 """
 
 from __future__ import annotations
@@ -49,10 +49,20 @@ OVERLAP_S = 1.0
 RUN_IN_S = 1.0
 
 
-def ramp_s(speed_m_s: float, max_accel_m_s2: float) -> float:
-    """Duration of a speed ramp where the plan flies at up to ``speed_m_s``: the warp's own
-    along-track acceleration, at most 1.5 speed / ramp, stays within half the limit."""
-    return max(1.0, 3.0 * speed_m_s / max_accel_m_s2)
+def ramp_s(speed_m_s: float, max_accel_m_s2: float, rate_change: float = 1.0) -> float:
+    """Duration of a ramp changing ds/dtau by ``rate_change`` where the plan flies at up to
+    ``speed_m_s``: the warp's own along-track acceleration, at most
+    1.5 rate_change speed / ramp, stays within half the limit."""
+    return max(1.0, 3.0 * rate_change * speed_m_s / max_accel_m_s2)
+
+
+@dataclass(frozen=True, slots=True)
+class Ramps:
+    """Ramp durations (flight seconds) of the manoeuvre, each sized where it is flown."""
+
+    brake_s: float
+    retrace_s: float  # to and from the backing-up rate
+    reenter_s: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -96,7 +106,7 @@ class Warp:
         return s, rate, rate_dot, phase.name
 
 
-def _phases(s_lost: float, s_back: float, ramp: float) -> tuple[_Phase, ...]:
+def _phases(s_lost: float, s_back: float, ramps: Ramps) -> tuple[_Phase, ...]:
     out: list[_Phase] = []
 
     def add(name: str, duration_s: float, rate0: float, rate1: float) -> None:
@@ -107,9 +117,10 @@ def _phases(s_lost: float, s_back: float, ramp: float) -> tuple[_Phase, ...]:
             s0 = last.s0 + last.duration_s * 0.5 * (last.rate0 + last.rate1)
         out.append(_Phase(name, tau0, duration_s, s0, rate0, rate1))
 
-    add("brake", ramp, 1.0, 0.0)
+    add("brake", ramps.brake_s, 1.0, 0.0)
     add("hold", HOLD_S, 0.0, 0.0)
-    distance = s_lost + 0.5 * ramp - s_back  # plan seconds to back up
+    distance = s_lost + 0.5 * ramps.brake_s - s_back  # plan seconds to back up
+    ramp = ramps.retrace_s
     rate = min(RETRACE_RATE, distance / ramp)
     add("retrace", ramp, 0.0, -rate)
     cruise = (distance - rate * ramp) / rate
@@ -117,7 +128,7 @@ def _phases(s_lost: float, s_back: float, ramp: float) -> tuple[_Phase, ...]:
         add("retrace", cruise, -rate, -rate)
     add("retrace", ramp, -rate, 0.0)
     add("settle", SETTLE_S, 0.0, 0.0)
-    add("reenter", ramp, 0.0, 1.0)
+    add("reenter", ramps.reenter_s, 0.0, 1.0)
     return tuple(out)
 
 
@@ -146,22 +157,33 @@ def plan_refly(
     earliest = max(float(schedule.takeoff_s), float(legs[i - 1, 1]) - lead if i > 0 else 0.0)
     v = spec.vehicle
 
-    def back_to(ramp: float) -> float:
-        return min(max(earliest, respray - 0.5 * ramp - RUN_IN_S), respray)
-
-    # the ramps are sized for the fastest planned speed on the stretch flown
-    ramp = ramp_s(v.spray_speed_m_s, v.max_accel_m_s2)
     t = schedule.t_s
-    span = (t >= back_to(ramp)) & (t <= s_lost + 0.5 * ramp)
-    speed = np.hypot(*schedule.velocity_ned_m_s[span, :2].T) if span.any() else np.zeros(1)
-    ramp = ramp_s(max(v.spray_speed_m_s, float(np.max(speed))), v.max_accel_m_s2)
-    s_back = back_to(ramp)
+    speed = np.hypot(*schedule.velocity_ned_m_s[:, :2].T)
+
+    def sized(s0: float, s1: float, rate_change: float = 1.0) -> float:
+        """A ramp for the fastest planned speed in [s0, s1] (plan seconds)."""
+        span = (t >= s0) & (t <= s1)
+        fastest = max(v.spray_speed_m_s, float(np.max(speed[span])) if span.any() else 0.0)
+        return ramp_s(fastest, v.max_accel_m_s2, rate_change)
+
+    def back_to(reenter_s: float) -> float:
+        return min(max(earliest, respray - 0.5 * reenter_s - RUN_IN_S), respray)
+
+    # each ramp is sized for the planned speeds where it is flown (it covers at most half
+    # its duration of plan time); two rounds settle where that is
+    brake = reenter = ramp_s(v.spray_speed_m_s, v.max_accel_m_s2)
+    for _ in range(2):
+        brake = sized(s_lost, s_lost + 0.5 * brake)
+        reenter = sized(back_to(reenter), back_to(reenter) + 0.5 * reenter)
+    s_back = back_to(reenter)
+    retrace = sized(s_back, s_lost + 0.5 * brake, RETRACE_RATE)
+    ramps = Ramps(brake, retrace, reenter)
     commands = schedule.commands
     before = [c for c in commands if c.t_s <= respray]
     fraction = before[-1].fraction if before else 0.0
     later = tuple(c for c in commands if c.t_s > respray)
     again = (SprayCommand(respray, fraction),) if fraction > 0 else ()
-    return Refly(i, Warp(_phases(s_lost, s_back, ramp)), respray, again + later)
+    return Refly(i, Warp(_phases(s_lost, s_back, ramps)), respray, again + later)
 
 
 def warped_setpoint(
