@@ -50,6 +50,7 @@ class MavsdkVehicle:
 
         self._tel, self._act = TelemetryAsync(system), ActionAsync(system)
         self._off, self._mis = OffboardAsync(system), MissionRawAsync(system)
+        self._streams_requested = False
 
     async def odometry(self) -> AsyncIterator[Odometry]:
         async for pv in self._tel.subscribe_position_velocity_ned():
@@ -85,8 +86,12 @@ class MavsdkVehicle:
             yield MissionProgress(p.current, p.total)
 
     async def request_streams(self) -> None:
+        """Once per connection: ``fly`` asks before its health checks, the flight again."""
+        if self._streams_requested:
+            return
         for name, hz in STREAM_RATES_HZ.items():
             await _acked(getattr(self._tel, f"set_rate_{name}")(hz))
+        self._streams_requested = True
 
     async def set_takeoff_altitude(self, altitude_m: float) -> None:
         await _acked(self._act.set_takeoff_altitude(altitude_m))

@@ -201,6 +201,7 @@ class _Run:
         reflown = [0] * len(legs)
         warp: Warp | None = None
         warp_start = warp_tick = 0.0
+        yaw_unwrapped = np.unwrap(sch.yaw_deg, period=360.0)  # for the warp's interpolation
         self.seen["at_s"] = clock()
         while True:
             if warp is None:
@@ -215,7 +216,7 @@ class _Run:
                 tau = clock() - warp_start
                 s, rate, rate_dot, phase = warp.at(tau)
                 k = min(int(np.searchsorted(times, s)), len(times) - 1)
-                self.last = warped_setpoint(sch, self.offset, s, rate, rate_dot)
+                self.last = warped_setpoint(sch, yaw_unwrapped, self.offset, s, rate, rate_dot)
                 if tau >= warp.duration_s:  # back on the plan at full speed
                     log.event("refly_done", plan_t_s=round(s, 2))
                     warp, start, phase = None, clock() - s, "plan"

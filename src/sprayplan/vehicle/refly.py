@@ -188,22 +188,29 @@ def plan_refly(
 
 def warped_setpoint(
     schedule: FlightSchedule,
+    yaw_unwrapped_deg: np.ndarray,
     offset_ned_m: np.ndarray,
     s: float,
     rate: float,
     rate_dot: float,
 ) -> Setpoint:
-    """The setpoint of plan time ``s`` flown at ``rate`` (ds/dtau) changing by ``rate_dot``."""
+    """The setpoint of plan time ``s`` flown at ``rate`` (ds/dtau) changing by ``rate_dot``.
+
+    ``yaw_unwrapped_deg``: the schedule's yaw without 360-degree jumps (computed once per
+    flight, not per tick), so that it interpolates the short way round."""
     t = schedule.t_s
     s = min(max(s, float(t[0])), float(t[-1]))
+    # the two samples either side of s, and the weight of the later one
+    i = min(max(int(np.searchsorted(t, s)), 1), len(t) - 1)
+    w = (s - t[i - 1]) / (t[i] - t[i - 1])
 
     def at(values: np.ndarray) -> np.ndarray:
-        return np.array([np.interp(s, t, values[:, j]) for j in range(values.shape[1])])
+        return np.asarray((1.0 - w) * values[i - 1] + w * values[i])
 
     p = at(schedule.position_ned_m) - offset_ned_m
     v = at(schedule.velocity_ned_m_s)
     a = at(schedule.accel_ned_m_s2)
-    yaw = float(np.interp(s, t, np.unwrap(schedule.yaw_deg, period=360.0)))
+    yaw = float(at(yaw_unwrapped_deg))
     vel = v * rate
     acc = a * rate * rate + v * rate_dot
     return Setpoint(
