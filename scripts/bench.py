@@ -35,22 +35,20 @@ from shapely.geometry import Polygon
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "src"))
 
-from sprayplan.commands.dryrun import sim_config  # noqa: E402
-from sprayplan.commands.plan import write_outputs  # noqa: E402
-from sprayplan.coverage import plan_coverage  # noqa: E402
-from sprayplan.decompose import convex_partition, hertel_mehlhorn  # noqa: E402
-from sprayplan.flight_path import plan_flight_path  # noqa: E402
 from sprayplan.mission import MissionSpec, load_mission  # noqa: E402
 from sprayplan.mission.model import Area  # noqa: E402
-from sprayplan.regions import build_targets, cluster_points  # noqa: E402
-from sprayplan.setpoints import build_schedule  # noqa: E402
+from sprayplan.output.plan_folder import write_plan  # noqa: E402
+from sprayplan.pipeline import plan_mission  # noqa: E402
+from sprayplan.planning.coverage import plan_coverage  # noqa: E402
+from sprayplan.planning.decompose import convex_partition, hertel_mehlhorn  # noqa: E402
+from sprayplan.planning.regions import build_targets, cluster_points  # noqa: E402
 from sprayplan.trajectory import min_snap  # noqa: E402
-from sprayplan.trajectory.solve import banded_min_snap  # noqa: E402
-from sprayplan.vehicle.flight import fly_plan  # noqa: E402
-from sprayplan.vehicle.flight_log import FlightLog  # noqa: E402
+from sprayplan.trajectory.banded import banded_min_snap  # noqa: E402
 from sprayplan.vehicle.interface import RawItem, Vehicle  # noqa: E402
+from sprayplan.vehicle.log import FlightLog  # noqa: E402
 from sprayplan.vehicle.mavsdk_link import connected  # noqa: E402
-from sprayplan.vehicle.mission_flight import upload_verified  # noqa: E402
+from sprayplan.vehicle.mission_mode import upload_verified  # noqa: E402
+from sprayplan.vehicle.procedures import fly_plan  # noqa: E402
 from sprayplan.vehicle.sim import (  # noqa: E402
     SimAutopilot,
     SimConfig,
@@ -58,7 +56,7 @@ from sprayplan.vehicle.sim import (  # noqa: E402
     running,
     udp_link,
 )
-from sprayplan.vehicle.sim.autopilot import RATES_HZ  # noqa: E402
+from sprayplan.vehicle.sim.config import RATES_HZ, config_for  # noqa: E402
 
 
 @dataclass(frozen=True, slots=True)
@@ -315,9 +313,7 @@ def bench_plan_demo(runs: int) -> Record:
     out = Path(tempfile.mkdtemp(prefix="sprayplan-bench-"))
 
     def whole() -> None:
-        plan = plan_coverage(spec)
-        path = plan_flight_path(plan)
-        write_outputs(plan, path, out, plot=False)
+        write_plan(plan_mission(spec), out, plot=False)
 
     base = statistics.median(timed(lambda: plan_coverage(spec), runs))
     whole()
@@ -445,15 +441,16 @@ def _against_sim(body: Callable[[Any, FlightLog], Any]) -> SimAutopilot:
 
     port = free_udp_port()
     spec = load_mission(ROOT / "missions" / "nospray.yaml")
-    sim = SimAutopilot(sim_config(spec, "px4", ""), udp_link(f"udpout:127.0.0.1:{port}"))
+    sim = SimAutopilot(config_for(spec, "px4"), udp_link(f"udpout:127.0.0.1:{port}"))
     received: list[tuple[float, float, float]] = []
-    handle = sim._setpoint
+    handle = sim.handle
 
     def record(msg: Any) -> None:
-        received.append((sim.t_s, float(msg.x), float(msg.y)))
+        if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+            received.append((sim.t_s, float(msg.x), float(msg.y)))
         handle(msg)
 
-    sim._setpoint = record  # type: ignore[method-assign]
+    sim.handle = record  # type: ignore[method-assign]
     sim.received = received  # type: ignore[attr-defined]
     out = Path(tempfile.mkdtemp(prefix="sprayplan-bench-"))
 
@@ -478,8 +475,7 @@ def _stream_60s(rate_hz: float) -> Record:
     spec = dataclasses.replace(
         spec, planning=dataclasses.replace(spec.planning, setpoint_rate_hz=rate_hz)
     )
-    plan = plan_coverage(spec)
-    full = build_schedule(spec, plan_flight_path(plan))
+    full = plan_mission(spec).schedule
     keep = full.t_s <= full.takeoff_s + 60.0
     schedule = dataclasses.replace(
         full,
@@ -496,7 +492,7 @@ def _stream_60s(rate_hz: float) -> Record:
     )
 
     async def fly(vehicle: Vehicle, log: FlightLog) -> None:
-        await fly_plan(vehicle, spec, schedule, None, log, ardupilot=False)
+        await fly_plan(vehicle, spec, schedule, None, log)
 
     sim = _against_sim(fly)
     got = np.asarray(sim.received)  # type: ignore[attr-defined]

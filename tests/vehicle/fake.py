@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import selectors
-from collections.abc import AsyncIterator, Callable, Coroutine
+from collections.abc import AsyncIterator, Awaitable, Callable
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
@@ -60,7 +60,7 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
         return self.now_s
 
 
-def run_virtual(loop: VirtualTimeLoop, coro: Coroutine[Any, Any, T]) -> T:
+def run_virtual(loop: VirtualTimeLoop, coro: Awaitable[T]) -> T:
     """Run ``coro`` to the end on ``loop``, then cancel what is left and close the loop
     (as ``asyncio.run`` does)."""
     try:

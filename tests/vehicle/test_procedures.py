@@ -14,29 +14,33 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from sprayplan.coverage import plan_coverage
 from sprayplan.errors import VehicleError
-from sprayplan.flight_path import plan_flight_path
+from sprayplan.flight.schedule import FlightSchedule
 from sprayplan.mission import MissionSpec, load_mission
-from sprayplan.mission_items import mission_items
-from sprayplan.setpoints import FlightSchedule, build_schedule
+from sprayplan.pipeline import Plan, plan_mission
 from sprayplan.vehicle.acks import actuator_value
-from sprayplan.vehicle.flight import fly_plan
-from sprayplan.vehicle.flight_log import FlightLog
-from sprayplan.vehicle.offboard import LINK_LOSS_S, TRACKING_GRACE_S
+from sprayplan.vehicle.log import FlightLog
+from sprayplan.vehicle.offboard import LINK_LOSS_S
+from sprayplan.vehicle.procedures import fly_plan
+from sprayplan.vehicle.tracking import TRACKING_GRACE_S
 from tests.conftest import MISSIONS
 from tests.vehicle.fake import FakeVehicle, VirtualTimeLoop, run_virtual
 
 MISSION = MISSIONS / "geodetic.yaml"  # 10 spray legs, 161 s
+#: The fingerprint the flights here log for their plan.
+PLAN_SHA = "test-plan"
 
 
 @cache
-def _planned() -> tuple[MissionSpec, Any, FlightSchedule]:
+def _plan() -> Plan:
     spec = load_mission(MISSION)
-    flight = dataclasses.replace(spec.flight, end="land", autopilot="px4", mode="offboard")
-    spec = dataclasses.replace(spec, flight=flight)
-    plan = plan_coverage(spec)
-    return spec, plan, build_schedule(spec, plan_flight_path(plan))
+    spec = dataclasses.replace(spec, flight=dataclasses.replace(spec.flight, end="land"))
+    return plan_mission(spec, autopilot="px4", mode="offboard")
+
+
+def _planned() -> tuple[MissionSpec, Plan, FlightSchedule]:
+    plan = _plan()
+    return plan.spec, plan, plan.schedule
 
 
 def _spec(**flight: Any) -> MissionSpec:
@@ -45,16 +49,27 @@ def _spec(**flight: Any) -> MissionSpec:
 
 
 def fly(
-    tmp_path: Path, vehicle: FakeVehicle, mode: str = "offboard"
+    tmp_path: Path, vehicle: FakeVehicle, mode: str = "offboard", plan: Plan | None = None
 ) -> tuple[list[dict[str, Any]], BaseException | None]:
     """Fly the plan on ``vehicle`` on virtual time; the events and the error, if any."""
-    _, plan, schedule = _planned()
+    plan = plan or _plan()
     loop = VirtualTimeLoop()
     log = FlightLog(tmp_path / "flight", clock=loop.time)
-    mission = mission_items(plan) if mode == "mission" else None
+    mission = plan.mission if mode == "mission" else None
     error: BaseException | None = None
     try:
-        run_virtual(loop, fly_plan(vehicle, vehicle.spec, schedule, mission, log, ardupilot=False))
+        run_virtual(
+            loop,
+            fly_plan(
+                vehicle,
+                vehicle.spec,
+                plan.schedule,
+                mission,
+                log,
+                plan_sha256=PLAN_SHA,
+                first_leg=plan.first_leg,
+            ),
+        )
     except VehicleError as exc:
         error = exc
     finally:
@@ -307,8 +322,9 @@ def test_a_mission_flight_cut_short_resumes_from_its_first_unfinished_leg(
 ) -> None:
     """The link drops at item 30: legs whose spray-off item was passed are logged done,
     the status line counts them, and ``--resume`` reads the log to continue after them."""
-    from sprayplan.resume import first_unfinished, read_progress
-    from sprayplan.vehicle.mission_flight import fly_mission, raw_items, spray_off_items
+    from sprayplan.flight.resume import first_unfinished
+    from sprayplan.vehicle.log import read_progress
+    from sprayplan.vehicle.mission_mode import fly_mission, raw_items, spray_off_items
 
     spec, plan, schedule = _planned()
     vehicle = FakeVehicle(spec)
@@ -325,7 +341,8 @@ def test_a_mission_flight_cut_short_resumes_from_its_first_unfinished_leg(
     log = FlightLog(tmp_path / "flight", clock=loop.time)
     log.event("plan", sha256="abc", legs=len(schedule.spray_intervals_s), first_leg=1)
     shown: list[str] = []
-    mission = mission_items(plan)
+    mission = plan.mission
+    assert mission is not None
     legs = len(schedule.spray_intervals_s)
     with pytest.raises(VehicleError, match="link lost"):
         run_virtual(loop, fly_mission(vehicle, spec, mission, log, 1.0, 1, legs, shown.append))
@@ -335,7 +352,7 @@ def test_a_mission_flight_cut_short_resumes_from_its_first_unfinished_leg(
     assert 0 < passed < legs
     progress = read_progress(tmp_path / "flight")
     assert progress.done == frozenset(range(1, passed + 1))
-    assert first_unfinished(progress, "abc", tmp_path / "flight") == passed + 1
+    assert first_unfinished(progress, "abc") == passed + 1
     assert f"legs done {passed} of {legs}" in shown[-1]
     assert vehicle.spray[-1][1] == actuator_value(spec, 0.0)  # off on the way out
 
@@ -355,18 +372,124 @@ def test_unacknowledged_start_commands_are_sent_again_and_refusals_explained(
     events, error = fly(tmp_path / "refused", refusing)
     assert isinstance(error, VehicleError)
     assert "refused arming: Arming denied: Preflight Fail: baro" in str(error)
+    assert error.step == "arming" and error.reason == "Arming denied: Preflight Fail: baro"
+    refused = next(e for e in events if e["event"] == "refused")
+    assert refused["statustext"] == "Arming denied: Preflight Fail: baro"
+    order = kinds(events)
+    assert order.index("aborted") < order.index("spray")  # still off first
     assert refusing.names().count("arm:refused") == 1  # a refusal is not asked again
     assert "takeoff" not in refusing.names() and "start_offboard" not in refusing.names()
 
 
 def test_an_ardupilot_flight_asks_for_its_telemetry_and_sprays_in_pwm(tmp_path: Path) -> None:
-    spec, _, schedule = _planned()
+    spec = _spec(autopilot="ardupilot")
     vehicle = FakeVehicle(spec)
-    loop = VirtualTimeLoop()
-    log = FlightLog(tmp_path / "flight", clock=loop.time)
-    run_virtual(loop, fly_plan(vehicle, spec, schedule, None, log, ardupilot=True))
-    log.finish()
+    _, error = fly(tmp_path, vehicle)
+    assert error is None
     assert vehicle.names()[0] == "request_streams"  # before anything else is asked
     values = {v for _, v in vehicle.spray}
     assert values == {1000.0, 2000.0}  # servo PWM: off and full
     assert vehicle.spray[-1][1] == 1000.0
+
+
+def fly_until(
+    tmp_path: Path, vehicle: FakeVehicle, cancel_at_s: float, plan: Plan | None = None
+) -> list[dict[str, Any]]:
+    """Fly on virtual time and cancel the flight at ``cancel_at_s`` (loop time), as Ctrl-C
+    does under ``asyncio.run``; the events."""
+    import asyncio
+
+    plan = plan or _plan()
+    loop = VirtualTimeLoop()
+    log = FlightLog(tmp_path / "flight", clock=loop.time)
+    flight = loop.create_task(
+        fly_plan(
+            vehicle,
+            vehicle.spec,
+            plan.schedule,
+            None,
+            log,
+            plan_sha256=PLAN_SHA,
+            first_leg=plan.first_leg,
+        )
+    )
+    loop.call_at(cancel_at_s, flight.cancel)
+    try:
+        with pytest.raises(asyncio.CancelledError):
+            run_virtual(loop, flight)
+    finally:
+        log.finish()
+    return log.events
+
+
+def test_ctrl_c_while_spraying_turns_the_spray_off_first_and_lands(tmp_path: Path) -> None:
+    spec, _, _ = _planned()
+    vehicle = FakeVehicle(spec)
+    events = fly_until(tmp_path, vehicle, _mid_leg(2))
+    order = kinds(events)
+    aborted = order.index("aborted")
+    assert next(e for e in events if e["event"] == "aborted")["why"] == "interrupted"
+    assert order[aborted + 1] == "spray"  # spray off before anything else
+    assert next(e for e in events[aborted:] if e["event"] == "spray")["was_on"] is True
+    assert order.index("offboard_stop") < order.index("end_land") < order.index("disarmed")
+    assert vehicle.spray[-1][1] == actuator_value(spec, 0.0)
+    # the stream lived until offboard was left
+    stop_t = next(t for t, name, _ in vehicle.calls if name == "stop_offboard")
+    assert max(t for t, _ in vehicle.setpoints) >= stop_t - 0.1
+
+
+def test_an_interrupted_flight_resumes_with_the_legs_left(tmp_path: Path) -> None:
+    """Interrupted after a few legs; the resumed flight (a fresh vehicle at home) transits
+    to the first unfinished leg and sprays exactly the legs left, keeping their numbers; a
+    log whose legs are all done cannot be resumed."""
+    from sprayplan.errors import MissionError
+    from sprayplan.pipeline import resume_plan
+    from sprayplan.vehicle.log import read_progress
+
+    spec, plan, schedule = _planned()
+    legs = len(schedule.spray_intervals_s)
+    first = tmp_path / "first"
+    fly_until(first, FakeVehicle(spec), _nominal_sprays()[3][1] + 0.5)
+    progress = read_progress(first / "flight")
+    assert progress.done == frozenset(range(1, 5))
+    assert progress.plan_sha256 == PLAN_SHA
+    resumed = resume_plan(plan, progress, PLAN_SHA)
+    assert resumed.first_leg == 5
+    assert len(resumed.schedule.spray_intervals_s) == legs - 4
+    vehicle = FakeVehicle(spec)
+    events, error = fly(tmp_path / "again", vehicle, plan=resumed)
+    assert error is None
+    plan_event = next(e for e in events if e["event"] == "plan")
+    assert plan_event["first_leg"] == 5 and plan_event["legs"] == legs
+    assert [e["leg"] for e in events if e["event"] == "leg_done"] == list(range(5, legs + 1))
+    # the liquid went down for about as long as the remaining legs take
+    sprayed = sum(b - a for a, b in spray_on_intervals(vehicle, spec))
+    left = float(np.sum(np.diff(schedule.spray_intervals_s[4:], axis=1)))
+    assert sprayed == pytest.approx(left, rel=0.05)
+    with pytest.raises(MissionError, match="already done"):
+        resume_plan(plan, read_progress(tmp_path / "again" / "flight"), PLAN_SHA)
+    with pytest.raises(MissionError, match="different plan"):
+        resume_plan(plan, progress, "another plan")
+
+
+def test_a_refused_spray_off_is_sent_again_with_pauses_then_the_vehicle_comes_down(
+    tmp_path: Path,
+) -> None:
+    """The autopilot refuses every spray command (the output is a motor's): the flight
+    aborts, spray off is sent three times in all (the first re-send at once, then after a
+    pause), not back to back for minutes, and the vehicle still lands."""
+    from sprayplan.vehicle.acks import REFUSED_ATTEMPTS, REFUSED_PAUSE_S
+
+    spec, _, _ = _planned()
+    text = "ServoRelayEvent: Channel 1 is already in use"
+    vehicle = FakeVehicle(spec, refuse={"set_actuator": text})
+    events, error = fly(tmp_path, vehicle)
+    assert isinstance(error, VehicleError)
+    aborted = next(e["t_s"] for e in events if e["event"] == "aborted")
+    offs = [t for t, name, args in vehicle.calls if name == "set_actuator:refused" and t >= aborted]
+    assert len(offs) == REFUSED_ATTEMPTS
+    gaps = np.diff(offs)
+    assert gaps[0] < 0.1 and all(g >= REFUSED_PAUSE_S for g in gaps[1:])
+    order = kinds(events)
+    assert order.count("spray_off_refused") == REFUSED_ATTEMPTS and "spray_off_failed" in order
+    assert "end_land" in order and order[-1] == "disarmed"

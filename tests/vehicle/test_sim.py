@@ -20,7 +20,8 @@ from sprayplan.vehicle.sim import (
     running,
     udp_link,
 )
-from sprayplan.vehicle.sim.autopilot import PX4_HOLD, PX4_LAND, PX4_OFFBOARD, TRUTH_HEADER
+from sprayplan.vehicle.sim.autopilot import TRUTH_HEADER
+from sprayplan.vehicle.sim.modes import PX4_HOLD, PX4_LAND, PX4_OFFBOARD
 
 
 async def request_streams(tel: Any) -> None:
@@ -376,7 +377,7 @@ def test_low_battery_returns_home_and_lands() -> None:
     run_for(sim, 5.0)
     sim.target = None
     sim.body.position_m[:2] = [20.0, 5.0]  # somewhere out in the field
-    sim._hold_here()
+    sim.hold_here()
     run_for(sim, 40.0)
     assert any("Low battery" in m.text for m in link.of("STATUSTEXT"))
     assert sim.landed and math.hypot(*sim.body.position_m[:2]) < 0.5

@@ -19,21 +19,17 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-from sprayplan.asflown import score, truth_in_mission_frame
-from sprayplan.commands.plan import add_resume_argument, prepare, with_autopilot
+from sprayplan.commands.common import add_resume_argument, live_status, prepare, to_fly
 from sprayplan.commands.sim import parse_faults
-from sprayplan.coverage import CoveragePlan
-from sprayplan.io import write_bytes_atomic, write_json_atomic
-from sprayplan.mission.model import MissionSpec
-from sprayplan.mission_items import mission_items
-from sprayplan.output.numbers import clean
-from sprayplan.output.plot import asflown_figure_png
-from sprayplan.resume import plan_sha256, resume_for
-from sprayplan.setpoints import FlightSchedule
-from sprayplan.vehicle.flight import fly_plan
-from sprayplan.vehicle.flight_log import FlightLog, log_folder
+from sprayplan.files import write_bytes_atomic, write_json_atomic
+from sprayplan.flight.asflown import score, truth_in_mission_frame
+from sprayplan.pipeline import Plan
+from sprayplan.rounding import clean
+from sprayplan.vehicle.log import FlightLog, log_folder
 from sprayplan.vehicle.mavsdk_link import connected
-from sprayplan.vehicle.sim import SimAutopilot, SimConfig, free_udp_port, running, udp_link
+from sprayplan.vehicle.procedures import fly_plan
+from sprayplan.vehicle.sim import SimAutopilot, free_udp_port, running, udp_link
+from sprayplan.vehicle.sim.config import config_for
 
 HELP = "plan a mission and fly it against the built-in simulated autopilot, then score it"
 
@@ -51,48 +47,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_resume_argument(parser)
 
 
-def sim_config(spec: MissionSpec, flavor: str, faults: str) -> SimConfig:
-    lon, lat = spec.frame.to_geodetic([spec.home_m])[0]
-    return SimConfig(
-        flavor=flavor,  # type: ignore[arg-type]
-        home_lat_deg=float(lat),
-        home_lon_deg=float(lon),
-        home_alt_amsl_m=spec.frame.alt_amsl_m,
-        spray_actuator=spec.spray.actuator,
-        spray_on_value=spec.spray.on_value,
-        spray_off_value=spec.spray.off_value,
-        nozzle_latency_s=spec.spray.latency_s,
-        faults=parse_faults(faults),
-    )
-
-
-async def _fly(
-    plan: CoveragePlan,
-    schedule: FlightSchedule,
-    sim: SimAutopilot,
-    port: int,
-    out: Path,
-    speedup: float,
-    mode: str,
-    plan_sha256: str | None = None,
-    first_leg: int = 1,
+async def fly_against(
+    sim: SimAutopilot, port: int, plan: Plan, out: Path, speedup: float, plan_sha256: str
 ) -> None:
-    spec = plan.spec
+    """Fly ``plan`` through MAVSDK against ``sim`` (sending to ``port``); the log goes to
+    the first free flight folder in ``out``, whatever happens."""
     log = FlightLog(log_folder(out))
     try:
         async with connected(f"udpin://127.0.0.1:{port}", timeout_s=15) as vehicle:
-            await fly_plan(
-                vehicle,
-                spec,
-                schedule,
-                mission_items(plan) if mode == "mission" else None,
-                log,
-                ardupilot=sim.config.flavor == "ardupilot",
-                speedup=speedup,
-                vehicle_clock=lambda: sim.t_s,
-                plan_sha256=plan_sha256,
-                first_leg=first_leg,
-            )
+            with live_status() as status:
+                await fly_plan(
+                    vehicle,
+                    plan.spec,
+                    plan.schedule,
+                    plan.mission if plan.spec.flight.mode == "mission" else None,
+                    log,
+                    speedup=speedup,
+                    vehicle_clock=lambda: sim.t_s,
+                    plan_sha256=plan_sha256,
+                    first_leg=plan.first_leg,
+                    status=status,
+                )
     finally:
         log.finish()
 
@@ -100,32 +75,31 @@ async def _fly(
 def run(args: argparse.Namespace) -> int:
     out: Path = args.out or Path("out") / f"{args.mission.stem}-dryrun"
     console = Console(stderr=True)
-    ready = prepare(args.mission, out, plot=not args.no_plot)
-    spec, plan, path, schedule = ready.spec, ready.plan, ready.path, ready.schedule
-    sha = plan_sha256(out / "plan.json")
-    flight = resume_for(plan, path, schedule, sha, args.resume)
-    plan, path, schedule, first_leg = flight.plan, flight.path, flight.schedule, flight.first_leg
-    flavor = args.flavor or spec.flight.autopilot
-    plan = with_autopilot(plan, flavor)  # mission items and spray commands for that autopilot
+    faults = parse_faults(args.faults)
+    ready = prepare(args.mission, out, autopilot=args.flavor, mode=args.mode, plot=not args.no_plot)
+    plan = to_fly(ready, args.resume)
+    spec = plan.spec
+    flavor = spec.flight.autopilot
     port = free_udp_port()
-    sim = SimAutopilot(sim_config(spec, flavor, args.faults), udp_link(f"udpout:127.0.0.1:{port}"))
+    sim = SimAutopilot(config_for(spec, flavor, faults), udp_link(f"udpout:127.0.0.1:{port}"))
     console.print(
         f"dry run: {spec.name} on the simulated {flavor} autopilot at {args.speedup:g}x "
-        f"(planned flight {schedule.duration_s:.0f} s"
-        + (f", from spray leg {first_leg})" if first_leg > 1 else ")"),
+        f"(planned flight {plan.schedule.duration_s:.0f} s"
+        + (f", from spray leg {plan.first_leg})" if plan.first_leg > 1 else ")"),
         highlight=False,
     )
     try:
         with running(sim, args.speedup):
-            mode = args.mode or spec.flight.mode
-            asyncio.run(_fly(plan, schedule, sim, port, out, args.speedup, mode, sha, first_leg))
+            asyncio.run(fly_against(sim, port, plan, out, args.speedup, ready.written.sha256))
     finally:
         sim.write_truth(out / "truth.csv")
     truth = truth_in_mission_frame(sim.truth_array(), spec.home_m)
-    result = score(plan, path, schedule, truth)
+    result = score(plan.coverage, plan.path, plan.schedule, truth)
     write_json_atomic(out / "asflown.json", clean(result))
     if not args.no_plot:
-        write_bytes_atomic(out / "asflown.png", asflown_figure_png(plan, path, truth))
+        from sprayplan.output.plot import asflown_figure_png
+
+        write_bytes_atomic(out / "asflown.png", asflown_figure_png(plan.coverage, plan.path, truth))
     Console().print(_table(spec.name, out, result))
     return 0
 

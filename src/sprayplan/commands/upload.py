@@ -15,12 +15,10 @@ from pathlib import Path
 
 from rich.console import Console
 
-from sprayplan.commands.plan import prepare_flight, with_autopilot
-from sprayplan.mission_items import mission_items
-from sprayplan.resume import plan_sha256
-from sprayplan.vehicle.flight_log import FlightLog, log_folder
+from sprayplan.commands.common import prepare_flight
+from sprayplan.vehicle.log import FlightLog, log_folder
 from sprayplan.vehicle.mavsdk_link import connected
-from sprayplan.vehicle.mission_flight import upload_only
+from sprayplan.vehicle.mission_mode import upload_only
 
 HELP = "upload a mission's items (spray commands included) and verify them, without flying"
 
@@ -36,17 +34,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     out: Path = args.out or Path("out") / f"{args.mission.stem}-upload"
-    ready = prepare_flight(args.mission, out / "plan")
-    plan = with_autopilot(ready.plan, args.autopilot)
+    ready = prepare_flight(args.mission, out / "plan", args.autopilot, "mission")
+    plan = ready.plan
     spec = plan.spec
-    mission = mission_items(plan)
+    mission = plan.mission
+    assert mission is not None  # a mission-mode plan has its items, or planning raised
     url = args.connect or spec.flight.connection
     console = Console(stderr=True)
     folder = log_folder(out)
 
     async def go() -> int:
         log = FlightLog(folder)
-        log.event("plan", sha256=plan_sha256(out / "plan" / "plan.json"), upload_only=True)
+        log.event("plan", sha256=ready.written.sha256, upload_only=True)
         try:
             console.print(f"connecting to {url} ...", highlight=False)
             async with connected(url) as vehicle:

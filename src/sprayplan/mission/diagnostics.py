@@ -17,6 +17,7 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 
 from sprayplan.errors import Problem, Severity
+from sprayplan.files import InputFileError, read_text
 from sprayplan.mission.source import KeyPath, SourceMap, format_path
 
 
@@ -52,15 +53,13 @@ class Diagnostics:
 
 
 def read_input(diag: Diagnostics, path: Path, named_by: str, kind: str) -> str | None:
-    """The UTF-8 text of an input file, or None with the reason recorded."""
+    """The UTF-8 text of an input file, or None with the reason recorded (a missing file
+    says which key named it)."""
     try:
-        return path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        diag.add(path, None, (), f"file not found; check {named_by}")
-    except IsADirectoryError:
-        diag.add(path, None, (), f"is a folder; give the {kind} file")
-    except (OSError, UnicodeDecodeError) as exc:
-        diag.add(path, None, (), f"cannot be read ({exc}); save it as UTF-8 {kind}")
+        return read_text(path, kind)
+    except InputFileError as exc:
+        why = str(exc)
+        diag.add(path, None, (), f"{why}; check {named_by}" if why == "file not found" else why)
     return None
 
 

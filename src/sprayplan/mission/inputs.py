@@ -7,18 +7,17 @@ paths) rather than against the mission file that names them.
 from __future__ import annotations
 
 import csv
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import numpy.typing as npt
 
+from sprayplan.arrays import FloatArray, IntArray
+from sprayplan.errors import MissionError
+from sprayplan.files import parse_json
 from sprayplan.mission.diagnostics import Diagnostics, read_input
 from sprayplan.mission.source import KeyPath, SourceMap, json_source_map
-
-FloatArray = npt.NDArray[np.float64]
 
 _EAST = {"x", "east", "east_m", "e"}
 _NORTH = {"y", "north", "north_m", "n"}
@@ -32,7 +31,7 @@ class PointsTable:
 
     points: FloatArray
     geodetic: bool
-    rows: npt.NDArray[np.int64]  # 1-based line number of each point, for messages
+    rows: IntArray  # 1-based line number of each point, for messages
 
 
 def read_points_csv(path: Path, geodetic_default: bool, diag: Diagnostics) -> PointsTable | None:
@@ -154,9 +153,9 @@ def read_geojson(path: Path, diag: Diagnostics) -> GeoFeatures | None:
     if text is None:
         return None
     try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        diag.add(path, None, (), f"not valid JSON ({exc.msg}); re-export it", line=exc.lineno)
+        data = parse_json(text, path, "", "re-export it")
+    except MissionError as exc:
+        diag.problems.extend(exc.problems)
         return None
     source = json_source_map(text)
     if not isinstance(data, dict) or data.get("type") != "FeatureCollection":

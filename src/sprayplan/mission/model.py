@@ -11,7 +11,7 @@ import numpy.typing as npt
 from shapely.geometry import Polygon
 
 from sprayplan.errors import Problem
-from sprayplan.geo import LocalFrame
+from sprayplan.geometry.frame import LocalFrame
 from sprayplan.mission.schema import FlightConfig, PlanningConfig, SprayConfig, VehicleSpec
 
 

@@ -1,1 +1,2 @@
-"""What ``sprayplan plan`` writes: plan.json, plan.geojson, report.json and plan.png."""
+"""Files and pictures of a plan: plan.json, plan.geojson, setpoints.csv, the autopilot's
+mission files, report.json and the plots; :func:`~.plan_folder.write_plan` writes them all."""

@@ -8,7 +8,6 @@ pieces carry ``spray`` and their mean ``speed_m_s``.
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -17,11 +16,10 @@ from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 from shapely.geometry.polygon import orient
 
-from sprayplan.coverage import CoveragePlan
-from sprayplan.flight_path import FlightPath
-from sprayplan.geo import LocalFrame
-from sprayplan.io import write_json_atomic
-from sprayplan.output.numbers import DEGREE_DECIMALS, num, xy
+from sprayplan.flight.path import FlightPath
+from sprayplan.geometry.frame import LocalFrame
+from sprayplan.planning.coverage import CoveragePlan
+from sprayplan.rounding import DEGREE_DECIMALS, num, xy
 
 
 def _ll(frame: LocalFrame, points: Any) -> list[list[float]]:
@@ -112,7 +110,3 @@ def plan_geojson(plan: CoveragePlan, path: FlightPath | None = None) -> dict[str
     if path is not None:
         feats += _trajectory_features(frame, path)
     return {"type": "FeatureCollection", "features": [f for f in feats if f is not None]}
-
-
-def write_plan_geojson(plan: CoveragePlan, file: Path, path: FlightPath | None = None) -> None:
-    write_json_atomic(file, plan_geojson(plan, path))

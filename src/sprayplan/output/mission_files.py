@@ -1,6 +1,6 @@
 """mission.plan (QGroundControl) and mission.waypoints (QGC WPL 110) for mission mode.
 
-Both carry the items of :mod:`sprayplan.mission_items`; the .plan also carries the field
+Both carry the items of :mod:`sprayplan.flight.mavlink_items`; the .plan also carries the field
 as an inclusion geofence and each obstacle as an exclusion fence. Formats as QGC and
 MAVSDK read them (see the vehicle facts): .plan params are [p1..p4, lat, lon, alt] with
 null for unused; WPL lines are 12 TAB-separated fields with line 0 the home position, LF
@@ -9,27 +9,21 @@ line endings and ``nan`` in unused slots.
 
 from __future__ import annotations
 
-import math
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from shapely.geometry.polygon import orient
 
-from sprayplan.coverage import CoveragePlan
-from sprayplan.io import write_json_atomic, write_text_atomic
-from sprayplan.mission_items import FRAME_GLOBAL, NAV_WAYPOINT, MissionPlan
+from sprayplan.flight.mavlink_ids import FRAME_GLOBAL, NAV_WAYPOINT
+from sprayplan.flight.mavlink_items import MissionPlan
+from sprayplan.mission.model import MissionSpec
+from sprayplan.rounding import param, param_text
 
 FIRMWARE = {"px4": 12, "ardupilot": 3}
 VEHICLE_MULTIROTOR = 2
 
 
-def _num(x: float) -> float | None:
-    return None if math.isnan(x) else round(float(x), 9)
-
-
-def qgc_plan(plan: CoveragePlan, mission: MissionPlan) -> dict[str, Any]:
-    spec = plan.spec
+def qgc_plan(spec: MissionSpec, mission: MissionPlan) -> dict[str, Any]:
     items = []
     for k, it in enumerate(mission.items):
         pos = [round(it.lat_deg, 9), round(it.lon_deg, 9), round(it.alt_m, 3)]
@@ -38,7 +32,7 @@ def qgc_plan(plan: CoveragePlan, mission: MissionPlan) -> dict[str, Any]:
                 "type": "SimpleItem",
                 "command": it.command,
                 "frame": it.frame,
-                "params": [*(_num(p) for p in it.params), *(pos if it.is_nav else [0, 0, 0])],
+                "params": [*(param(p) for p in it.params), *(pos if it.is_nav else [0, 0, 0])],
                 "autoContinue": True,
                 "doJumpId": k + 1,
                 "AMSLAltAboveTerrain": None,
@@ -89,10 +83,6 @@ def qgc_plan(plan: CoveragePlan, mission: MissionPlan) -> dict[str, Any]:
     }
 
 
-def _wpl_value(x: float) -> str:
-    return "nan" if math.isnan(x) else f"{x:.8f}".rstrip("0").rstrip(".") or "0"
-
-
 def wpl_text(mission: MissionPlan) -> str:
     home = "\t".join(
         [
@@ -122,14 +112,9 @@ def wpl_text(mission: MissionPlan) -> str:
             "0",
             str(it.frame),
             str(it.command),
-            *(_wpl_value(p) for p in it.params),
+            *(param_text(p) for p in it.params),
             *pos,
             "1",
         ]
         lines.append("\t".join(fields))
     return "\n".join(lines) + "\n"
-
-
-def write_mission_files(plan: CoveragePlan, mission: MissionPlan, out: Path) -> None:
-    write_json_atomic(out / "mission.plan", qgc_plan(plan, mission))
-    write_text_atomic(out / "mission.waypoints", wpl_text(mission))

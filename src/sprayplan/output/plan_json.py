@@ -9,7 +9,6 @@ gives identical bytes (planning_time_s lives in report.json).
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -17,13 +16,12 @@ import shapely
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
-from sprayplan import __version__
-from sprayplan.coverage import CoveragePlan
-from sprayplan.flight_path import FlightPath
-from sprayplan.io import write_json_atomic
-from sprayplan.output.numbers import num, xy
-from sprayplan.regions import corridor_reach_m
-from sprayplan.setpoints import CSV_HEADER, FlightSchedule
+from sprayplan.flight.path import FlightPath
+from sprayplan.flight.schedule import CSV_HEADER, FlightSchedule
+from sprayplan.geometry.corridor import corridor_reach_m
+from sprayplan.planning.coverage import CoveragePlan
+from sprayplan.rounding import num, xy
+from sprayplan.version import __version__
 
 FORMAT = "sprayplan-plan"
 VERSION = 1
@@ -63,16 +61,7 @@ def trajectory_document(path: FlightPath) -> dict[str, Any]:
 
 
 def setpoints_document(schedule: FlightSchedule, rate_hz: float) -> dict[str, Any]:
-    data = np.column_stack(
-        [
-            schedule.t_s,
-            schedule.position_ned_m,
-            schedule.velocity_ned_m_s,
-            schedule.accel_ned_m_s2,
-            schedule.yaw_deg,
-            schedule.spray,
-        ]
-    )
+    data = schedule.table()
     return {
         "frame": "local NED metres about the origin",
         "rate_hz": rate_hz,
@@ -167,12 +156,3 @@ def plan_document(
             else None
         ),
     }
-
-
-def write_plan_json(
-    plan: CoveragePlan,
-    file: Path,
-    path: FlightPath | None = None,
-    schedule: FlightSchedule | None = None,
-) -> None:
-    write_json_atomic(file, plan_document(plan, path, schedule))

@@ -5,7 +5,6 @@ against time, with the limits)."""
 from __future__ import annotations
 
 import io
-from pathlib import Path
 
 import matplotlib
 
@@ -21,12 +20,11 @@ from matplotlib.path import Path as MplPath
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
-from sprayplan.coverage import CoveragePlan
-from sprayplan.flight_path import FlightPath
-from sprayplan.footprint import footprint_of, track_pieces
-from sprayplan.io import write_bytes_atomic
+from sprayplan.flight.footprint_report import track_footprint, track_pieces
+from sprayplan.flight.path import FlightPath
+from sprayplan.flight.schedule import FlightSchedule, spray_intervals
 from sprayplan.mission.model import MissionSpec
-from sprayplan.setpoints import FlightSchedule, spray_intervals
+from sprayplan.planning.coverage import CoveragePlan
 
 
 def _png(fig: Figure) -> bytes:
@@ -72,7 +70,7 @@ def plan_figure_png(plan: CoveragePlan, path: FlightPath | None = None) -> bytes
         _patch(ax, p.polygon, facecolor="#cde8c4", edgecolor="#4c8a3f", lw=0.6, alpha=0.9)
     if path is not None:  # what the flown footprint covers (radius spray_radius_m)
         lines = track_pieces(path.trajectory, spray_intervals(path), spec.vehicle.max_speed_m_s)
-        covered = footprint_of(lines, spec.vehicle.spray_radius_m)
+        covered = track_footprint(lines, spec.vehicle.spray_radius_m)
         _patch(ax, covered, facecolor="#8fd3c8", edgecolor="none", alpha=0.35)
     for u in plan.unsprayable:
         _patch(ax, u.geometry, facecolor="#f2b8b5", edgecolor="#b3261e", lw=0.5, hatch="///")
@@ -114,10 +112,6 @@ def plan_figure_png(plan: CoveragePlan, path: FlightPath | None = None) -> bytes
     return _png(fig)
 
 
-def write_plan_png(plan: CoveragePlan, file: Path, path: FlightPath | None = None) -> None:
-    write_bytes_atomic(file, plan_figure_png(plan, path))
-
-
 def profile_figure_png(spec: MissionSpec, schedule: FlightSchedule) -> bytes:
     """Speed, acceleration and spray against time, with the limits drawn."""
     v = spec.vehicle
@@ -147,10 +141,6 @@ def profile_figure_png(spec: MissionSpec, schedule: FlightSchedule) -> bytes:
     return _png(fig)
 
 
-def write_profile_png(spec: MissionSpec, schedule: FlightSchedule, file: Path) -> None:
-    write_bytes_atomic(file, profile_figure_png(spec, schedule))
-
-
 def asflown_figure_png(plan: CoveragePlan, path: FlightPath, truth_mission: np.ndarray) -> bytes:
     """Planned trajectory against the true track, with the area the true spray covered."""
     spec = plan.spec
@@ -167,7 +157,7 @@ def asflown_figure_png(plan: CoveragePlan, path: FlightPath, truth_mission: np.n
     lines = [xy[a:b] for a, b in zip(edges[0::2], edges[1::2], strict=True) if b > a]
     _patch(
         ax,
-        footprint_of(lines, spec.vehicle.spray_radius_m),
+        track_footprint(lines, spec.vehicle.spray_radius_m),
         facecolor="#8fd3c8",
         edgecolor="none",
         alpha=0.45,

@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import Any
 
-from sprayplan.coverage import CoveragePlan, PlanChecks
-from sprayplan.flight_path import FlightPath
-from sprayplan.io import write_json_atomic
-from sprayplan.output.numbers import clean
+from sprayplan.flight.footprint_report import flight_summary
+from sprayplan.flight.path import FlightPath
+from sprayplan.geometry.corridor import corridor_reach_m
 from sprayplan.output.plan_json import polygons
-from sprayplan.regions import corridor_reach_m
+from sprayplan.pipeline import Plan
+from sprayplan.planning.coverage import CoveragePlan, PlanChecks
+from sprayplan.rounding import clean
 
 
 def spray_length_lower_bound_m(area_m2: float, r_m: float, stretches: int) -> float:
@@ -124,13 +124,19 @@ def report_document(
     return doc
 
 
-def write_report(
-    plan: CoveragePlan,
-    checks: PlanChecks,
-    file: Path,
-    path: FlightPath | None = None,
-    flight: dict[str, Any] | None = None,
-) -> dict[str, Any]:
-    doc = report_document(plan, checks, path, flight)
-    write_json_atomic(file, doc)
-    return doc
+def mission_export(plan: Plan) -> dict[str, Any]:
+    """Whether mission.plan and mission.waypoints were written, and if not, why."""
+    if plan.mission is None:
+        return {"written": False, "why": plan.mission_problem}
+    return {
+        "written": True,
+        "items": len(plan.mission.items),
+        "stored_items": plan.mission.stored_items,
+    }
+
+
+def plan_report(plan: Plan) -> dict[str, Any]:
+    """report.json of a checked plan: the plan's figures and its flown footprint's."""
+    flight = flight_summary(plan.spec, plan.path, plan.schedule, plan.footprint)
+    flight["mission_export"] = mission_export(plan)
+    return report_document(plan.coverage, plan.checks, plan.path, flight)

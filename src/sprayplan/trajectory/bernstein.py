@@ -19,9 +19,8 @@ import math
 from functools import cache
 
 import numpy as np
-import numpy.typing as npt
 
-FloatArray = npt.NDArray[np.float64]
+from sprayplan.arrays import FloatArray
 
 DEGREE = 7
 NCP = DEGREE + 1
@@ -150,3 +149,9 @@ def squared_norm_poly(cp: FloatArray) -> FloatArray:
         for i in range(n + 1):
             out[:, i : i + n + 1] += c[:, i : i + 1] * c
     return out
+
+
+def continuity_scales(t_a: FloatArray, t_b: FloatArray, r: int) -> tuple[FloatArray, FloatArray]:
+    """Row factors (m / T_a)^r, (m / T_b)^r with m = min(T_a, T_b): entries stay <= 1."""
+    m = np.minimum(t_a, t_b)
+    return (m / t_a) ** r, (m / t_b) ** r

@@ -23,10 +23,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import numpy.typing as npt
 
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
+from sprayplan.arrays import FloatArray, IntArray
 
 #: Longest piece the profile asks for (s): sets how many intermediate waypoints a leg gets.
 MAX_PIECE_S = 3.0

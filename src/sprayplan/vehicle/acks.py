@@ -15,8 +15,8 @@ from typing import Any, TypeVar
 
 from sprayplan.errors import VehicleError
 from sprayplan.mission.model import MissionSpec
-from sprayplan.vehicle.flight_log import FlightLog, now_s
 from sprayplan.vehicle.interface import CommandTimeoutError, Vehicle
+from sprayplan.vehicle.log import FlightLog, now_s
 
 T = TypeVar("T")
 
@@ -28,6 +28,10 @@ END_ATTEMPTS = 6
 COMMAND_ATTEMPTS = 3
 #: How long (vehicle seconds) the abort keeps repeating spray off while the link is down.
 SPRAY_OFF_PATIENCE_S = 300.0
+#: A refused spray-off is sent this many times in all, pausing this long (loop seconds)
+#: between the later attempts.
+REFUSED_ATTEMPTS = 3
+REFUSED_PAUSE_S = 0.5
 #: How long (wall seconds) MAVSDK keeps re-sending an unacknowledged command.
 COMMAND_RETRY_WINDOW_S = 2.0
 #: How long (wall seconds) a refusal waits for the autopilot's STATUSTEXT saying why.
@@ -69,20 +73,35 @@ async def spray_off_until_acked(
     clock: Callable[[], float],
     was_on: bool,
 ) -> bool:
-    """Spray off, repeated until acknowledged (a lost link: as soon as it is back) or
-    :data:`SPRAY_OFF_PATIENCE_S` runs out; the first thing every exit path does. True when
-    the vehicle acknowledged it."""
+    """Spray off, the first thing every exit path does; True when the vehicle acknowledged.
+
+    Unacknowledged (a lost link): sent again at once, and again until acknowledged, which
+    is as soon as the link is back, or until :data:`SPRAY_OFF_PATIENCE_S` (vehicle
+    seconds) runs out; each attempt already takes MAVSDK's retry window, so no pause is
+    added. Refused (the autopilot said no): sent again once at once, then after
+    :data:`REFUSED_PAUSE_S` pauses, :data:`REFUSED_ATTEMPTS` times in all, since a refusal
+    repeats itself and a burst of them helps nobody.
+    """
     patience_end = clock() + SPRAY_OFF_PATIENCE_S
+    refusals = 0
     while True:
         try:
             await vehicle.set_actuator(actuator, off_value)
             log.event("spray", fraction=0.0, value=off_value, was_on=was_on)
             return True
-        except Exception as exc:
+        except CommandTimeoutError as exc:
             if clock() > patience_end:
                 log.event("spray_off_failed", why=str(exc))
                 return False
             log.event("spray_off_retry", why=str(exc))
+        except Exception as exc:
+            refusals += 1
+            log.event("spray_off_refused", why=str(exc), attempt=refusals)
+            if refusals >= REFUSED_ATTEMPTS:
+                log.event("spray_off_failed", why=str(exc))
+                return False
+            if refusals > 1:  # the first re-send is at once
+                await asyncio.sleep(REFUSED_PAUSE_S)
 
 
 class SpraySender:
@@ -127,6 +146,7 @@ class SpraySender:
                     )
                     if attempt + 1 == SPRAY_ATTEMPTS:
                         self.failed = exc
+                        self.since = None  # the call is over: nothing is in flight
                         return
             # how long the ack took (vehicle seconds): a lossy link shows here as late spray
             ack_s = (now_s() - self.since) * self._speedup
@@ -155,7 +175,10 @@ async def explained(
     except CommandTimeoutError as exc:
         log.event("unacknowledged", command=what, attempts=attempts, why=str(exc))
         raise VehicleError(
-            f"{what}: no acknowledgement from the vehicle after {attempts} attempts; check the link"
+            f"{what}: no acknowledgement from the vehicle after {attempts} attempts; "
+            "check the link",
+            step=what,
+            result="TIMEOUT",
         ) from exc
     except Exception as exc:
         deadline = now_s() + REASON_WAIT_S
@@ -168,5 +191,21 @@ async def explained(
         raise VehicleError(
             f"the autopilot refused {what}: {reason}"
             if reason
-            else f"{what} failed ({exc}); the autopilot gave no reason"
+            else f"{what} failed ({exc}); the autopilot gave no reason",
+            step=what,
+            result=result_name(exc),
+            reason=reason,
         ) from exc
+
+
+def result_name(exc: BaseException) -> str:
+    """The result a failed command reports (MAVSDK's ``result`` enum name, e.g. DENIED)."""
+    result = getattr(exc, "result", None)
+    name = getattr(result, "name", None)
+    if isinstance(name, str):
+        return name
+    text = str(exc)
+    for word in ("DENIED", "FAILED", "UNSUPPORTED", "TEMPORARILY_REJECTED", "TIMEOUT"):
+        if word in text:
+            return word
+    return type(exc).__name__

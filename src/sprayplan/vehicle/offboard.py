@@ -8,8 +8,8 @@ early by the nozzle latency), then stop offboard and land, return or hold per
 ``flight.end``. Written against :class:`sprayplan.vehicle.interface.Vehicle`.
 
 Monitoring: while spraying, the vehicle's distance from the planned track must stay within
-``tracking_tolerance_m``. Beyond it for :data:`TRACKING_GRACE_S`, or at once beyond
-:data:`HARD_FACTOR` tolerances, the spray goes off and, with ``flight.on_tracking_loss:
+``tracking_tolerance_m`` (:mod:`sprayplan.vehicle.tracking` decides when it has not);
+when it has not, the spray goes off and, with ``flight.on_tracking_loss:
 refly`` (the default), the stretch is re-flown on the planned track
 (:mod:`sprayplan.vehicle.refly`) up to ``flight.refly_attempts`` times per leg; otherwise,
 or when the attempts are used up, the flight is aborted. No telemetry for
@@ -44,8 +44,8 @@ from typing import Any
 import numpy as np
 
 from sprayplan.errors import VehicleError
+from sprayplan.flight.schedule import FlightSchedule, SprayCommand
 from sprayplan.mission.model import MissionSpec
-from sprayplan.setpoints import FlightSchedule, SprayCommand
 from sprayplan.vehicle.acks import (
     COMMAND_RETRY_WINDOW_S,
     SpraySender,
@@ -54,22 +54,14 @@ from sprayplan.vehicle.acks import (
     spray_off_until_acked,
     until_acked,
 )
-from sprayplan.vehicle.flight_log import FlightLog, now_s, record_telemetry, stopped
 from sprayplan.vehicle.interface import Setpoint, Vehicle, first
+from sprayplan.vehicle.log import FlightLog, now_s, record_telemetry, stopped
 from sprayplan.vehicle.refly import Refly, Warp, plan_refly, warped_setpoint
+from sprayplan.vehicle.tracking import TrackingMonitor, cross_track_m
 from sprayplan.vehicle.waits import until_climbed, until_disarmed, until_healthy, within
 
-#: Off the planned track by more than the tracking tolerance for this long (plan seconds)
-#: while spraying is a tracking loss (shorter excursions are estimate noise)...
-TRACKING_GRACE_S = 1.0
-#: ... and off by more than this many tolerances (at least :data:`HARD_MARGIN_M` beyond
-#: it) is one at once: no noise goes that far, and every moment sprays off the strip.
-HARD_FACTOR = 2.0
-HARD_MARGIN_M = 0.25
 #: A progress line every this many setpoints.
 PROGRESS_EVERY = 10
-#: Setpoints either side of the current one that the cross-track check measures against.
-TRACK_WINDOW = 40
 #: No telemetry for this long (vehicle seconds) is a lost link.
 LINK_LOSS_S = 2.0
 #: Telemetry older than this (vehicle seconds) is not used for the cross-track check.
@@ -141,15 +133,32 @@ async def fly_offboard(
         log.event("aborted", why="interrupted")
         raise
     except Exception as exc:  # a refused command or a lost link
-        why = str(exc) or type(exc).__name__
-        log.event("aborted", why=why)
-        raise VehicleError(f"flight aborted: {why}") from exc
+        log.event("aborted", why=str(exc) or type(exc).__name__)
+        raise VehicleError.wrapping("flight aborted", exc) from exc
     finally:
         await stopped(sender)
         try:
             await run.wind_down(raise_problems=flown)
         finally:
             await stopped(*watchers)
+
+
+@dataclass
+class _Stream:
+    """Where the stream loop is: the setpoint, the warp of a re-fly, the commands, the legs."""
+
+    k: int  # the current setpoint
+    start: float  # vehicle time at plan time 0 (while on the plan)
+    commands: tuple[SprayCommand, ...]  # the spray commands to issue (a re-fly's own)
+    reflown: list[int]  # re-flights per leg
+    track: np.ndarray  # (K, 2) the planned track in the vehicle's frame
+    yaw_unwrapped: np.ndarray  # (K,)
+    monitor: TrackingMonitor
+    next_cmd: int = 0
+    done: int = 0  # legs flown to their end
+    warp: Warp | None = None
+    warp_start: float = 0.0
+    warp_tick: float = 0.0
 
 
 @dataclass
@@ -185,97 +194,138 @@ class _Run:
         )
 
     async def follow(self, k: int, progress: Callable[[str], None] | None) -> None:
-        """Stream from setpoint ``k`` to the end, re-flying stretches lost on the way."""
-        sch, log, clock = self.schedule, self.log, self.clock
-        times, legs = sch.t_s, sch.spray_intervals_s
-        last_leg = self.first_leg + len(legs) - 1
-        commands: tuple[SprayCommand, ...] = sch.commands
-        next_cmd = 0
-        start = clock() - times[k]  # plan time of now is times[k]
-        track = sch.position_ned_m[:, :2] - self.offset[:2]  # the plan in the vehicle's frame
-        off_track_since: float | None = None
-        limit = self.spec.vehicle.tracking_tolerance_m
-        hard = max(HARD_FACTOR * limit, limit + HARD_MARGIN_M)
-        period_s = 1.0 / self.spec.planning.setpoint_rate_hz
-        done = 0  # legs flown to their end
-        reflown = [0] * len(legs)
-        warp: Warp | None = None
-        warp_start = warp_tick = 0.0
-        yaw_unwrapped = np.unwrap(sch.yaw_deg, period=360.0)  # for the warp's interpolation
+        """Stream from setpoint ``k`` to the end, re-flying stretches lost on the way.
+
+        One tick: the setpoint of now (on the plan, or on a re-fly's time warp), streamed;
+        legs finished; the link watchdog; the tracking monitor; the spray commands due; the
+        status line; then sleep until the next tick is due.
+        """
+        sch, clock = self.schedule, self.clock
+        times = sch.t_s
+        stream = _Stream(
+            k=k,
+            start=clock() - times[k],  # plan time of now is times[k]
+            commands=sch.commands,
+            reflown=[0] * len(sch.spray_intervals_s),
+            track=sch.position_ned_m[:, :2] - self.offset[:2],  # the plan in the vehicle's frame
+            yaw_unwrapped=np.unwrap(sch.yaw_deg, period=360.0),  # for the warp's interpolation
+            monitor=TrackingMonitor(self.spec.vehicle.tracking_tolerance_m),
+        )
         self.seen["at_s"] = clock()
         while True:
-            if warp is None:
-                s = clock() - start
-                # a late tick skips ahead to the setpoint of now (a tick woken a hair
-                # early by rounding is on time)
-                while k + 1 < len(times) and times[k + 1] <= s + TICK_EPSILON_S:
-                    k += 1
-                self.last = self.setpoint(k)
-                phase = "plan"
-            else:
-                tau = clock() - warp_start
-                s, rate, rate_dot, phase = warp.at(tau)
-                k = min(int(np.searchsorted(times, s)), len(times) - 1)
-                self.last = warped_setpoint(sch, yaw_unwrapped, self.offset, s, rate, rate_dot)
-                if tau >= warp.duration_s:  # back on the plan at full speed
-                    log.event("refly_done", plan_t_s=round(s, 2))
-                    warp, start, phase = None, clock() - s, "plan"
-            await self.vehicle.set_setpoint(self.last)
-            leg = self.first_leg + int(np.searchsorted(legs[:, 0], s, side="right")) - 1
-            while done < len(legs) and legs[done, 1] <= s and phase == "plan":
-                log.event("leg_done", leg=self.first_leg + done, plan_t_s=round(s, 2))
-                done += 1
+            s, phase = self._tick_setpoint(stream)
+            await self.vehicle.set_setpoint(self.last)  # type: ignore[arg-type]
+            leg = self._legs_done(stream, s, phase)
             age_s = await self._telemetry_age()
             if age_s > LINK_LOSS_S:
-                log.event("link_lost", plan_t_s=round(s, 2), leg=leg, spray_on=self.spray_on)
-                raise VehicleError(
-                    f"no telemetry for {LINK_LOSS_S:g} s at plan time {s:.1f} s "
-                    f"(leg {max(leg, self.first_leg - 1)} of {last_leg}): the spray goes off "
-                    "as soon as the link is back, then the vehicle holds and comes down"
-                )
-            error = cross_track_m(track, k, self.seen.get("ne")) if age_s <= FRESH_S else 0.0
-            if self.spray_on and error > limit:
-                off_track_since = s if off_track_since is None else off_track_since
-                if s - off_track_since >= TRACKING_GRACE_S or error > hard:
-                    refly = self._tracking_lost(error, s, off_track_since, reflown)
-                    commands, next_cmd = refly.commands, 0
-                    warp, warp_start, off_track_since = refly.warp, clock(), None
-                    warp_tick = warp_start
-                    reflown[refly.leg_index] += 1
-                    continue
-            else:
-                off_track_since = None
-            if progress is not None and k % PROGRESS_EVERY == 0:
-                shown = (
-                    f"re-flying ({phase})"
-                    if warp is not None
-                    else f"{100 * k / (len(times) - 1):3.0f} %"
-                )
-                progress(
-                    f"{shown}  leg {max(leg, self.first_leg - 1)} of {last_leg}  "
-                    f"spray {'on ' if self.spray_on else 'off'}  cross-track {error:.2f} m  "
-                    f"battery {self.seen.get('battery', '?')} %"
-                )
-            # spray commands are keyed to plan time; not while braking or backing up
-            while phase in ("plan", "reenter") and next_cmd < len(commands):
-                if commands[next_cmd].t_s > s:
-                    break
-                self.spray.want(commands[next_cmd].fraction)
-                self.spray_on = commands[next_cmd].fraction > 0
-                next_cmd += 1
-            if self.spray.failed is not None:
-                raise VehicleError(f"a spray command was not acknowledged: {self.spray.failed}")
-            if warp is None and k == len(times) - 1:
+                self._link_lost(s, leg)
+            error = (
+                cross_track_m(stream.track, stream.k, self.seen.get("ne"))
+                if age_s <= FRESH_S
+                else 0.0
+            )
+            if stream.monitor.lost(s, error, self.spray_on):
+                since = stream.monitor.off_since_s
+                assert since is not None
+                refly = self._tracking_lost(error, s, since, stream.reflown)
+                stream.monitor.reset()
+                stream.commands, stream.next_cmd = refly.commands, 0
+                stream.warp, stream.warp_start = refly.warp, clock()
+                stream.warp_tick = stream.warp_start
+                stream.reflown[refly.leg_index] += 1
+                continue
+            if progress is not None and stream.k % PROGRESS_EVERY == 0:
+                progress(self._status_line(stream, phase, leg, error))
+            self._issue_spray(stream, s, phase)
+            if stream.warp is None and stream.k == len(times) - 1:
                 break
-            # sleep until the next setpoint is due (vehicle time, slept in wall time); in a
-            # warp the ticks are on deadlines of their own, a late one skipping ahead
-            if warp is None:
-                due = times[k + 1] - (clock() - start)
-            else:
-                warp_tick = max(warp_tick + period_s, clock() - period_s)
-                due = warp_tick - clock()
-            await asyncio.sleep(max(0.0, due / self.speedup))
-        log.event("stream_done", setpoints=k + 1)
+            await asyncio.sleep(max(0.0, self._until_next_tick(stream) / self.speedup))
+        self.log.event("stream_done", setpoints=stream.k + 1)
+
+    def _tick_setpoint(self, stream: _Stream) -> tuple[float, str]:
+        """The setpoint of now (into ``self.last``): the plan's, a late tick skipping ahead
+        to the setpoint of now, or the warp's; returns the plan time and the phase."""
+        times, clock = self.schedule.t_s, self.clock
+        if stream.warp is None:
+            s = clock() - stream.start
+            # a tick woken a hair early by rounding is on time
+            while stream.k + 1 < len(times) and times[stream.k + 1] <= s + TICK_EPSILON_S:
+                stream.k += 1
+            self.last = self.setpoint(stream.k)
+            return s, "plan"
+        tau = clock() - stream.warp_start
+        s, rate, rate_dot, phase = stream.warp.at(tau)
+        stream.k = min(int(np.searchsorted(times, s)), len(times) - 1)
+        self.last = warped_setpoint(
+            self.schedule, stream.yaw_unwrapped, self.offset, s, rate, rate_dot
+        )
+        if tau >= stream.warp.duration_s:  # back on the plan at full speed
+            self.log.event("refly_done", plan_t_s=round(s, 2))
+            stream.warp, stream.start = None, clock() - s
+            phase = "plan"
+        return s, phase
+
+    def _legs_done(self, stream: _Stream, s: float, phase: str) -> int:
+        """Log the legs finished by plan time ``s``; the number of the leg being flown."""
+        legs = self.schedule.spray_intervals_s
+        while stream.done < len(legs) and legs[stream.done, 1] <= s and phase == "plan":
+            self.log.event("leg_done", leg=self.first_leg + stream.done, plan_t_s=round(s, 2))
+            stream.done += 1
+        return self.first_leg + int(np.searchsorted(legs[:, 0], s, side="right")) - 1
+
+    def _link_lost(self, s: float, leg: int) -> None:
+        self.log.event("link_lost", plan_t_s=round(s, 2), leg=leg, spray_on=self.spray_on)
+        raise VehicleError(
+            f"no telemetry for {LINK_LOSS_S:g} s at plan time {s:.1f} s "
+            f"(leg {max(leg, self.first_leg - 1)} of {self._last_leg}): the spray goes off "
+            "as soon as the link is back, then the vehicle holds and comes down",
+            step="link",
+            result="LINK_LOST",
+        )
+
+    @property
+    def _last_leg(self) -> int:
+        return self.first_leg + len(self.schedule.spray_intervals_s) - 1
+
+    def _status_line(self, stream: _Stream, phase: str, leg: int, error: float) -> str:
+        times = self.schedule.t_s
+        shown = (
+            f"re-flying ({phase})"
+            if stream.warp is not None
+            else f"{100 * stream.k / (len(times) - 1):3.0f} %"
+        )
+        return (
+            f"{shown}  leg {max(leg, self.first_leg - 1)} of {self._last_leg}  "
+            f"spray {'on ' if self.spray_on else 'off'}  cross-track {error:.2f} m  "
+            f"battery {self.seen.get('battery', '?')} %"
+        )
+
+    def _issue_spray(self, stream: _Stream, s: float, phase: str) -> None:
+        """The spray commands due by plan time ``s`` (keyed to plan time; not while braking
+        or backing up), handed to the spray sender."""
+        while phase in ("plan", "reenter") and stream.next_cmd < len(stream.commands):
+            command = stream.commands[stream.next_cmd]
+            if command.t_s > s:
+                break
+            self.spray.want(command.fraction)
+            self.spray_on = command.fraction > 0
+            stream.next_cmd += 1
+        if self.spray.failed is not None:
+            raise VehicleError(
+                f"a spray command was not acknowledged: {self.spray.failed}",
+                step="spray",
+                result="TIMEOUT",
+            )
+
+    def _until_next_tick(self, stream: _Stream) -> float:
+        """Vehicle seconds until the next setpoint is due; in a warp the ticks are on
+        deadlines of their own, a late one skipping ahead."""
+        clock = self.clock
+        if stream.warp is None:
+            return float(self.schedule.t_s[stream.k + 1] - (clock() - stream.start))
+        period_s = 1.0 / self.spec.planning.setpoint_rate_hz
+        stream.warp_tick = max(stream.warp_tick + period_s, clock() - period_s)
+        return stream.warp_tick - clock()
 
     async def _telemetry_age(self) -> float:
         """Vehicle seconds since the last position; telemetry queued while this loop was
@@ -332,8 +382,10 @@ class _Run:
         # acknowledged (the link is back)
         off_value = actuator_value(spec, 0.0, self.ardupilot)
         actuator = spec.spray.actuator
-        await spray_off_until_acked(vehicle, actuator, off_value, log, self.clock, self.spray_on)
-        if self.spray.since is not None:
+        acked = await spray_off_until_acked(
+            vehicle, actuator, off_value, log, self.clock, self.spray_on
+        )
+        if acked and self.spray.since is not None:
             # MAVSDK may still be re-sending the command that was in flight: say off again
             # once its retries are over, so that off is the last word
             await asyncio.sleep(max(0.0, self.spray.since + COMMAND_RETRY_WINDOW_S - now_s()))
@@ -396,18 +448,3 @@ async def _frame_offset(vehicle: Vehicle, spec: MissionSpec) -> np.ndarray:
     pos = await first(vehicle.global_positions())
     east, north = spec.frame.to_local([[pos.lon_deg, pos.lat_deg]])[0]
     return np.array([north - local.north_m, east - local.east_m, 0.0])
-
-
-def cross_track_m(track: np.ndarray, k: int, ne: np.ndarray | None) -> float:
-    """Distance from the vehicle to the planned track near setpoint ``k`` (0 if unknown)."""
-    if ne is None:
-        return 0.0
-    seg = track[max(0, k - TRACK_WINDOW) : k + TRACK_WINDOW + 1]
-    if len(seg) < 2:
-        return float(np.hypot(*(ne - seg[0])))
-    a, b = seg[:-1], seg[1:]
-    d = b - a
-    length2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)
-    t = np.clip(np.einsum("ij,ij->i", ne - a, d) / length2, 0.0, 1.0)
-    closest = a + t[:, None] * d
-    return float(np.min(np.hypot(*(closest - ne).T)))

@@ -33,8 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sprayplan.flight.schedule import FlightSchedule, SprayCommand
 from sprayplan.mission.model import MissionSpec
-from sprayplan.setpoints import FlightSchedule, SprayCommand
 from sprayplan.vehicle.interface import Setpoint
 
 #: Hold time (vehicle seconds) after braking, so the vehicle settles on the track.
@@ -47,6 +47,8 @@ RETRACE_RATE = 0.5
 OVERLAP_S = 1.0
 #: Plan time at full speed before the spray goes on again.
 RUN_IN_S = 1.0
+#: At most this many rounds of sizing the ramps for the speeds they cover.
+SIZING_ROUNDS = 20
 
 
 def ramp_s(speed_m_s: float, max_accel_m_s2: float, rate_change: float = 1.0) -> float:
@@ -66,7 +68,7 @@ class Ramps:
 
 
 @dataclass(frozen=True, slots=True)
-class _Phase:
+class Phase:
     name: str
     tau0: float
     duration_s: float
@@ -79,7 +81,7 @@ class _Phase:
 class Warp:
     """Plan time as a function of flight time, phase by phase (see the module docstring)."""
 
-    phases: tuple[_Phase, ...]
+    phases: tuple[Phase, ...]
 
     @property
     def duration_s(self) -> float:
@@ -106,8 +108,10 @@ class Warp:
         return s, rate, rate_dot, phase.name
 
 
-def _phases(s_lost: float, s_back: float, ramps: Ramps) -> tuple[_Phase, ...]:
-    out: list[_Phase] = []
+def warp_of(s_lost: float, s_back: float, ramps: Ramps) -> Warp:
+    """The manoeuvre's warp: brake past ``s_lost``, hold, back up to ``s_back``, settle,
+    re-enter at full speed (plan seconds; ramp durations in flight seconds)."""
+    out: list[Phase] = []
 
     def add(name: str, duration_s: float, rate0: float, rate1: float) -> None:
         tau0 = out[-1].tau0 + out[-1].duration_s if out else 0.0
@@ -115,7 +119,7 @@ def _phases(s_lost: float, s_back: float, ramps: Ramps) -> tuple[_Phase, ...]:
         if out:
             last = out[-1]
             s0 = last.s0 + last.duration_s * 0.5 * (last.rate0 + last.rate1)
-        out.append(_Phase(name, tau0, duration_s, s0, rate0, rate1))
+        out.append(Phase(name, tau0, duration_s, s0, rate0, rate1))
 
     add("brake", ramps.brake_s, 1.0, 0.0)
     add("hold", HOLD_S, 0.0, 0.0)
@@ -129,7 +133,7 @@ def _phases(s_lost: float, s_back: float, ramps: Ramps) -> tuple[_Phase, ...]:
     add("retrace", ramp, -rate, 0.0)
     add("settle", SETTLE_S, 0.0, 0.0)
     add("reenter", ramps.reenter_s, 0.0, 1.0)
-    return tuple(out)
+    return Warp(tuple(out))
 
 
 @dataclass(frozen=True, slots=True)
@@ -169,12 +173,17 @@ def plan_refly(
     def back_to(reenter_s: float) -> float:
         return min(max(earliest, respray - 0.5 * reenter_s - RUN_IN_S), respray)
 
-    # each ramp is sized for the planned speeds where it is flown (it covers at most half
-    # its duration of plan time); two rounds settle where that is
+    # each ramp is sized for the planned speeds where it is flown (it covers half its
+    # duration of plan time); a longer ramp covers more plan time, so the sizes only grow
+    # and settle at a fixed point (bounded by the top speed) after a few rounds
     brake = reenter = ramp_s(v.spray_speed_m_s, v.max_accel_m_s2)
-    for _ in range(2):
-        brake = sized(s_lost, s_lost + 0.5 * brake)
-        reenter = sized(back_to(reenter), back_to(reenter) + 0.5 * reenter)
+    for _ in range(SIZING_ROUNDS):
+        new_brake = sized(s_lost, s_lost + 0.5 * brake)
+        new_reenter = sized(back_to(reenter), back_to(reenter) + 0.5 * reenter)
+        settled = new_brake == brake and new_reenter == reenter
+        brake, reenter = new_brake, new_reenter
+        if settled:
+            break
     s_back = back_to(reenter)
     retrace = sized(s_back, s_lost + 0.5 * brake, RETRACE_RATE)
     ramps = Ramps(brake, retrace, reenter)
@@ -183,7 +192,7 @@ def plan_refly(
     fraction = before[-1].fraction if before else 0.0
     later = tuple(c for c in commands if c.t_s > respray)
     again = (SprayCommand(respray, fraction),) if fraction > 0 else ()
-    return Refly(i, Warp(_phases(s_lost, s_back, ramps)), respray, again + later)
+    return Refly(i, warp_of(s_lost, s_back, ramps), respray, again + later)
 
 
 def warped_setpoint(

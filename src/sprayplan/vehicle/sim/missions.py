@@ -14,26 +14,40 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from sprayplan.vehicle.sim.dynamics import Target
-
-if TYPE_CHECKING:
-    from sprayplan.vehicle.sim.autopilot import SimAutopilot
+from sprayplan.flight.mavlink_ids import NAV_COMMANDS
+from sprayplan.geometry.frame import LocalFrame
+from sprayplan.vehicle.sim.config import SimConfig
+from sprayplan.vehicle.sim.dynamics import PointMass, Target
 
 REQUEST_TIMEOUT_S = 0.5
 REQUEST_RETRIES = 5
 ACCEPTANCE_M = 1.0
-NAV = {
-    mav.MAV_CMD_NAV_WAYPOINT,
-    mav.MAV_CMD_NAV_TAKEOFF,
-    mav.MAV_CMD_NAV_LAND,
-    mav.MAV_CMD_NAV_RETURN_TO_LAUNCH,
-    mav.MAV_CMD_NAV_LOITER_UNLIM,
-}
+
+
+class MissionHost(Protocol):
+    """What the mission service needs of the vehicle it runs on."""
+
+    t_s: float
+    params: dict[str, float]
+    landed: bool
+    target: Target | None
+    config: SimConfig
+    frame: LocalFrame
+    body: PointMass
+
+    def send(self, msg: Any) -> None: ...
+    def say(self, text: str, severity: int = ...) -> None: ...
+    def mission_do(self, item: Any) -> None:
+        """Act on a DO item (speed, spray) as if commanded."""
+
+    def mission_finished(self) -> None: ...
+    def mission_land(self) -> None: ...
+    def mission_rtl(self) -> None: ...
 
 
 @dataclass
@@ -51,7 +65,7 @@ class MissionStore:
     last_current_s: float = -math.inf
 
 
-def _request(sim: SimAutopilot, store: MissionStore, seq: int) -> None:
+def _request(sim: MissionHost, store: MissionStore, seq: int) -> None:
     sysid, compid = store.peer
     sim.send(
         mav.MAVLink_mission_request_int_message(sysid, compid, seq, mav.MAV_MISSION_TYPE_MISSION)
@@ -59,12 +73,12 @@ def _request(sim: SimAutopilot, store: MissionStore, seq: int) -> None:
     store.asked_at = sim.t_s
 
 
-def _ack(sim: SimAutopilot, store: MissionStore, result: int) -> None:
+def _ack(sim: MissionHost, store: MissionStore, result: int) -> None:
     sysid, compid = store.peer
     sim.send(mav.MAVLink_mission_ack_message(sysid, compid, result, mav.MAV_MISSION_TYPE_MISSION))
 
 
-def handle(sim: SimAutopilot, store: MissionStore, msg: Any) -> bool:
+def handle(sim: MissionHost, store: MissionStore, msg: Any) -> bool:
     """Mission protocol messages; True if ``msg`` was one."""
     kind = msg.get_type()
     mission_type = getattr(msg, "mission_type", 0)
@@ -164,7 +178,7 @@ def handle(sim: SimAutopilot, store: MissionStore, msg: Any) -> bool:
     return False
 
 
-def tick(sim: SimAutopilot, store: MissionStore) -> None:
+def tick(sim: MissionHost, store: MissionStore) -> None:
     """Per physics step: upload re-requests, MISSION_CURRENT at 1 Hz."""
     if store.expected and sim.t_s - store.asked_at >= REQUEST_TIMEOUT_S:
         if store.retries >= REQUEST_RETRIES:
@@ -177,22 +191,22 @@ def tick(sim: SimAutopilot, store: MissionStore) -> None:
         current_msg(sim, store)
 
 
-def current_msg(sim: SimAutopilot, store: MissionStore) -> None:
+def current_msg(sim: MissionHost, store: MissionStore) -> None:
     store.last_current_s = sim.t_s
     sim.send(mav.MAVLink_mission_current_message(store.current, len(store.items)))
 
 
-def _local(sim: SimAutopilot, it: Any) -> np.ndarray:
+def _local(sim: MissionHost, it: Any) -> np.ndarray:
     """An item's position in local NED (relative altitude)."""
     east, north = sim.frame.to_local([[it.y / 1e7, it.x / 1e7]])[0]
     return np.array([north, east, -float(it.z)])
 
 
-def fly(sim: SimAutopilot, store: MissionStore) -> None:
+def fly(sim: MissionHost, store: MissionStore) -> None:
     """One step of AUTO.MISSION: run DO items, steer towards the current NAV item."""
     while store.current < len(store.items):
         it = store.items[store.current]
-        if it.command in NAV:
+        if it.command in NAV_COMMANDS:
             break
         sim.mission_do(it)
         _advance(sim, store)
@@ -231,11 +245,11 @@ def fly(sim: SimAutopilot, store: MissionStore) -> None:
     sim.target = Target(position_m=None, velocity_m_s=d / dist * speed)
 
 
-def _reached(sim: SimAutopilot, store: MissionStore) -> None:
+def _reached(sim: MissionHost, store: MissionStore) -> None:
     sim.send(mav.MAVLink_mission_item_reached_message(store.current))
     _advance(sim, store)
 
 
-def _advance(sim: SimAutopilot, store: MissionStore) -> None:
+def _advance(sim: MissionHost, store: MissionStore) -> None:
     store.current += 1
     current_msg(sim, store)

@@ -1,0 +1,130 @@
+"""What several commands share: loading with warnings shown, the progress bar, the plan
+folder of a flight (``MISSION|PLANDIR``), ``--resume``, and the live status line."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+from sprayplan.errors import MissionError
+from sprayplan.mission import MissionSpec, load_mission
+from sprayplan.output.plan_folder import WrittenPlan, plan_sha256, read_plan_source, write_plan
+from sprayplan.pipeline import STAGES, Autopilot, FlightMode, Plan, plan_mission, resume_plan
+from sprayplan.vehicle.log import read_progress
+
+#: The progress bar's stages: the pipeline's, then writing the files.
+BAR_STAGES = (*STAGES, "files")
+
+
+def load(mission: Path) -> MissionSpec:
+    """Load a mission and show its warnings (in yellow, one line each)."""
+    spec = load_mission(mission)
+    console = Console(stderr=True)
+    for warning in spec.warnings:
+        console.print(warning.format(), style="yellow", markup=False, highlight=False)
+    return spec
+
+
+class PlanProgress:
+    """A progress bar of the planning stages on a terminal (stderr); silent otherwise."""
+
+    def __init__(self, enabled: bool) -> None:
+        self._bar: Progress | None = None
+        if enabled:
+            self._bar = Progress(
+                TextColumn("planning: {task.description:<16}"),
+                BarColumn(),
+                TextColumn("{task.completed}/{task.total}"),
+                TimeElapsedColumn(),
+                console=Console(stderr=True),
+                transient=True,
+            )
+            self._task = self._bar.add_task("", total=len(BAR_STAGES))
+            self._bar.start()
+
+    def stage(self, name: str) -> None:
+        if self._bar is not None and name in BAR_STAGES:
+            self._bar.update(self._task, completed=BAR_STAGES.index(name), description=name)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.stop()
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Prepared:
+    """A plan written to its folder, ready to fly (or to resume)."""
+
+    plan: Plan
+    written: WrittenPlan
+
+
+def prepare(
+    mission: Path,
+    out: Path,
+    *,
+    autopilot: Autopilot | None = None,
+    mode: FlightMode | None = None,
+    plot: bool = True,
+) -> Prepared:
+    """Load and plan a mission for that autopilot and mode, then write its folder."""
+    plan = plan_mission(load(mission), autopilot=autopilot, mode=mode)
+    return Prepared(plan, write_plan(plan, out, plot=plot))
+
+
+def prepare_flight(
+    target: Path, out: Path, autopilot: Autopilot | None, mode: FlightMode | None
+) -> Prepared:
+    """``MISSION|PLANDIR`` of fly and upload: plan a mission file into ``out``, or re-plan
+    a plan folder's mission there and insist it is the plan reviewed."""
+    if not target.is_dir():
+        return prepare(target, out, autopilot=autopilot, mode=mode, plot=False)
+    source = read_plan_source(target)
+    if not source.mission.exists():
+        raise MissionError.one(
+            target / "source.json", "mission", f"{source.mission} is not there any more"
+        )
+    plan = plan_mission(load(source.mission), autopilot=autopilot, mode=mode)
+    if plan_sha256(plan) != source.plan_sha256:
+        raise MissionError.one(
+            target / "plan.json",
+            "plan",
+            f"{source.mission} now gives a different plan than this folder holds (the mission "
+            "or sprayplan changed since); run sprayplan plan again and review it",
+        )
+    return Prepared(plan, write_plan(plan, out, plot=False))
+
+
+def add_resume_argument(parser: argparse.ArgumentParser) -> None:
+    """``--resume LOG`` of fly and dry-run (see :mod:`sprayplan.flight.resume`)."""
+    parser.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        metavar="LOG",
+        help="continue the flight logged in LOG (a flight folder) from its first unfinished leg",
+    )
+
+
+def to_fly(prepared: Prepared, resume: Path | None) -> Plan:
+    """The plan to fly: the whole plan, or the one that continues the flight in ``resume``."""
+    if resume is None:
+        return prepared.plan
+    return resume_plan(prepared.plan, read_progress(resume), prepared.written.sha256)
+
+
+@contextlib.contextmanager
+def live_status() -> Iterator[Callable[[str], None] | None]:
+    """A one-line live status on a terminal (progress, spray, cross-track, battery)."""
+    console = Console(stderr=True)
+    if not console.is_terminal:
+        yield None
+        return
+    with console.status("flying") as status:
+        yield lambda text: status.update(f"flying: {text}")

@@ -1,0 +1,89 @@
+"""Scoring a flight from the simulator's ground truth (what really happened).
+
+The truth is the simulator's true track and the true spray on the ground (after the
+nozzle latency), in its local NED frame about home; it is moved into the mission frame and
+scored like the plan: coverage of the sprayable target by the footprint of radius
+``spray_radius_m`` around the true track while the spray was on, overspray, no-spray
+intrusion, the largest distance from the planned trajectory, flight time against the plan,
+and how long the spray was on away from every spray leg.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, Point
+
+from sprayplan.arrays import BoolArray, FloatArray
+from sprayplan.flight.footprint_report import track_footprint
+from sprayplan.flight.path import FlightPath
+from sprayplan.flight.schedule import FlightSchedule
+from sprayplan.planning.coverage import CoveragePlan
+
+
+def truth_in_mission_frame(truth: FloatArray, home_m: tuple[float, float]) -> FloatArray:
+    """(K, 8) truth rows with positions moved to the mission frame (NED about the origin)."""
+    out = np.array(truth, dtype=np.float64)
+    out[:, 1] += home_m[1]  # north
+    out[:, 2] += home_m[0]  # east
+    return out
+
+
+def _runs(mask: BoolArray) -> list[tuple[int, int]]:
+    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(int), 0]))
+    return list(zip(edges[0::2], edges[1::2], strict=True))
+
+
+def score(
+    plan: CoveragePlan, path: FlightPath, schedule: FlightSchedule, truth: FloatArray
+) -> dict[str, Any]:
+    spec = plan.spec
+    v = spec.vehicle
+    xy = truth[:, [2, 1]]  # east, north = local ENU x, y
+    on = truth[:, 7] > 0
+    lines = [xy[a:b] if b - a > 1 else xy[a : a + 1] for a, b in _runs(on)]
+    footprint = track_footprint(lines, v.spray_radius_m)
+    target = plan.sprayable
+    missed = target.difference(footprint).area if lines else target.area
+    zones = [z.polygon.buffer(z.buffer_m) for z in spec.no_spray_zones]
+    intrusion = (
+        float(footprint.intersection(shapely.union_all(zones)).area) if zones and lines else 0.0
+    )
+    traj = path.trajectory
+    planned = LineString(
+        traj.evaluate(np.linspace(0.0, traj.duration_s, max(2, math.ceil(traj.duration_s * 20))))
+    )
+    airborne = truth[:, 3] < -0.5 * v.spray_altitude_m
+    cross = (
+        float(np.max(shapely.distance(shapely.points(xy[airborne]), planned)))
+        if airborne.any()
+        else 0.0
+    )
+    near = v.corridor_half_width_m * 2 + v.tracking_tolerance_m
+    spray_legs = shapely.union_all(
+        [
+            (
+                LineString([leg.start_m, leg.end_m]) if leg.length_m > 0 else Point(leg.start_m)
+            ).buffer(near)
+            for leg in plan.route.legs
+            if leg.kind == "SPRAY"
+        ]
+    )
+    dt = np.diff(truth[:, 0], append=truth[-1, 0])
+    away = on & ~shapely.contains_xy(spray_legs, xy[:, 0], xy[:, 1])
+    moving = np.flatnonzero(np.hypot(truth[:, 4], truth[:, 5]) > 0.1)
+    flight = float(truth[moving[-1], 0] - truth[moving[0], 0]) if len(moving) else 0.0
+    return {
+        "asflown_coverage_ratio": 1.0 - missed / target.area if target.area > 0 else 1.0,
+        "uncovered_area_m2": float(missed),
+        "overspray_area_m2": float(footprint.difference(target).area),
+        "no_spray_intrusion_m2": intrusion,
+        "max_cross_track_m": cross,
+        "flight_time_s": flight,
+        "planned_flight_time_s": schedule.duration_s,
+        "spray_on_over_transit_s": float(np.sum(dt[away])),
+        "spray_time_s": float(np.sum(dt[on])),
+    }

@@ -1,0 +1,157 @@
+"""The plan as autopilot mission items, for vehicles flown in mission mode.
+
+The items follow the route's legs: a straight line between consecutive waypoints is a leg,
+which lies inside its own corridor by construction, so the mission's path keeps every
+corridor guarantee (how the autopilot rounds a waypoint is its own; PX4 and ArduPilot cut
+corners within their acceptance radius). Around each spray stretch:
+
+- a waypoint ``latency_s x spray_speed`` before the stretch starts (on the leg leading in),
+  then DO_CHANGE_SPEED to the spray speed and spray on, so the liquid lands where the
+  stretch begins; spray off is issued the same distance before the stretch ends, then the
+  transit speed is restored;
+- a strip so short that one point covers it gets spray on before the point and off at it.
+
+Spray commands per autopilot (vehicle-facts): PX4 MAV_CMD_DO_SET_ACTUATOR (187) with the
+spray on actuator slots 1-4 and NaN in the unused ones (slots 5 and 6 travel in integer
+fields and cannot be NaN); ArduPilot MAV_CMD_DO_SPRAYER (216), its sprayer driving the pump
+with ground speed. Take-off first; land, return or hold last (``flight.end``). The count is
+checked against ``flight.mission_item_limit`` (ArduPilot's home takes item 0).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sprayplan.errors import PlanningError
+from sprayplan.flight.mavlink_ids import (
+    DO_CHANGE_SPEED,
+    DO_SET_ACTUATOR,
+    DO_SPRAYER,
+    FRAME_GLOBAL_RELATIVE_ALT,
+    FRAME_MISSION,
+    NAV_LAND,
+    NAV_LOITER_UNLIM,
+    NAV_RETURN_TO_LAUNCH,
+    NAV_TAKEOFF,
+    NAV_WAYPOINT,
+)
+from sprayplan.planning.coverage import CoveragePlan
+
+NAN = math.nan
+
+
+@dataclass(frozen=True, slots=True)
+class Item:
+    """One mission item (QGC's SimpleItem): command, frame, p1..p4 and position."""
+
+    command: int
+    frame: int
+    params: tuple[float, float, float, float]
+    lat_deg: float = 0.0
+    lon_deg: float = 0.0
+    alt_m: float = 0.0
+
+    @property
+    def is_nav(self) -> bool:
+        return self.frame != FRAME_MISSION
+
+
+@dataclass(frozen=True, slots=True)
+class MissionPlan:
+    autopilot: str
+    home_lat_deg: float
+    home_lon_deg: float
+    home_alt_amsl_m: float
+    items: tuple[Item, ...]  # without home (it is added per autopilot on upload/export)
+
+    @property
+    def stored_items(self) -> int:
+        """Items the vehicle stores (ArduPilot also stores home as item 0)."""
+        return len(self.items) + (1 if self.autopilot == "ardupilot" else 0)
+
+
+def mission_items(plan: CoveragePlan) -> MissionPlan:
+    spec = plan.spec
+    v, spray, flight = spec.vehicle, spec.spray, spec.flight
+    if flight.autopilot == "px4" and spray.actuator > 4:
+        raise PlanningError(
+            f"spray.actuator {spray.actuator}: PX4 missions carry actuator values in slots 1-4 "
+            "only (5 and 6 arrive as 0); wire the sprayer to actuator 1-4 or fly offboard",
+            stage="mission items",
+        )
+    frame = spec.frame
+    alt = v.spray_altitude_m
+    lead_m = spray.latency_s * v.spray_speed_m_s
+
+    def at(p: np.ndarray) -> tuple[float, float]:
+        lon, lat = frame.to_geodetic(p[None, :])[0]
+        return float(lat), float(lon)
+
+    def waypoint(p: np.ndarray) -> Item:
+        lat, lon = at(p)
+        return Item(NAV_WAYPOINT, FRAME_GLOBAL_RELATIVE_ALT, (0.0, 0.0, 0.0, NAN), lat, lon, alt)
+
+    def speed(m_s: float) -> Item:
+        return Item(DO_CHANGE_SPEED, FRAME_MISSION, (1.0, m_s, -1.0, 0.0))
+
+    def nozzle(on: bool) -> Item:
+        if flight.autopilot == "ardupilot":
+            return Item(DO_SPRAYER, FRAME_MISSION, (1.0 if on else 0.0, 0.0, 0.0, 0.0))
+        values = [NAN, NAN, NAN, NAN]
+        values[spray.actuator - 1] = spray.on_value if on else spray.off_value
+        return Item(DO_SET_ACTUATOR, FRAME_MISSION, (values[0], values[1], values[2], values[3]))
+
+    home = np.asarray(spec.home_m, dtype=np.float64)
+    hlat, hlon = at(home)
+    items: list[Item] = [
+        Item(NAV_TAKEOFF, FRAME_GLOBAL_RELATIVE_ALT, (0.0, 0.0, 0.0, NAN), hlat, hlon, alt),
+        speed(v.max_speed_m_s),
+    ]
+    legs = plan.route.legs
+    spraying = False
+    for k, leg in enumerate(legs):
+        is_spray = leg.kind == "SPRAY"
+        nxt = legs[k + 1] if k + 1 < len(legs) else None
+        if is_spray and not spraying:
+            # the previous leg's end was held back: lead-in point on it, speed, spray on
+            prev = legs[k - 1] if k > 0 else None
+            if prev is not None and prev.length_m > lead_m:
+                d = (prev.end_m - prev.start_m) / prev.length_m
+                items.append(waypoint(leg.start_m - d * lead_m))
+            items += [speed(v.spray_speed_m_s), nozzle(True), waypoint(leg.start_m)]
+            spraying = True
+        if spraying and (nxt is None or nxt.kind != "SPRAY"):
+            if is_spray and leg.length_m > lead_m:
+                d = (leg.end_m - leg.start_m) / leg.length_m
+                items.append(waypoint(leg.end_m - d * lead_m))
+            items.append(nozzle(False))
+            if leg.length_m > 0:
+                items.append(waypoint(leg.end_m))
+            items.append(speed(v.max_speed_m_s))
+            spraying = False
+        elif not spraying and nxt is not None and nxt.kind == "SPRAY":
+            continue  # its end is the next stretch's start, written with the lead-in
+        elif leg.length_m > 0:
+            items.append(waypoint(leg.end_m))
+    if spraying:
+        items.append(nozzle(False))
+    end = {
+        "land": Item(NAV_LAND, FRAME_GLOBAL_RELATIVE_ALT, (0.0, 0.0, 0.0, NAN), hlat, hlon, 0.0),
+        "rtl": Item(NAV_RETURN_TO_LAUNCH, FRAME_MISSION, (0.0, 0.0, 0.0, 0.0)),
+        "hold": Item(
+            NAV_LOITER_UNLIM, FRAME_GLOBAL_RELATIVE_ALT, (0.0, 0.0, 0.0, NAN), hlat, hlon, alt
+        ),
+    }[flight.end]
+    items.append(end)
+    mission = MissionPlan(flight.autopilot, hlat, hlon, frame.alt_amsl_m, tuple(items))
+    if mission.stored_items > flight.mission_item_limit:
+        raise PlanningError(
+            f"flight.mission_item_limit: the mission needs {mission.stored_items} items and the "
+            f"vehicle holds {flight.mission_item_limit}; fly in offboard mode, raise the limit "
+            "if the vehicle stores more, or split the field into smaller missions",
+            stage="mission items",
+        )
+    return mission

@@ -1,0 +1,135 @@
+"""Continuing an interrupted flight from the first spray leg it did not finish.
+
+A flight log names the plan it flew (``plan`` event: the SHA-256 of its ``plan.json``)
+and every spray leg flown to its end (``leg_done``, numbered from 1 in flying order; a leg
+is a spray run of the schedule: a strip, or a pulse on a point). The log is read by
+:func:`sprayplan.vehicle.log.read_progress` into a :class:`LogProgress`; this module only
+decides what is left and re-routes (no file I/O).
+
+Resuming re-routes rather than replays: the new route is an obstacle-free transit (the
+plan's own visibility graph of the transit space) from home to the start of the first
+unfinished leg, then the original route from that leg on, home included. Its trajectory is
+planned and checked like any other (corridors, limits), so the vehicle neither re-flies
+what was sprayed nor takes a shortcut the plan never checked. Legs keep their numbers, so
+a resumed flight that is interrupted again can be resumed again from its own log.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from sprayplan.errors import MissionError, PlanningError
+from sprayplan.flight.path import FlightPath, check_flight_path, plan_flight_path
+from sprayplan.flight.schedule import FlightSchedule, build_schedule
+from sprayplan.geometry.corridor import corridor
+from sprayplan.planning.coverage import CoveragePlan
+from sprayplan.planning.route import Leg, Route
+from sprayplan.planning.transit import TransitGraph
+
+
+@dataclass(frozen=True, slots=True)
+class LogProgress:
+    """What a flight log says was done."""
+
+    source: Path  # the log it was read from (for messages)
+    plan_sha256: str | None
+    legs: int  # spray legs in the plan flown
+    done: frozenset[int]  # leg numbers flown to their end
+
+
+def first_unfinished(progress: LogProgress, sha256: str) -> int:
+    """The leg to continue from; MissionError if the log is of another plan or complete."""
+    log = progress.source
+    if progress.plan_sha256 != sha256:
+        raise MissionError.one(
+            log,
+            "--resume",
+            "the log is of a different plan than this mission gives now (the mission "
+            "or sprayplan changed since); resume with the mission as it was flown",
+        )
+    left = [k for k in range(1, progress.legs + 1) if k not in progress.done]
+    if not left:
+        raise MissionError.one(log, "--resume", "every spray leg of that flight is already done")
+    return left[0]
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Resumed:
+    """A flight to fly: the plan (re-routed when resumed), its trajectory and schedule."""
+
+    plan: CoveragePlan  # the original plan, with the re-routed route when resumed
+    path: FlightPath
+    schedule: FlightSchedule
+    first_leg: int
+
+
+def resume_from(
+    plan: CoveragePlan, path: FlightPath, schedule: FlightSchedule, first_leg: int
+) -> Resumed:
+    """The plan re-routed to start at spray leg ``first_leg`` (see the module docstring)."""
+    legs = plan.route.legs
+    r = _route_leg_of(plan, path, schedule, first_leg)
+    home = plan.route.home_m
+    start = legs[r].start_m
+    graph = TransitGraph(plan.targets.transit_space)
+    via = graph.path(home, start)
+    if via is None:  # the route got there, so the transit space connects them
+        raise PlanningError(
+            f"no obstacle-free path from home to spray leg {first_leg}", stage="resume"
+        )
+    c = plan.spec.vehicle.corridor_half_width_m
+    transit = [
+        Leg("TRANSIT", a, b, corridor(a, b, c), -1, -1)
+        for a, b in itertools.pairwise(via)
+        if not np.array_equal(a, b)
+    ]
+    route = Route(home, (*transit, *legs[r:]), plan.route.pieces)
+    resumed = replace(plan, route=route)
+    new_path = plan_flight_path(resumed)
+    check_flight_path(resumed, new_path)
+    new_schedule = build_schedule(plan.spec, new_path)
+    expected = len(schedule.spray_intervals_s) - (first_leg - 1)
+    if len(new_schedule.spray_intervals_s) != expected:
+        raise PlanningError(
+            f"the resumed flight has {len(new_schedule.spray_intervals_s)} spray legs where "
+            f"{expected} are left; please report this mission",
+            stage="resume",
+        )
+    return Resumed(resumed, new_path, new_schedule, first_leg)
+
+
+def spray_strips(route: Route) -> list[int]:
+    """Index of the first route leg of every spray strip, in flying order."""
+    firsts = []
+    for r, leg in enumerate(route.legs):
+        prev = route.legs[r - 1] if r else None
+        same = (
+            prev is not None
+            and prev.kind == "SPRAY"
+            and (prev.piece, prev.strip) == (leg.piece, leg.strip)
+        )
+        if leg.kind == "SPRAY" and not same:
+            firsts.append(r)
+    return firsts
+
+
+def _route_leg_of(
+    plan: CoveragePlan, path: FlightPath, schedule: FlightSchedule, number: int
+) -> int:
+    """Index of the first route leg of spray leg ``number`` (1-based).
+
+    Strips are flown in route order and each is one spray run, so the k-th run is the k-th
+    strip; if runs merged (a pulse touching a strip), the run's own time finds its strip.
+    """
+    firsts = spray_strips(plan.route)
+    if len(firsts) == len(schedule.spray_intervals_s):
+        return firsts[number - 1]
+    a = schedule.spray_intervals_s[number - 1, 0] - schedule.takeoff_s
+    traj = path.trajectory
+    spray_pieces = np.flatnonzero(path.spray & (traj.start_s + traj.durations_s > a))
+    r = int(traj.leg[spray_pieces[0]]) if len(spray_pieces) else firsts[-1]
+    return max(f for f in firsts if f <= r) if any(f <= r for f in firsts) else firsts[0]

@@ -1,0 +1,109 @@
+"""The plan folder: every file of a plan written from one :class:`~sprayplan.pipeline.Plan`,
+and ``source.json``, which says where the plan came from.
+
+``source.json`` holds the mission file's absolute path and the SHA-256 of ``plan.json``
+(which itself stays the same wherever the mission lives): ``sprayplan fly PLANDIR``
+re-plans from the mission and flies only if it gives that very plan, and a flight log
+names the same fingerprint, which ``--resume`` checks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from sprayplan.errors import MissionError
+from sprayplan.files import (
+    json_bytes,
+    read_json,
+    sha256_hex,
+    write_bytes_atomic,
+    write_json_atomic,
+    write_text_atomic,
+)
+from sprayplan.output.geojson import plan_geojson
+from sprayplan.output.mission_files import qgc_plan, wpl_text
+from sprayplan.output.plan_json import plan_document
+from sprayplan.output.report import plan_report
+from sprayplan.output.setpoints_csv import write_setpoints_csv
+from sprayplan.pipeline import Plan
+
+
+@dataclass(frozen=True, slots=True)
+class WrittenPlan:
+    """What :func:`write_plan` wrote: the folder, plan.json's fingerprint, the report."""
+
+    folder: Path
+    sha256: str
+    report: dict[str, Any]
+
+
+def plan_json_bytes(plan: Plan) -> bytes:
+    """plan.json exactly as written (byte-stable for the same plan)."""
+    return json_bytes(plan_document(plan.coverage, plan.path, plan.schedule))
+
+
+def plan_sha256(plan: Plan) -> str:
+    """The fingerprint of the plan's plan.json, as a flight log and source.json record it."""
+    return sha256_hex(plan_json_bytes(plan))
+
+
+def write_plan(plan: Plan, out_dir: Path, *, plot: bool = True) -> WrittenPlan:
+    """Write every file of ``plan`` into ``out_dir``; return what was written.
+
+    Parameters
+    ----------
+    plan
+        A checked plan from :func:`sprayplan.plan_mission`.
+    out_dir
+        The folder (created if needed); files already there are replaced.
+    plot
+        Also draw plan.png and profile.png (matplotlib; the slowest file).
+
+    Returns
+    -------
+    WrittenPlan
+        The folder, the SHA-256 of plan.json, and the report (as in report.json).
+    """
+    spec = plan.spec
+    data = plan_json_bytes(plan)
+    sha = sha256_hex(data)
+    write_bytes_atomic(out_dir / "plan.json", data)
+    source = str(spec.source.resolve()) if spec.source else None
+    write_json_atomic(out_dir / "source.json", {"mission": source, "plan_sha256": sha})
+    write_json_atomic(out_dir / "plan.geojson", plan_geojson(plan.coverage, plan.path))
+    write_setpoints_csv(plan.schedule, out_dir / "setpoints.csv")
+    if plan.mission is not None:
+        write_json_atomic(out_dir / "mission.plan", qgc_plan(spec, plan.mission))
+        write_text_atomic(out_dir / "mission.waypoints", wpl_text(plan.mission))
+    report = plan_report(plan)
+    write_json_atomic(out_dir / "report.json", report)
+    if plot:
+        from sprayplan.output.plot import plan_figure_png, profile_figure_png
+
+        write_bytes_atomic(out_dir / "plan.png", plan_figure_png(plan.coverage, plan.path))
+        write_bytes_atomic(out_dir / "profile.png", profile_figure_png(spec, plan.schedule))
+    return WrittenPlan(out_dir, sha, report)
+
+
+@dataclass(frozen=True, slots=True)
+class PlanSource:
+    """What a plan folder's source.json says."""
+
+    mission: Path
+    plan_sha256: str
+
+
+def read_plan_source(plan_dir: Path) -> PlanSource:
+    """The mission a plan folder was planned from and its plan's fingerprint; a
+    MissionError naming source.json when the folder is not a plan folder."""
+    source = plan_dir / "source.json"
+    what_to_do = "give the mission file, or the folder sprayplan plan wrote"
+    data = read_json(source, "mission", f"not a plan folder of sprayplan plan; {what_to_do}")
+    try:
+        return PlanSource(Path(data["mission"]), str(data["plan_sha256"]))
+    except (KeyError, TypeError) as exc:
+        raise MissionError.one(
+            source, "mission", f"not a plan folder of sprayplan plan ({exc}); {what_to_do}"
+        ) from exc

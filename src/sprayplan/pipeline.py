@@ -1,0 +1,170 @@
+"""The whole planning pipeline as one pure function: a validated mission in, a checked plan out.
+
+:func:`plan_mission` reads like the paper: the geometric plan (regions, convex pieces,
+strips and the route; sections II and IV), the minimum-snap trajectory inside the
+corridors (section V), the timed setpoints and spray commands, the flown footprint, and
+the autopilot's mission items. Every guarantee is checked on the way (coverage,
+containment, limits, the footprint, no-spray intrusion); a plan that fails one raises
+:class:`~sprayplan.errors.PlanningError` and is never returned, so it can never be
+written or flown. No files, no console, no clocks beyond the timings it reports:
+:func:`sprayplan.output.write_plan` writes the files.
+
+Example::
+
+    from sprayplan import load_mission, plan_mission, write_plan
+
+    plan = plan_mission(load_mission("missions/demo.yaml"), autopilot="ardupilot")
+    write_plan(plan, Path("out/demo"))      # plan.json, mission.plan, report.json, ...
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+from sprayplan.errors import PlanningError
+from sprayplan.flight.footprint_report import (
+    FootprintFigures,
+    check_footprint,
+    footprint_figures,
+)
+from sprayplan.flight.mavlink_items import MissionPlan, mission_items
+from sprayplan.flight.path import FlightPath, check_flight_path, plan_flight_path
+from sprayplan.flight.resume import LogProgress, first_unfinished, resume_from
+from sprayplan.flight.schedule import FlightSchedule, build_schedule, spray_intervals
+from sprayplan.mission.model import MissionSpec
+from sprayplan.planning.coverage import CoveragePlan, PlanChecks, check_plan, plan_coverage
+
+Autopilot = Literal["px4", "ardupilot"]
+FlightMode = Literal["offboard", "mission"]
+
+#: The stages :func:`plan_mission` reports to its ``progress`` callback, in order (the
+#: geometric planner's four, then the trajectory and the checks).
+STAGES = ("regions", "decomposition", "strips", "route", "trajectory", "checks")
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Plan:
+    """A planned mission whose every check passed: what the files, the report and a flight
+    need.
+
+    ``mission`` is None when the plan has no mission items (``mission_problem`` says why,
+    e.g. more items than the vehicle stores); that is an error only for a mission flight.
+    ``first_leg`` is 1, or the first spray leg of a resumed flight (:func:`resume_plan`).
+    """
+
+    spec: MissionSpec
+    coverage: CoveragePlan
+    checks: PlanChecks
+    path: FlightPath
+    schedule: FlightSchedule
+    footprint: FootprintFigures
+    mission: MissionPlan | None
+    mission_problem: str | None
+    first_leg: int = 1
+
+
+def with_overrides(
+    spec: MissionSpec, autopilot: Autopilot | None = None, mode: FlightMode | None = None
+) -> MissionSpec:
+    """The mission flown by another autopilot or in another mode than its file names."""
+    flight = spec.flight
+    if autopilot is not None and autopilot != flight.autopilot:
+        flight = dataclasses.replace(flight, autopilot=autopilot)
+    if mode is not None and mode != flight.mode:
+        flight = dataclasses.replace(flight, mode=mode)
+    return spec if flight is spec.flight else dataclasses.replace(spec, flight=flight)
+
+
+def plan_mission(
+    spec: MissionSpec,
+    *,
+    autopilot: Autopilot | None = None,
+    mode: FlightMode | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> Plan:
+    """Plan a validated mission, checking every guarantee on the way.
+
+    Parameters
+    ----------
+    spec
+        The mission, from :func:`sprayplan.load_mission`.
+    autopilot, mode
+        Fly it with another autopilot (``"px4"``, ``"ardupilot"``) or in another mode
+        (``"offboard"``, ``"mission"``) than the mission file names; the mission items
+        and spray commands are built for that autopilot.
+    progress
+        Called with each stage's name (:data:`STAGES`) as it starts.
+
+    Returns
+    -------
+    Plan
+        The checked plan: geometry, trajectory, setpoints, spray schedule, flown
+        footprint and, where they fit the vehicle, mission items.
+
+    Raises
+    ------
+    PlanningError
+        When the geometry leaves nothing to spray or no way there, or a check fails
+        (``stage`` and ``where_m`` say which and where). A mission flight whose items do
+        not fit the vehicle also raises.
+    """
+    say = progress or (lambda _stage: None)
+    spec = with_overrides(spec, autopilot, mode)
+    coverage = plan_coverage(spec, say)
+    say("trajectory")
+    path = plan_flight_path(coverage)
+    say("checks")
+    checks = check_plan(coverage)
+    if not checks.ok:
+        raise PlanningError(
+            f"plan failed its own checks (coverage {checks.coverage_ratio:.9f}, "
+            f"{checks.corridors_outside_free_space} corridors outside free space, "
+            f"{checks.spray_legs_outside_leg_space} spray legs outside the spray-leg space); "
+            "nothing written: please report this mission",
+            stage="checks",
+        )
+    check_flight_path(coverage, path)
+    schedule = build_schedule(spec, path)
+    figures = footprint_figures(spec, coverage.sprayable, path.trajectory, spray_intervals(path))
+    check_footprint(figures)
+    mission, problem = _mission_items(coverage)
+    return Plan(spec, coverage, checks, path, schedule, figures, mission, problem)
+
+
+def _mission_items(coverage: CoveragePlan) -> tuple[MissionPlan | None, str | None]:
+    """The mission items, or why there are none; fatal only when the mission is what flies."""
+    try:
+        return mission_items(coverage), None
+    except PlanningError as exc:
+        if coverage.spec.flight.mode == "mission":
+            raise
+        return None, str(exc)
+
+
+def resume_plan(plan: Plan, progress: LogProgress, plan_sha256: str) -> Plan:
+    """The plan that continues the flight logged in ``progress`` from its first unfinished
+    spray leg (see :mod:`sprayplan.flight.resume`); ``plan_sha256`` is the fingerprint of
+    ``plan``'s plan.json, which the log must name.
+
+    Raises
+    ------
+    MissionError
+        When the log is of another plan, or every leg is already done.
+    PlanningError
+        When the re-routed flight fails its checks.
+    """
+    first_leg = first_unfinished(progress, plan_sha256)
+    resumed = resume_from(plan.coverage, plan.path, plan.schedule, first_leg)
+    mission, problem = _mission_items(resumed.plan)
+    return dataclasses.replace(
+        plan,
+        coverage=resumed.plan,
+        path=resumed.path,
+        schedule=resumed.schedule,
+        mission=mission,
+        mission_problem=problem,
+        first_leg=first_leg,
+    )

@@ -1,0 +1,153 @@
+"""The flight log: telemetry CSV and events JSON, written incrementally and finished
+atomically on every exit path (an aborted flight keeps its log); and reading a log back
+for ``--resume`` (:func:`read_progress`)."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sprayplan.errors import MissionError
+from sprayplan.files import read_json, write_json_atomic
+from sprayplan.flight.resume import LogProgress
+from sprayplan.rounding import clean
+from sprayplan.vehicle.interface import Vehicle
+
+TELEMETRY_HEADER = "t_s,north_m,east_m,down_m,vn_m_s,ve_m_s,vd_m_s,armed,mode,battery"
+
+
+@dataclass
+class FlightLog:
+    """Events (commands, acks, failsafes, spray changes) and telemetry rows of a flight.
+
+    ``clock`` (seconds) times both; the monotonic clock unless a test runs on virtual time.
+    """
+
+    folder: Path
+    clock: Callable[[], float] = time.monotonic
+    events: list[dict[str, Any]] = field(default_factory=list)
+    started: float = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.started = self.clock()
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self._telemetry = self.folder / "telemetry.csv.part"
+        self._rows = self._telemetry.open("w", encoding="utf-8", newline="\n")
+        self._rows.write(TELEMETRY_HEADER + "\n")
+
+    def elapsed_s(self) -> float:
+        return self.clock() - self.started
+
+    def event(self, kind: str, **data: Any) -> None:
+        self.events.append({"t_s": round(self.elapsed_s(), 3), "event": kind, **data})
+
+    def row(self, values: list[Any]) -> None:
+        self._rows.write(",".join(str(v) for v in values) + "\n")
+
+    def finish(self) -> None:
+        """Close the telemetry and write the events atomically (also after an abort)."""
+        if not self._rows.closed:
+            self._rows.flush()
+            self._rows.close()
+            self._telemetry.replace(self.folder / "telemetry.csv")
+        write_json_atomic(self.folder / "events.json", clean(self.events))
+
+
+def log_folder(out: Path) -> Path:
+    """``out/flight``, or ``out/flight-2``, ``-3`` ... if earlier flights logged there: a
+    flight never overwrites another's log (a resumed flight often flies into the same
+    folder)."""
+    folder, n = out / "flight", 1
+    while (folder / "events.json").exists():
+        n += 1
+        folder = out / f"flight-{n}"
+    return folder
+
+
+async def stopped(*tasks: asyncio.Task[Any]) -> None:
+    """Cancel ``tasks`` and wait until they have finished (their ``finally`` blocks run)."""
+    for task in tasks:
+        task.cancel()
+    await asyncio.gather(*tasks, return_exceptions=True)
+
+
+def now_s() -> float:
+    """The time of the running loop (monotonic, or virtual in a test)."""
+    return asyncio.get_running_loop().time()
+
+
+async def record_telemetry(
+    vehicle: Vehicle,
+    log: FlightLog,
+    speedup: float,
+    seen: dict[str, Any] | None = None,
+    clock: Callable[[], float] | None = None,
+) -> None:
+    """Telemetry rows at the position rate, with the latest armed state, mode and battery;
+    the autopilot's STATUSTEXTs as events.
+
+    ``seen`` gets the latest position and battery, and when (``clock``, vehicle seconds)
+    it arrived, and the STATUSTEXTs with their loop time (for
+    :func:`sprayplan.vehicle.acks.explained`).
+    """
+    latest: dict[str, Any] = {"armed": "", "mode": "", "battery": ""}
+    seen = {} if seen is None else seen
+    clock = clock or now_s
+
+    async def follow(name: str, stream: Any, value: Callable[[Any], Any]) -> None:
+        async for item in stream:
+            latest[name] = value(item)
+
+    async def texts() -> None:
+        async for status in vehicle.status_texts():
+            seen.setdefault("texts", []).append((now_s(), status.text))
+            log.event("statustext", text=status.text, severity=status.severity)
+
+    side = [
+        asyncio.create_task(follow("armed", vehicle.armed(), int)),
+        asyncio.create_task(follow("mode", vehicle.flight_modes(), str)),
+        asyncio.create_task(follow("battery", vehicle.battery_percent(), lambda b: round(b, 1))),
+        asyncio.create_task(texts()),
+    ]
+    try:
+        async for o in vehicle.odometry():
+            seen["at_s"] = clock()
+            seen["ne"] = np.array([o.north_m, o.east_m])
+            seen["battery"] = latest["battery"]
+            values = (o.north_m, o.east_m, o.down_m, o.vn_m_s, o.ve_m_s, o.vd_m_s)
+            t_s = round(log.elapsed_s() * speedup, 3)
+            state = (latest["armed"], latest["mode"], latest["battery"])
+            log.row([t_s, *(round(v, 3) for v in values), *state])
+    finally:
+        await stopped(*side)
+
+
+def read_progress(log: Path) -> LogProgress:
+    """What a flight folder (or its ``events.json``) says was flown; a MissionError naming
+    the file when it is not a readable flight log."""
+    events_file = log / "events.json" if log.is_dir() else log
+    what_to_do = "give the flight folder of a sprayplan fly or dry-run"
+    events = read_json(events_file, "--resume", f"not a readable flight log; {what_to_do}")
+    try:
+        plan = next((e for e in events if e.get("event") == "plan"), None)
+        done = {int(e["leg"]) for e in events if e.get("event") == "leg_done"}
+        # a resumed flight started at its first unfinished leg: the ones before were done
+        # (legs finish in order: any abort ends the flight)
+        done |= set(range(1, int(plan.get("first_leg", 1)) if plan else 1))
+        if plan is None:
+            raise MissionError.one(
+                events_file, "--resume", "the log does not say which plan it flew"
+            )
+        return LogProgress(
+            events_file, plan.get("sha256"), int(plan.get("legs", 0)), frozenset(done)
+        )
+    except (ValueError, TypeError, KeyError, AttributeError) as exc:
+        raise MissionError.one(
+            events_file, "--resume", f"not a readable flight log ({exc}); {what_to_do}"
+        ) from exc

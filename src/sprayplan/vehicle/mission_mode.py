@@ -1,0 +1,215 @@
+"""Flying a plan as an uploaded mission (mission mode), through the vehicle interface.
+
+Upload the items of :mod:`sprayplan.flight.mavlink_items`, download them back and compare item by
+item — any difference and the flight is refused — then arm, start and follow the progress
+to the last item. ArduPilot keeps home as item 0, so it is prepended there. Each spray
+stretch whose spray-off item the vehicle has passed is logged as ``leg_done``, as offboard
+flights log them, so ``fly --resume`` works after a mission flight too. On every exit
+path the spray is turned off first (repeated until acknowledged, as offboard does); an
+aborted mission is left for hold and a landing.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import Callable
+from typing import Any
+
+from sprayplan.errors import VehicleError
+from sprayplan.flight.mavlink_ids import (
+    DO_SET_ACTUATOR,
+    DO_SPRAYER,
+    FRAME_GLOBAL,
+    FRAME_GLOBAL_INT,
+    FRAME_GLOBAL_RELATIVE_ALT,
+    FRAME_GLOBAL_RELATIVE_ALT_INT,
+    NAV_WAYPOINT,
+)
+from sprayplan.flight.mavlink_items import Item, MissionPlan
+from sprayplan.mission.model import MissionSpec
+from sprayplan.vehicle.acks import actuator_value, explained, spray_off_until_acked, until_acked
+from sprayplan.vehicle.interface import CommandTimeoutError, RawItem, Vehicle
+from sprayplan.vehicle.log import FlightLog, now_s, record_telemetry, stopped
+from sprayplan.vehicle.waits import until_disarmed, until_healthy, within
+
+#: Attempts per mission transfer that times out as a whole.
+UPLOAD_ATTEMPTS = 3
+
+
+def raw_items(mission: MissionPlan) -> list[RawItem]:
+    """The items as the vehicle stores them (ArduPilot: home first), MISSION_ITEM_INT."""
+    items: list[Item] = list(mission.items)
+    if mission.autopilot == "ardupilot":
+        home = Item(
+            NAV_WAYPOINT,
+            FRAME_GLOBAL,
+            (0.0, 0.0, 0.0, 0.0),
+            mission.home_lat_deg,
+            mission.home_lon_deg,
+            mission.home_alt_amsl_m,
+        )
+        items.insert(0, home)
+    out = []
+    for seq, it in enumerate(items):
+        frame = {
+            FRAME_GLOBAL_RELATIVE_ALT: FRAME_GLOBAL_RELATIVE_ALT_INT,
+            FRAME_GLOBAL: FRAME_GLOBAL_INT,
+        }.get(it.frame, it.frame)
+        x = round(it.lat_deg * 1e7) if it.is_nav else 0
+        y = round(it.lon_deg * 1e7) if it.is_nav else 0
+        out.append(
+            RawItem(seq, frame, it.command, int(seq == 0), 1, *it.params, x, y, float(it.alt_m))
+        )
+    return out
+
+
+def spray_off_items(items: list[RawItem], off_value: float, actuator: int) -> list[int]:
+    """Sequence numbers of the items that turn the spray off: one per spray stretch."""
+    out = []
+    for it in items:
+        if it.command == DO_SPRAYER and it.param1 == 0.0:
+            out.append(it.seq)
+        elif it.command == DO_SET_ACTUATOR:
+            value = (it.param1, it.param2, it.param3, it.param4)[actuator - 1]
+            if not math.isnan(value) and value == off_value:
+                out.append(it.seq)
+    return out
+
+
+def _same(a: float, b: float) -> bool:
+    return (math.isnan(a) and math.isnan(b)) or abs(a - b) <= 1e-5 * max(1.0, abs(a))
+
+
+def differences(sent: list[Any], back: list[Any]) -> list[str]:
+    """Human-readable differences between uploaded and downloaded items."""
+    if len(sent) != len(back):
+        return [f"{len(sent)} items sent, {len(back)} on the vehicle"]
+    out = []
+    for a, b in zip(sent, back, strict=True):
+        fields = ("command", "frame", "x", "y")
+        bad = [f for f in fields if getattr(a, f) != getattr(b, f)]
+        bad += [
+            f
+            for f in ("param1", "param2", "param3", "param4", "z")
+            if not _same(getattr(a, f), getattr(b, f))
+        ]
+        if bad:
+            out.append(f"item {a.seq}: {', '.join(bad)} differ")
+    return out
+
+
+async def upload_verified(vehicle: Vehicle, items: list[RawItem], log: FlightLog) -> None:
+    """Upload the items, download them back and refuse on any difference."""
+    log.event("upload", items=len(items))
+    # a whole transfer that timed out is started again (the protocol restarts cleanly)
+    lost = CommandTimeoutError
+
+    async def upload() -> None:
+        await vehicle.upload_mission(items)
+
+    await until_acked("upload", upload, log, UPLOAD_ATTEMPTS, lost)
+    back = await until_acked("download", vehicle.download_mission, log, UPLOAD_ATTEMPTS, lost)
+    diff = differences(items, back)
+    if diff:
+        log.event("verify_failed", differences=diff[:10])
+        raise VehicleError(
+            "the vehicle's mission differs from the plan: " + "; ".join(diff[:3]),
+            step="verify",
+            result="MISMATCH",
+        )
+    log.event("verified", items=len(back))
+
+
+async def upload_only(vehicle: Vehicle, mission: MissionPlan, log: FlightLog) -> int:
+    """``sprayplan upload``: the verified upload of mission mode, without flying."""
+    items = raw_items(mission)
+    try:
+        await upload_verified(vehicle, items, log)
+    except VehicleError:
+        raise
+    except Exception as exc:
+        log.event("upload_failed", why=str(exc))
+        raise VehicleError.wrapping("upload failed", exc, step="upload") from exc
+    return len(items)
+
+
+async def fly_mission(
+    vehicle: Vehicle,
+    spec: MissionSpec,
+    mission: MissionPlan,
+    log: FlightLog,
+    speedup: float = 1.0,
+    first_leg: int = 1,
+    legs: int | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> None:
+    """Upload, verify and fly ``mission`` (see the module docstring); ``legs``: the spray
+    legs the plan has, checked against the mission's spray-off items before they are
+    used as leg ends; ``progress`` gets a status line at every mission item."""
+    ardupilot = mission.autopilot == "ardupilot"
+    seen: dict[str, Any] = {}
+    recorder = asyncio.create_task(record_telemetry(vehicle, log, speedup, seen))
+    items = raw_items(mission)
+    off_value = actuator_value(spec, 0.0, ardupilot)
+    ends = spray_off_items(items, spec.spray.off_value, spec.spray.actuator)
+    if legs is not None and len(ends) != legs:
+        log.event("legs_unmatched", legs=legs, spray_off_items=len(ends))
+        ends = []
+    started = done = False
+    try:
+        if ardupilot:  # it streams nothing until asked
+            await until_acked("telemetry rates", vehicle.request_streams, log)
+        await upload_verified(vehicle, items, log)
+        await within(30, "position and home from the vehicle", until_healthy(vehicle))
+        log.event("arm")
+        await explained("arming", vehicle.arm, seen, log)
+        await explained("the mission start", vehicle.start_mission, seen, log)
+        started = True
+        log.event("mission_start")
+        legs_done = 0
+        async for at in vehicle.mission_progress():
+            log.event("progress", current=at.current, total=at.total)
+            while legs_done < len(ends) and at.current > ends[legs_done]:
+                log.event("leg_done", leg=first_leg + legs_done, item=ends[legs_done])
+                legs_done += 1
+            if progress is not None:
+                progress(
+                    f"item {at.current} of {at.total}  "
+                    f"legs done {first_leg - 1 + legs_done} of {first_leg - 1 + len(ends)}  "
+                    f"battery {seen.get('battery', '?')} %"
+                )
+            if at.current >= at.total:
+                break
+        done = True
+        log.event("mission_done")
+        if spec.flight.end in ("land", "rtl"):
+            await within(300, "disarm after the mission's end", until_disarmed(vehicle))
+            log.event("disarmed")
+    except (asyncio.CancelledError, KeyboardInterrupt):
+        log.event("aborted", why="interrupted")
+        raise
+    except VehicleError as exc:
+        log.event("aborted", why=str(exc))
+        raise
+    except Exception as exc:
+        log.event("aborted", why=str(exc) or type(exc).__name__)
+        raise VehicleError.wrapping("mission flight aborted", exc) from exc
+    finally:
+        # an aborted mission may be mid-strip, with the autopilot's spray on
+        await spray_off_until_acked(
+            vehicle,
+            spec.spray.actuator,
+            off_value,
+            log,
+            lambda: now_s() * speedup,
+            was_on=started and not done,
+        )
+        if started and not done:  # an aborted mission: hold, then come down
+            try:
+                await until_acked("hold", vehicle.hold, log)
+                await until_acked("land", vehicle.land, log)
+                log.event("abort_land")
+            except Exception as exc:  # keep going to the landing
+                log.event("abort_land_failed", why=str(exc))
+        await stopped(recorder)

@@ -1,0 +1,76 @@
+"""One entry for flying a prepared plan, offboard or as a mission (fly and dry-run)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from sprayplan.flight.mavlink_items import MissionPlan
+from sprayplan.flight.schedule import FlightSchedule
+from sprayplan.mission.model import MissionSpec
+from sprayplan.vehicle.interface import Vehicle
+from sprayplan.vehicle.log import FlightLog
+from sprayplan.vehicle.mission_mode import fly_mission
+from sprayplan.vehicle.offboard import fly_offboard
+
+
+async def fly_plan(
+    vehicle: Vehicle,
+    spec: MissionSpec,
+    schedule: FlightSchedule,
+    mission: MissionPlan | None,
+    log: FlightLog,
+    *,
+    speedup: float = 1.0,
+    vehicle_clock: Callable[[], float] | None = None,
+    plan_sha256: str | None = None,
+    first_leg: int = 1,
+    status: Callable[[str], None] | None = None,
+) -> None:
+    """Upload and fly ``mission`` when given, else stream ``schedule`` offboard.
+
+    Parameters
+    ----------
+    vehicle
+        The vehicle (:class:`sprayplan.vehicle.mavsdk_link.MavsdkVehicle`, or a fake).
+    spec
+        The mission; ``spec.flight.autopilot`` says how to talk to the autopilot.
+    schedule, mission
+        The plan's setpoints and spray commands, and its mission items (None: offboard).
+    log
+        The flight log; it starts with the plan flown (its ``plan.json`` fingerprint and
+        spray legs, as ``fly --resume`` reads them).
+    speedup, vehicle_clock
+        For a simulator faster than real time: its speed-up, and its own clock.
+    first_leg
+        The number of the schedule's first spray leg (> 1 for a resumed flight).
+    status
+        Called with a one-line status (progress, leg k of n, spray, cross-track,
+        battery) as the flight goes.
+
+    Raises
+    ------
+    VehicleError
+        The flight was aborted (the spray is off first, then the vehicle holds or lands)
+        or did not end as planned; ``step``, ``result`` and ``reason`` say how.
+    """
+    log.event(
+        "plan",
+        sha256=plan_sha256,
+        legs=first_leg - 1 + len(schedule.spray_intervals_s),
+        first_leg=first_leg,
+    )
+    if mission is not None:
+        legs = len(schedule.spray_intervals_s)
+        await fly_mission(vehicle, spec, mission, log, speedup, first_leg, legs, status)
+        return
+    await fly_offboard(
+        vehicle,
+        spec,
+        schedule,
+        log,
+        speedup,
+        ardupilot=spec.flight.autopilot == "ardupilot",
+        vehicle_clock=vehicle_clock,
+        progress=status,
+        first_leg=first_leg,
+    )

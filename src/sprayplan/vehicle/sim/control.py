@@ -1,0 +1,122 @@
+"""The mode state machine: what the vehicle steers to in each mode, once per physics step.
+
+Each mode's behaviour is one function in :data:`BEHAVIOURS`; after it, the autopilot's own
+checks run: the disarm after landing (or after arming without a take-off, PX4's
+``COM_DISARM_PRFLT``) and the low-battery return.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mav
+
+from sprayplan.vehicle.sim import missions
+from sprayplan.vehicle.sim.dynamics import Target
+from sprayplan.vehicle.sim.modes import (
+    PX4_HOLD,
+    PX4_LAND,
+    PX4_MISSION,
+    PX4_OFFBOARD,
+    PX4_RTL,
+    PX4_TAKEOFF,
+    Mode,
+)
+from sprayplan.vehicle.sim.state import SimState
+
+
+def _mission(sim: SimState) -> None:
+    if sim.armed:
+        missions.fly(sim, sim.mission)
+
+
+def _offboard(sim: SimState) -> None:
+    if sim.ardupilot:
+        sim.target = sim.offboard_target  # GUIDED keeps the last target
+        return
+    last = sim.setpoint_times[-1] if sim.setpoint_times else -math.inf
+    if sim.t_s - last > sim.params["COM_OF_LOSS_T"]:  # PX4's offboard-loss failsafe
+        if int(sim.params["COM_OBL_RC_ACT"]) == 4:
+            sim.say("Failsafe: offboard signal lost, landing")
+            sim.set_mode(PX4_LAND)
+        else:
+            sim.say("Failsafe: offboard signal lost, holding")
+            sim.set_mode(PX4_HOLD)
+    else:
+        sim.target = sim.offboard_target
+
+
+def _takeoff(sim: SimState) -> None:
+    alt = sim.params["MIS_TAKEOFF_ALT"]
+    assert sim.target is not None
+    if sim.landed and sim.armed:
+        sim.landed = False
+    if abs(sim.body.position_m[2] + alt) < 0.1:
+        # PX4 holds after take-off; ArduPilot stays in GUIDED
+        sim.set_mode(PX4_OFFBOARD if sim.ardupilot else PX4_HOLD)
+
+
+def _land(sim: SimState) -> None:
+    """Straight down over the landing spot at 0.7 m/s."""
+    p = sim.body.position_m
+    lx, ly = sim.land_xy
+    sim.target = Target(position_m=np.array([lx, ly, p[2]]), velocity_m_s=np.array([0.0, 0.0, 0.7]))
+    if p[2] >= -0.02 and not sim.landed:
+        sim.landed = True
+        sim.landed_since = sim.t_s
+        sim.flown = True
+
+
+def _rtl(sim: SimState) -> None:
+    p = sim.body.position_m
+    home = np.array([0.0, 0.0, min(p[2], -sim.params["MIS_TAKEOFF_ALT"])])
+    speed = math.hypot(*sim.body.velocity_m_s[:2])
+    if math.hypot(p[0], p[1]) < 0.5 and speed < 0.5:
+        sim.set_mode(PX4_LAND)
+        sim.land_xy = (0.0, 0.0)
+    else:
+        sim.target = Target(position_m=home)
+
+
+#: Mode -> its behaviour each step (modes not listed hold their target).
+BEHAVIOURS: dict[Mode, Callable[[SimState], None]] = {
+    PX4_MISSION: _mission,
+    PX4_OFFBOARD: _offboard,
+    PX4_TAKEOFF: _takeoff,
+    PX4_LAND: _land,
+    PX4_RTL: _rtl,
+}
+
+
+def control(sim: SimState) -> None:
+    """One step of the mode's behaviour, then the autopilot's own checks."""
+    behaviour = BEHAVIOURS.get(sim.mode)
+    if behaviour is not None:
+        behaviour(sim)
+    _auto_disarm(sim)
+    _battery_fault(sim)
+
+
+def _auto_disarm(sim: SimState) -> None:
+    disarm_s = sim.params["COM_DISARM_LAND" if sim.flown else "COM_DISARM_PRFLT"]
+    if (
+        sim.landed
+        and sim.armed
+        and sim.landed_since is not None
+        and sim.t_s - sim.landed_since >= disarm_s
+    ):
+        sim.armed = False
+        sim.landed_since = None
+        text = "Disarmed after landing" if sim.flown else "Disarmed: no take-off after arming"
+        sim.say(text, mav.MAV_SEVERITY_INFO)
+
+
+def _battery_fault(sim: SimState) -> None:
+    f = sim.config.faults
+    if f.low_battery_at_s is not None and sim.t_s >= f.low_battery_at_s and sim.battery > 0.15:
+        sim.battery = 0.15
+        sim.say("Low battery: returning", mav.MAV_SEVERITY_CRITICAL)
+        if sim.armed and not sim.landed:
+            sim.set_mode(PX4_RTL)

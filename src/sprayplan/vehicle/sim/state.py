@@ -1,0 +1,159 @@
+"""The simulated vehicle's state, and the transitions every part of the simulator shares.
+
+:class:`SimState` is what the autopilot knows (mode, armed, landed, the targets it
+steers to, parameters, spray commands, battery, the stored mission) and the physics body
+it flies. The tables that act on it are each in their own module: the mode behaviours
+(:mod:`.control`), the commands and messages a ground station sends (:mod:`.commands`),
+the telemetry encoders (:mod:`.telemetry`), the mission service (:mod:`.missions`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mav
+
+from sprayplan.flight.mavlink_ids import DO_CHANGE_SPEED, DO_SET_SERVO, DO_SPRAYER, SPRAY_COMMANDS
+from sprayplan.geometry.frame import LocalFrame
+from sprayplan.vehicle.sim.config import DEFAULT_PARAMS, RATES_HZ, SimConfig
+from sprayplan.vehicle.sim.dynamics import PointMass, Target
+from sprayplan.vehicle.sim.link import FaultyLink
+from sprayplan.vehicle.sim.missions import MissionStore
+from sprayplan.vehicle.sim.modes import PX4_HOLD, PX4_LAND, PX4_OFFBOARD, PX4_POSCTL, PX4_RTL, Mode
+
+
+@dataclass(slots=True)
+class SprayEvent:
+    t_s: float  # command time
+    value: float  # 0 off .. 1 full
+
+
+class SimState:
+    """The vehicle as its autopilot knows it, and its link (see the module docstring)."""
+
+    def __init__(self, config: SimConfig, link: Any) -> None:
+        self.config = config
+        self.rng = np.random.default_rng(config.seed)
+        self.t_s = 0.0
+        # a pymavlink connection (udpout:...), or any with .mav.send and .recv_msg
+        self.link = FaultyLink(link, config.faults, self.rng, lambda: self.t_s)
+        self.frame = LocalFrame(config.home_lat_deg, config.home_lon_deg, config.home_alt_amsl_m)
+        self.body = PointMass(config.dynamics, self.rng)
+        self.armed = False
+        self.mode: Mode = PX4_HOLD
+        self.landed = True
+        self.params = dict(DEFAULT_PARAMS)
+        self.target: Target | None = None
+        self.offboard_target: Target | None = None
+        self.setpoint_times: deque[float] = deque(maxlen=200)
+        self.spray_events: list[SprayEvent] = [SprayEvent(0.0, 0.0)]
+        self.statustexts: list[str] = []
+        # ArduPilot streams nothing but its heartbeat until a GCS asks
+        self.rates = dict(RATES_HZ) if config.flavor == "px4" else {"HEARTBEAT": 1.0}
+        self.next_send: dict[str, float] = dict.fromkeys(self.rates, 0.0)
+        self.battery = 1.0
+        self.landed_since: float | None = None
+        self.flown = False  # since arming (which disarm delay applies)
+        self.mission = MissionStore(drop_items=set(config.faults.drop_mission_items))
+        self.land_xy = (0.0, 0.0)
+
+    @property
+    def ardupilot(self) -> bool:
+        return self.config.flavor == "ardupilot"
+
+    @property
+    def gps_ok(self) -> bool:
+        f = self.config.faults
+        return f.gps_loss_at_s is None or self.t_s < f.gps_loss_at_s
+
+    def send(self, msg: Any) -> None:
+        self.link.send(msg)
+
+    def say(self, text: str, severity: int = mav.MAV_SEVERITY_WARNING) -> None:
+        """A STATUSTEXT (the autopilot's reason for what it did or refused)."""
+        self.statustexts.append(text)
+        self.send(mav.MAVLink_statustext_message(severity, text.encode()[:50], 0, 0))
+
+    def spray_fraction(self, at_s: float) -> float:
+        """The spray on the ground at ``at_s`` (commands act after the nozzle latency)."""
+        value = 0.0
+        for ev in self.spray_events:
+            if ev.t_s + self.config.nozzle_latency_s <= at_s:
+                value = ev.value
+        return value
+
+    # --- the mode state machine's transitions ------------------------------------------
+
+    def hold_here(self) -> None:
+        self.target = Target(position_m=self.body.position_m.copy())
+
+    def set_mode(self, mode: Mode) -> None:
+        self.mode = mode
+        if mode == PX4_LAND:
+            self.land_xy = (float(self.body.position_m[0]), float(self.body.position_m[1]))
+        if mode in (PX4_HOLD, PX4_POSCTL):
+            self.hold_here()
+        if mode == PX4_OFFBOARD and self.ardupilot:
+            # GUIDED: hold here until a setpoint arrives
+            self.offboard_target = Target(position_m=self.body.position_m.copy())
+            self.setpoint_times.append(self.t_s)
+
+    # --- spray ---------------------------------------------------------------------------
+
+    def spray_value(self, msg: Any) -> float | None:
+        """The spray fraction a spray command sets, or None when it is not for the sprayer."""
+        cfg = self.config
+        span = cfg.spray_on_value - cfg.spray_off_value
+        if msg.command == DO_SPRAYER:
+            return 1.0 if msg.param1 >= 0.5 else 0.0
+        if msg.command == DO_SET_SERVO:
+            if int(msg.param1) != cfg.spray_actuator:
+                return None
+            return float(np.clip((msg.param2 - 1000.0) / 1000.0, 0.0, 1.0))
+        params = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6]
+        raw = params[cfg.spray_actuator - 1]
+        if raw is None or math.isnan(raw):
+            return None
+        return float(np.clip((raw - cfg.spray_off_value) / span, 0.0, 1.0))
+
+    def spray(self, msg: Any) -> None:
+        """Record a spray command (a command or a mission item) with its time."""
+        value = self.spray_value(msg)
+        if value is not None:
+            self.spray_events.append(SprayEvent(self.t_s, value))
+
+    # --- what the mission service asks of the vehicle ----------------------------------
+
+    def mission_do(self, item: Any) -> None:
+        """A DO item: speed or spray, as if commanded."""
+        if item.command == DO_CHANGE_SPEED and item.param2 > 0:
+            self.mission.speed_m_s = float(item.param2)
+        elif item.command in SPRAY_COMMANDS:
+            self.spray(_ItemCommand(item))
+
+    def mission_finished(self) -> None:
+        self.set_mode(PX4_HOLD)
+
+    def mission_land(self) -> None:
+        self.set_mode(PX4_LAND)
+
+    def mission_rtl(self) -> None:
+        self.set_mode(PX4_RTL)
+
+
+@dataclass(slots=True)
+class _ItemCommand:
+    """A mission item seen as a command (DO_SET_ACTUATOR's slots 5-6 are its x and y)."""
+
+    item: Any
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "param5":
+            return float(self.item.x)
+        if name == "param6":
+            return float(self.item.y)
+        return getattr(self.item, name)

@@ -1,0 +1,206 @@
+"""End to end through the real MAVSDK: ``dry-run``, ``fly`` and ``upload`` against the
+built-in simulator on loopback UDP, scored from the simulator's truth.
+
+A few whole flights only (offboard and mission, both flavours, two faults): every
+failsafe path of the flight procedures is driven on virtual time in
+``tests/vehicle/test_procedures.py``; these check that the same code flies a real
+MAVLink vehicle.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from sprayplan.cli import main
+from sprayplan.files import write_json_atomic
+from sprayplan.mission import MissionSpec, load_mission
+from sprayplan.pipeline import plan_mission
+from sprayplan.vehicle.sim import SimAutopilot, free_udp_port, running, udp_link
+from sprayplan.vehicle.sim.config import config_for
+from tests.conftest import MISSIONS, REPO
+
+SMALL = REPO / "tests" / "data" / "small.yaml"
+
+ASFLOWN_KEYS = {
+    "asflown_coverage_ratio",
+    "overspray_area_m2",
+    "no_spray_intrusion_m2",
+    "max_cross_track_m",
+    "flight_time_s",
+    "planned_flight_time_s",
+    "spray_on_over_transit_s",
+}
+
+
+def dry_run(out: Path, *extra: str) -> dict[str, Any]:
+    """``sprayplan dry-run`` of the small mission at 8x; its as-flown score."""
+    args = ["dry-run", str(SMALL), "--out", str(out), "--speedup", "8", "--no-plot", *extra]
+    assert main(args) == 0
+    result: dict[str, Any] = json.loads((out / "asflown.json").read_text())
+    assert result.keys() >= ASFLOWN_KEYS
+    return result
+
+
+def events_of(folder: Path) -> list[str]:
+    return [e["event"] for e in json.loads((folder / "events.json").read_text())]
+
+
+def firmware_type(plan_folder: Path) -> int:
+    return int(json.loads((plan_folder / "mission.plan").read_text())["mission"]["firmwareType"])
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("flavor", ["px4", "ardupilot"])
+def test_dry_run_offboard_covers_the_target_and_keeps_out_of_no_spray(
+    flavor: str, tmp_path: Path
+) -> None:
+    out = tmp_path / "run"
+    result = dry_run(out, "--mode", "offboard", "--flavor", flavor)
+    assert result["asflown_coverage_ratio"] >= 0.999
+    assert result["no_spray_intrusion_m2"] == 0.0
+    assert result["spray_on_over_transit_s"] <= 0.2  # measured 0.0; a few truth samples
+    assert result["max_cross_track_m"] <= 0.3  # the tracking tolerance
+    assert result["flight_time_s"] == pytest.approx(result["planned_flight_time_s"], rel=0.1)
+    for name in ("plan.json", "setpoints.csv", "truth.csv", "flight/telemetry.csv"):
+        assert (out / name).stat().st_size > 0
+    events = events_of(out / "flight")
+    assert events.index("arm") < events.index("offboard_start") < events.index("stream_done")
+    assert "disarmed" in events
+    rows = (out / "flight" / "telemetry.csv").read_text().splitlines()
+    assert rows[0].endswith("armed,mode,battery")
+    mode = "OFFBOARD"  # MAVSDK names ArduPilot's GUIDED so too
+    assert any(r.split(",")[7:9] == ["1", mode] for r in rows[1:])
+    # the mission files are for the autopilot flown, not the one the mission file names
+    assert firmware_type(out) == {"px4": 12, "ardupilot": 3}[flavor]
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize(("flavor", "faults"), [("px4", "drop_items=2:5"), ("ardupilot", "")])
+def test_dry_run_in_mission_mode_uploads_verifies_and_flies(
+    tmp_path: Path, flavor: str, faults: str
+) -> None:
+    """PX4's items (DO_SET_ACTUATOR) with two upload items lost once (the protocol asks
+    again, the download matches), and ArduPilot's (DO_SPRAYER, home as item 0)."""
+    out = tmp_path / "run"
+    result = dry_run(out, "--mode", "mission", "--flavor", flavor, "--faults", faults)
+    assert result["asflown_coverage_ratio"] >= 0.995
+    assert result["no_spray_intrusion_m2"] == 0.0
+    events = events_of(out / "flight")
+    assert events.index("upload") < events.index("verified") < events.index("mission_start")
+    assert "mission_done" in events and "disarmed" in events
+    assert "leg_done" in events
+    rows = (out / "flight" / "telemetry.csv").read_text().splitlines()
+    assert len(rows) > 100  # mission flights record telemetry too
+
+
+@pytest.mark.timeout(180)
+def test_twenty_percent_packet_loss_each_way_flies_to_the_end_and_logs_late_spray(
+    tmp_path: Path,
+) -> None:
+    """The stream and the telemetry ride out the loss; lost spray commands are re-sent by
+    MAVSDK, late, and the log says by how much (the as-flown report shows the cost)."""
+    out = tmp_path / "run"
+    result = dry_run(out, "--mode", "offboard", "--faults", "loss_rx=0.2,loss_tx=0.2")
+    assert result["flight_time_s"] == pytest.approx(result["planned_flight_time_s"], rel=0.1)
+    assert result["max_cross_track_m"] <= 0.3
+    events = json.loads((out / "flight" / "events.json").read_text())
+    kinds = [e["event"] for e in events]
+    assert "stream_done" in kinds and "disarmed" in kinds
+    assert all("ack_s" in e for e in events if e["event"] == "spray" and "was_on" not in e)
+    truth = (out / "truth.csv").read_text().splitlines()
+    assert float(truth[-1].split(",")[-1]) == 0.0  # the spray ended off
+
+
+def loopback_sim(
+    spec: MissionSpec, flavor: str = "px4", faults: str = ""
+) -> tuple[SimAutopilot, int]:
+    """A simulator for ``spec`` sending to a free loopback port: (sim, port)."""
+    from sprayplan.commands.sim import parse_faults
+
+    port = free_udp_port()
+    config = config_for(spec, flavor, parse_faults(faults))  # type: ignore[arg-type]
+    return SimAutopilot(config, udp_link(f"udpout:127.0.0.1:{port}")), port
+
+
+@pytest.mark.timeout(90)
+def test_fly_checks_health_shows_the_summary_and_respects_a_no(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    mission = MISSIONS / "nospray.yaml"
+    sim, port = loopback_sim(load_mission(mission))
+    monkeypatch.setattr("builtins.input", lambda _prompt: "n")
+    plan_dir = tmp_path / "reviewed"
+    assert main(["plan", str(mission), "--out", str(plan_dir), "--no-plot"]) == 0
+    with running(sim, join_s=5):
+        out = tmp_path / "flight"
+        args = ["fly", str(plan_dir), "--connect", f"udpin://127.0.0.1:{port}", "--out", str(out)]
+        assert main(args) == 0
+    err = capsys.readouterr().err
+    assert "ok  global position" in err and "ok  armable" in err
+    assert "to spray" in err and "not flown" in err
+    assert f"flight log in {out / 'flight'}" in err
+    assert events_of(out / "flight") == ["cancelled_by_operator"]
+    assert not sim.armed
+    # the plan flown is the plan reviewed, byte for byte
+    assert (out / "plan" / "plan.json").read_bytes() == (plan_dir / "plan.json").read_bytes()
+
+
+def test_fly_plandir_refuses_a_plan_whose_mission_changed(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    mission = tmp_path / "nospray.yaml"
+    shutil.copy(MISSIONS / "nospray.yaml", mission)
+    plan_dir = tmp_path / "reviewed"
+    assert main(["plan", str(mission), "--out", str(plan_dir), "--no-plot"]) == 0
+    text = mission.read_text()
+    mission.write_text(text.replace("name: ", "name: changed-", 1))
+    args = ["fly", str(plan_dir), "--connect", "udpin://127.0.0.1:9", "--out", str(tmp_path / "f")]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "plan.json" in err and "gives a different plan" in err
+
+
+def test_resuming_a_finished_flight_is_refused_naming_the_log(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A log whose every leg is done: exit 2 before anything flies, naming the log."""
+    out = tmp_path / "run"
+    assert main(["plan", str(SMALL), "--out", str(out), "--no-plot"]) == 0
+    sha = json.loads((out / "source.json").read_text())["plan_sha256"]
+    legs = len(plan_mission(load_mission(SMALL)).schedule.spray_intervals_s)
+    log = tmp_path / "old" / "flight"
+    events = [{"t_s": 0.0, "event": "plan", "sha256": sha, "legs": legs, "first_leg": 1}]
+    events += [{"t_s": 1.0, "event": "leg_done", "leg": k} for k in range(1, legs + 1)]
+    write_json_atomic(log / "events.json", events)
+    args = ["dry-run", str(SMALL), "--out", str(out), "--no-plot", "--resume", str(log)]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "events.json" in err and "already done" in err
+
+
+@pytest.mark.timeout(90)
+def test_upload_verifies_the_items_for_the_autopilot_named_and_leaves_the_vehicle_on_the_ground(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--autopilot ardupilot`` for a PX4 mission: the items (and mission.plan) are
+    ArduPilot's; one upload item is lost once and asked for again."""
+    mission = MISSIONS / "nospray.yaml"
+    sim, port = loopback_sim(load_mission(mission), "ardupilot", faults="drop_items=1")
+    with running(sim, join_s=5):
+        out = tmp_path / "up"
+        args = ["upload", str(mission), "--connect", f"udpin://127.0.0.1:{port}"]
+        assert main([*args, "--out", str(out), "--autopilot", "ardupilot"]) == 0
+    err = " ".join(capsys.readouterr().err.split())  # as one line, however it was wrapped
+    assert "items uploaded to the ardupilot autopilot" in err and "verified item by item" in err
+    events = json.loads((out / "flight" / "events.json").read_text())
+    kinds = [e["event"] for e in events]
+    assert kinds.index("plan") < kinds.index("upload") < kinds.index("verified")
+    assert not sim.armed
+    assert len(sim.mission.items) == next(e for e in events if e["event"] == "upload")["items"]
+    assert firmware_type(out / "plan") == 3
+    assert 216 in {item.command for item in sim.mission.items}  # DO_SPRAYER
