@@ -1,12 +1,16 @@
 #!/usr/bin/env python3
 """sprayplan benchmarks: a table on stdout and one JSON record per benchmark.
 
-Usage: scripts/bench.py [--only NAME] [--runs N] [--json FILE]
+Usage: scripts/bench.py [--only NAME] [--runs N] [--json FILE] [--compare REV]
 
 Each benchmark runs in its own fresh interpreter and reports the median, min and max wall
 time of N runs, the peak resident memory of that interpreter, its target, whether the
 median meets it, and its ratio to a baseline measured in the same run (the machine is
 shared, so ratios travel better than seconds).
+
+``--compare REV`` also runs the benchmarks of another commit (its own ``scripts/bench.py``
+and code, from a temporary git worktree), in rounds alternating with this tree's so both
+see the same machine, and prints the ratio of each median here to REV's.
 """
 
 from __future__ import annotations
@@ -87,6 +91,36 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def measured(
+    name: str,
+    times: list[float],
+    *,
+    baseline: str,
+    note: str,
+    target_s: float | None = None,
+    met: bool | None = None,
+    ratio: float | None = None,
+) -> Record:
+    """A record of ``times`` (seconds, or the measured figure), with this interpreter's
+    peak memory; ``met`` defaults to the median meeting the target."""
+    med = statistics.median(times)
+    if met is None and target_s is not None:
+        met = med <= target_s
+    return Record(
+        name,
+        len(times),
+        med,
+        min(times),
+        max(times),
+        peak_rss_mb(),
+        target_s,
+        met,
+        baseline,
+        ratio,
+        note,
+    )
+
+
 def star(seed: int, n: int) -> Polygon:
     rng = np.random.default_rng(seed)
     ang = np.sort(rng.uniform(0, 2 * np.pi, n))
@@ -101,18 +135,12 @@ def bench_cluster_100k(runs: int) -> Record:
     base = statistics.median(timed(lambda: Delaunay(pts), runs))
     t = timed(lambda: cluster_points(pts, 8.0), runs)
     med = statistics.median(t)
-    return Record(
+    return measured(
         "cluster_100k_points",
-        runs,
-        med,
-        min(t),
-        max(t),
-        peak_rss_mb(),
-        None,
-        None,
-        "scipy Delaunay of the same points",
-        med / base,
-        "20 dense clusters of 5000 points, single linkage at 8 m",
+        t,
+        baseline="scipy Delaunay of the same points",
+        ratio=med / base,
+        note="20 dense clusters of 5000 points, single linkage at 8 m",
     )
 
 
@@ -122,19 +150,17 @@ def bench_decompose_150(runs: int) -> Record:
     result = convex_partition(poly, time_limit_s=1.0)
     t = timed(lambda: convex_partition(poly, time_limit_s=1.0), runs)
     med = statistics.median(t)
-    return Record(
+    return measured(
         "exact_decomposition_150_vertices",
-        runs,
-        med,
-        min(t),
-        max(t),
-        peak_rss_mb(),
-        1.0,
-        med <= 1.0 and result.optimal,
-        "Hertel-Mehlhorn of the same polygon",
-        med / base,
-        f"{len(result.pieces)} pieces via {result.method}"
-        f"{'' if result.optimal else ' (not proven optimal)'}",
+        t,
+        target_s=1.0,
+        met=med <= 1.0 and result.optimal,
+        baseline="Hertel-Mehlhorn of the same polygon",
+        ratio=med / base,
+        note=(
+            f"{len(result.pieces)} pieces via {result.method}"
+            + ("" if result.optimal else " (not proven optimal)")
+        ),
     )
 
 
@@ -191,19 +217,17 @@ def bench_plan_50_vertices(runs: int) -> Record:
     whole = statistics.median(timed(lambda: plan_coverage(spec), runs))
     t = timed(lambda: plan_coverage(spec, targets=targets), runs)
     med = statistics.median(t)
-    return Record(
+    return measured(
         "plan_50_vertex_field_6_obstacles_20_clusters",
-        runs,
-        med,
-        min(t),
-        max(t),
-        peak_rss_mb(),
-        0.2,
-        med <= 0.2,
-        "regions and target alone",
-        med / base,
-        f"decomposition + strips + route (whole plan {whole:.3f} s): {len(plan.pieces)} "
-        f"pieces, {plan.strip_count} strips, {len(plan.route.legs)} legs",
+        t,
+        target_s=0.2,
+        met=med <= 0.2,
+        baseline="regions and target alone",
+        ratio=med / base,
+        note=(
+            f"decomposition + strips + route (whole plan {whole:.3f} s): {len(plan.pieces)} "
+            f"pieces, {plan.strip_count} strips, {len(plan.route.legs)} legs"
+        ),
     )
 
 
@@ -214,19 +238,17 @@ def bench_plan_100ha(runs: int) -> Record:
     t = timed(lambda: plan_coverage(spec), runs)
     med = statistics.median(t)
     rss = peak_rss_mb()
-    return Record(
+    return measured(
         "plan_100ha_100k_points",
-        runs,
-        med,
-        min(t),
-        max(t),
-        rss,
-        2.0,
-        med <= 2.0 and rss < 1024.0,
-        "clustering the same points",
-        med / base,
-        f"{len(spec.infected_points_m)} points, {len(plan.pieces)} pieces, "
-        f"{plan.strip_count} strips; target also < 1024 MB peak",
+        t,
+        target_s=2.0,
+        met=med <= 2.0 and rss < 1024.0,
+        baseline="clustering the same points",
+        ratio=med / base,
+        note=(
+            f"{len(spec.infected_points_m)} points, {len(plan.pieces)} pieces, "
+            f"{plan.strip_count} strips; target also < 1024 MB peak"
+        ),
     )
 
 
@@ -254,18 +276,14 @@ def bench_unconstrained_1000(runs: int) -> Record:
     banded_min_snap(w, t_s)
     t = timed(lambda: banded_min_snap(w, t_s), max(runs, 20))
     med = statistics.median(t)
-    return Record(
+    return measured(
         "trajectory_unconstrained_1000_pieces",
-        len(t),
-        med,
-        min(t),
-        max(t),
-        peak_rss_mb(),
-        0.005,
-        med <= 0.005,
-        "itself",
-        1.0,
-        "banded solve, both axes, continuity to the 6th derivative",
+        t,
+        target_s=0.005,
+        met=med <= 0.005,
+        baseline="itself",
+        ratio=1.0,
+        note="banded solve, both axes, continuity to the 6th derivative",
     )
 
 
@@ -277,20 +295,18 @@ def _bench_lawnmower(name: str, legs: int, target_s: float, runs: int) -> Record
     t = timed(lambda: min_snap(w, t_s, corridor_half_width_m=0.3), runs)
     med = statistics.median(t)
     rss = peak_rss_mb()
-    return Record(
+    return measured(
         name,
-        runs,
-        med,
-        min(t),
-        max(t),
-        rss,
-        target_s,
-        med <= target_s and rss < 1024.0,
-        "unconstrained banded solve of the same waypoints",
-        med / base,
-        f"{legs} legs -> {traj.piece_count} pieces ({report.splits} splits, "
-        f"{report.iterations} iterations), corridor 0.3 m, worst margin "
-        f"{report.worst_corridor_margin_m:.1e} m; build+solve+verify",
+        t,
+        target_s=target_s,
+        met=med <= target_s and rss < 1024.0,
+        baseline="unconstrained banded solve of the same waypoints",
+        ratio=med / base,
+        note=(
+            f"{legs} legs -> {traj.piece_count} pieces ({report.splits} splits, "
+            f"{report.iterations} iterations), corridor 0.3 m, worst margin "
+            f"{report.worst_corridor_margin_m:.1e} m; build+solve+verify"
+        ),
     )
 
 
@@ -319,19 +335,17 @@ def bench_plan_demo(runs: int) -> Record:
     whole()
     t = timed(whole, runs)
     med = statistics.median(t)
-    return Record(
+    return measured(
         "plan_demo_mission_with_trajectory",
-        runs,
-        med,
-        min(t),
-        max(t),
-        peak_rss_mb(),
-        1.0,
-        med <= 1.0,
-        "the geometric plan alone",
-        med / base,
-        "geometric plan, trajectory (and its rest-to-rest comparison), checks, files "
-        "without the plot",
+        t,
+        target_s=1.0,
+        met=med <= 1.0,
+        baseline="the geometric plan alone",
+        ratio=med / base,
+        note=(
+            "geometric plan, trajectory (and its rest-to-rest comparison), checks, files "
+            "without the plot"
+        ),
     )
 
 
@@ -357,18 +371,14 @@ def bench_sim_speedup(runs: int) -> Record:
 
     t = timed(flight, min(runs, 3))
     med = statistics.median(t)
-    return Record(
+    return measured(
         "sim_60s_flight_speedup_10",
-        len(t),
-        med,
-        min(t),
-        max(t),
-        peak_rss_mb(),
-        8.0,
-        med <= 8.0,
-        "the flight's 6 s at speed-up 10",
-        med / 6.0,
-        "physics at 100 Hz and every telemetry stream, packed",
+        t,
+        target_s=8.0,
+        met=med <= 8.0,
+        baseline="the flight's 6 s at speed-up 10",
+        ratio=med / 6.0,
+        note="physics at 100 Hz and every telemetry stream, packed",
     )
 
 
@@ -417,19 +427,17 @@ def bench_sim_realtime(_runs: int) -> Record:
     }
     worst = max(errors.values())
     share = cpu / seconds
-    return Record(
+    return measured(
         "sim_realtime_rates_with_50hz_setpoints",
-        1,
-        share,
-        share,
-        share,
-        peak_rss_mb(),
-        0.2,
-        worst <= 0.02 and share < 0.2,
-        "one core",
-        share,
-        f"CPU share of one core (target < 0.2); worst stream rate error {100 * worst:.1f} % "
-        f"(target <= 2 %), {seconds:g} s real time; process start-up included",
+        [share],
+        target_s=0.2,
+        met=worst <= 0.02 and share < 0.2,
+        baseline="one core",
+        ratio=share,
+        note=(
+            f"CPU share of one core (target < 0.2); worst stream rate error {100 * worst:.1f} "
+            f"% (target <= 2 %), {seconds:g} s real time; process start-up included"
+        ),
     )
 
 
@@ -508,20 +516,19 @@ def _stream_60s(rate_hz: float) -> Record:
     rate = (len(body) - 1) / (body[-1] - body[0])
     p99 = float(np.percentile(gaps, 99)) * rate_hz
     error = abs(rate / rate_hz - 1.0)
-    return Record(
+    return measured(
         f"offboard_stream_{rate_hz:g}hz_60s",
-        1,
-        error,
-        error,
-        error,
-        peak_rss_mb(),
-        0.01,
-        bool(error <= 0.01 and p99 <= 1.5),
-        "nominal rate",
-        rate / rate_hz,
-        f"mean {rate:.2f} Hz at the vehicle over {body[-1] - body[0]:.0f} s (error "
-        f"{100 * error:.2f} %, target <= 1 %); 99th-percentile gap {p99:.2f} periods "
-        f"(target <= 1.5); new setpoints only ({resent} re-sends by MAVSDK not counted)",
+        [error],
+        target_s=0.01,
+        met=bool(error <= 0.01 and p99 <= 1.5),
+        baseline="nominal rate",
+        ratio=rate / rate_hz,
+        note=(
+            f"mean {rate:.2f} Hz at the vehicle over {body[-1] - body[0]:.0f} s "
+            f"(error {100 * error:.2f} %, target <= 1 %); 99th-percentile gap {p99:.2f} "
+            "periods (target <= 1.5); new "
+            f"setpoints only ({resent} re-sends by MAVSDK not counted)"
+        ),
     )
 
 
@@ -563,18 +570,14 @@ def bench_upload_500(runs: int) -> Record:
 
     sim = _against_sim(go)
     med = statistics.median(times)
-    return Record(
+    return measured(
         "mission_upload_verify_500_items",
-        len(times),
-        med,
-        min(times),
-        max(times),
-        peak_rss_mb(),
-        10.0,
-        med <= 10.0,
-        "itself",
-        1.0,
-        f"{len(sim.mission.items)} items on the vehicle, compared item by item; loopback UDP",
+        times,
+        target_s=10.0,
+        met=med <= 10.0,
+        baseline="itself",
+        ratio=1.0,
+        note=f"{len(sim.mission.items)} items on the vehicle, compared item by item; loopback UDP",
     )
 
 
@@ -611,14 +614,7 @@ def _run_isolated(name: str, runs: int) -> Record:
     return record
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", choices=sorted(BENCHMARKS), action="append")
-    parser.add_argument("--runs", type=int, default=5)
-    parser.add_argument("--json", type=Path, default=ROOT / "bench.json")
-    args = parser.parse_args()
-    names = args.only or list(BENCHMARKS)
-    records = [_run_isolated(name, args.runs) for name in names]
+def print_table(records: list[Record]) -> None:
     print(
         f"{'benchmark':36} {'median_s':>9} {'min_s':>8} {'max_s':>8} {'rss_mb':>7} "
         f"{'target':>7} {'met':>5} {'x base':>7}  note"
@@ -631,7 +627,85 @@ def main() -> int:
             f"{r.name:36} {r.median_s:9.4f} {r.min_s:8.4f} {r.max_s:8.4f} "
             f"{r.peak_rss_mb:7.0f} {target:>7} {met:>5} {ratio:>7}  {r.note}"
         )
-    args.json.write_text(json.dumps([asdict(r) for r in records], indent=2) + "\n")
+
+
+def _run_other(script: Path, name: str, runs: int) -> dict[str, Any] | None:
+    """One benchmark of another tree's bench.py, or None when that tree has no such one."""
+    import subprocess
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "bench.json"
+        done = subprocess.run(
+            [sys.executable, str(script), "--only", name, "--runs", str(runs), "--json", str(out)],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        if done.returncode != 0 or not out.exists():
+            return None
+        return dict(json.loads(out.read_text())[0])
+
+
+def compare(names: list[str], runs: int, rev: str, rounds: int = 2) -> list[dict[str, Any]]:
+    """Each benchmark here and at ``rev``, alternating for ``rounds`` rounds; the medians
+    and their ratio (here / rev)."""
+    import subprocess
+
+    tree = Path(tempfile.mkdtemp(prefix="sprayplan-compare-"))
+    subprocess.run(
+        ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), rev],
+        check=True,
+        capture_output=True,
+    )
+    results: list[dict[str, Any]] = []
+    try:
+        for name in names:
+            here: list[float] = []
+            there: list[float] = []
+            for _ in range(rounds):
+                other = _run_other(tree / "scripts" / "bench.py", name, runs)
+                if other is None:
+                    break
+                there.append(float(other["median_s"]))
+                here.append(_run_isolated(name, runs).median_s)
+            if not there:
+                results.append({"name": name, "rev": rev, "note": f"not in {rev}"})
+                continue
+            a, b = statistics.median(here), statistics.median(there)
+            results.append(
+                {"name": name, "rev": rev, "median_s": a, "rev_median_s": b, "ratio": a / b}
+            )
+    finally:
+        subprocess.run(
+            ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)],
+            check=False,
+            capture_output=True,
+        )
+    print(f"\n{'benchmark':36} {'here_s':>9} {rev[:10]:>10} {'ratio':>7}")
+    for r in results:
+        if "ratio" in r:
+            print(
+                f"{r['name']:36} {r['median_s']:9.4f} {r['rev_median_s']:10.4f} {r['ratio']:7.2f}"
+            )
+        else:
+            print(f"{r['name']:36} {r['note']}")
+    return results
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--only", choices=sorted(BENCHMARKS), action="append")
+    parser.add_argument("--runs", type=int, default=5)
+    parser.add_argument("--json", type=Path, default=ROOT / "bench.json")
+    parser.add_argument("--compare", metavar="REV", help="also time REV's benchmarks (ratios)")
+    args = parser.parse_args()
+    names = args.only or list(BENCHMARKS)
+    records = [_run_isolated(name, args.runs) for name in names]
+    print_table(records)
+    data: Any = [asdict(r) for r in records]
+    if args.compare:
+        data = {"records": data, "compare": compare(names, args.runs, args.compare)}
+    args.json.write_text(json.dumps(data, indent=2) + "\n")
     return 0
 
 

@@ -8,6 +8,7 @@ shrinks to a small one. Strategies give what they promise or are filtered with
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 import numpy as np
@@ -15,6 +16,18 @@ import shapely
 from hypothesis import strategies as st
 from shapely.geometry import Polygon, box
 
+from sprayplan.flight.mavlink_ids import (
+    DO_CHANGE_SPEED,
+    DO_SET_ACTUATOR,
+    DO_SPRAYER,
+    FRAME_GLOBAL_RELATIVE_ALT,
+    FRAME_MISSION,
+    NAV_LAND,
+    NAV_RETURN_TO_LAUNCH,
+    NAV_TAKEOFF,
+    NAV_WAYPOINT,
+)
+from sprayplan.flight.mavlink_items import Item
 from sprayplan.mission import MissionSpec, load_mission
 from sprayplan.mission.model import Area
 from tests.conftest import MISSIONS
@@ -141,3 +154,29 @@ def scenes(draw: st.DrawFn) -> MissionSpec:
     if obstacles:
         inside &= ~shapely.intersects_xy(merged.buffer(0.1), points[:, 0], points[:, 1])
     return make_spec(field, obstacles, points[inside], (3.0, 3.0))
+
+
+NAN = math.nan
+a_value = st.floats(-1e4, 1e4, allow_nan=False).map(lambda x: round(x, 6))
+
+
+@st.composite
+def mission_items_of(draw: st.DrawFn) -> Item:
+    """Any item sprayplan writes: waypoints anywhere near the field, speed, spray (PX4
+    slots 1-4, NaN where unused; ArduPilot's sprayer), take-off, land, return."""
+    kind = draw(st.sampled_from(["waypoint", "speed", "actuator", "sprayer", "end"]))
+    lat = 21.0381 + draw(st.floats(-0.01, 0.01))
+    lon = 105.7822 + draw(st.floats(-0.01, 0.01))
+    alt = round(draw(st.floats(0.0, 120.0)), 3)
+    if kind == "waypoint":
+        command = draw(st.sampled_from([NAV_WAYPOINT, NAV_TAKEOFF, NAV_LAND]))
+        return Item(command, FRAME_GLOBAL_RELATIVE_ALT, (0.0, 0.0, 0.0, NAN), lat, lon, alt)
+    if kind == "speed":
+        return Item(DO_CHANGE_SPEED, FRAME_MISSION, (1.0, draw(st.floats(0.1, 30.0)), -1.0, 0.0))
+    if kind == "actuator":
+        slots = [NAN, NAN, NAN, NAN]
+        slots[draw(st.integers(0, 3))] = draw(a_value)
+        return Item(DO_SET_ACTUATOR, FRAME_MISSION, (slots[0], slots[1], slots[2], slots[3]))
+    if kind == "sprayer":
+        return Item(DO_SPRAYER, FRAME_MISSION, (float(draw(st.integers(0, 1))), 0.0, 0.0, 0.0))
+    return Item(NAV_RETURN_TO_LAUNCH, FRAME_MISSION, (0.0, 0.0, 0.0, 0.0))

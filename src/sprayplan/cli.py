@@ -10,7 +10,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from sprayplan import __version__
+from sprayplan.version import __version__
 from sprayplan.commands import COMMANDS
 from sprayplan.errors import MissionError, SprayplanError
 

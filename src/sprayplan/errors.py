@@ -13,6 +13,7 @@ autopilot's own reason (its STATUSTEXT), like MAVSDK's ``XError(result, origin)`
 
 from __future__ import annotations
 
+import unicodedata
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,7 +46,18 @@ class Problem:
             where = f"{where}:{self.line}"
         tag = "warning: " if self.severity == "warning" else ""
         key = f"{self.key_path}: " if self.key_path else ""
-        return f"{where}: {key}{tag}{self.message}"
+        return printable(f"{where}: {key}{tag}{self.message}")
+
+
+def printable(text: str) -> str:
+    """``text`` with control and line-breaking characters escaped (``\\r``, ``\\x1b``):
+    a message quoting a file's contents is one line and never drives the terminal."""
+    return "".join(
+        ch.encode("unicode_escape").decode("ascii")
+        if unicodedata.category(ch) in ("Cc", "Cf", "Zl", "Zp", "Cs")
+        else ch
+        for ch in text
+    )
 
 
 class SprayplanError(Exception):

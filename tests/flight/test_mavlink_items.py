@@ -21,21 +21,18 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from sprayplan.errors import PlanningError
 from sprayplan.flight.mavlink_ids import (
-    DO_CHANGE_SPEED,
     DO_SET_ACTUATOR,
     DO_SPRAYER,
-    FRAME_GLOBAL_RELATIVE_ALT,
-    FRAME_MISSION,
     NAV_LAND,
     NAV_RETURN_TO_LAUNCH,
     NAV_TAKEOFF,
-    NAV_WAYPOINT,
 )
 from sprayplan.flight.mavlink_items import Item, MissionPlan, mission_items
 from sprayplan.mission import MissionSpec, load_mission
 from sprayplan.output.mission_files import qgc_plan, wpl_text
 from sprayplan.planning.coverage import plan_coverage
 from tests.conftest import MISSIONS
+from tests.strategies import mission_items_of
 
 
 class _Sink:
@@ -114,38 +111,13 @@ def test_exports_round_trip_through_mavsdk(name: str, tmp_path: Path, mission_ra
 
 
 SPEC = load_mission(MISSIONS / "demo.yaml")
-NAN = math.nan
-unused = st.just(NAN)
-a_value = st.floats(-1e4, 1e4, allow_nan=False).map(lambda x: round(x, 6))
-
-
-@st.composite
-def items(draw: st.DrawFn) -> Item:
-    """Any item sprayplan writes: waypoints anywhere near the field, speed, spray (PX4
-    slots 1-4, NaN where unused; ArduPilot's sprayer), take-off, land, return."""
-    kind = draw(st.sampled_from(["waypoint", "speed", "actuator", "sprayer", "end"]))
-    lat = 21.0381 + draw(st.floats(-0.01, 0.01))
-    lon = 105.7822 + draw(st.floats(-0.01, 0.01))
-    alt = round(draw(st.floats(0.0, 120.0)), 3)
-    if kind == "waypoint":
-        command = draw(st.sampled_from([NAV_WAYPOINT, NAV_TAKEOFF, NAV_LAND]))
-        return Item(command, FRAME_GLOBAL_RELATIVE_ALT, (0.0, 0.0, 0.0, NAN), lat, lon, alt)
-    if kind == "speed":
-        return Item(DO_CHANGE_SPEED, FRAME_MISSION, (1.0, draw(st.floats(0.1, 30.0)), -1.0, 0.0))
-    if kind == "actuator":
-        slots = [NAN, NAN, NAN, NAN]
-        slots[draw(st.integers(0, 3))] = draw(a_value)
-        return Item(DO_SET_ACTUATOR, FRAME_MISSION, (slots[0], slots[1], slots[2], slots[3]))
-    if kind == "sprayer":
-        return Item(DO_SPRAYER, FRAME_MISSION, (float(draw(st.integers(0, 1))), 0.0, 0.0, 0.0))
-    return Item(NAV_RETURN_TO_LAUNCH, FRAME_MISSION, (0.0, 0.0, 0.0, 0.0))
 
 
 @settings(
     max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
 @given(
-    body=st.lists(items(), min_size=1, max_size=30),
+    body=st.lists(mission_items_of(), min_size=1, max_size=30),
     autopilot=st.sampled_from(["px4", "ardupilot"]),
 )
 def test_any_items_survive_export_and_mavsdk_import(

@@ -3,15 +3,22 @@
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mav
 
+from sprayplan.flight.mavlink_ids import NAV_WAYPOINT, SPRAY_COMMANDS
+from sprayplan.flight.mavlink_items import Item, MissionPlan
+from sprayplan.vehicle.interface import RawItem
 from sprayplan.vehicle.mavsdk_link import STREAM_RATES_HZ
+from sprayplan.vehicle.mission_mode import differences, raw_items
 from sprayplan.vehicle.sim import (
     Faults,
     SimAutopilot,
@@ -22,6 +29,7 @@ from sprayplan.vehicle.sim import (
 )
 from sprayplan.vehicle.sim.autopilot import TRUTH_HEADER
 from sprayplan.vehicle.sim.modes import PX4_HOLD, PX4_LAND, PX4_OFFBOARD
+from tests.strategies import mission_items_of
 
 
 async def request_streams(tel: Any) -> None:
@@ -524,3 +532,120 @@ def test_a_gust_fault_pushes_the_vehicle_off_its_setpoint_only_while_it_blows() 
         east.append(body.position_m[1])
     assert max(east[100:300]) > 1.0  # pushed east by the gust
     assert abs(east[-1]) < 0.1  # and back on the setpoint once it is over
+
+
+# --- the mission protocol, item by item -------------------------------------------------
+
+
+class GroundStation:
+    """The ground station's side of the mission protocol, driven step by step against the
+    simulator (as MAVSDK's MissionRaw does it: MISSION_COUNT, then an item per request;
+    MISSION_REQUEST_LIST, then a request per item)."""
+
+    def __init__(self, sim: SimAutopilot, link: FakeLink) -> None:
+        self.sim, self.link = sim, link
+
+    def _as_gcs(self, msg: Any) -> Any:
+        msg._header = mav.MAVLink_header(msg.id, srcSystem=245, srcComponent=190)
+        return msg
+
+    def _until(self, kind: str, seconds: float = 5.0) -> Any:
+        for _ in range(int(seconds * self.sim.config.physics_hz)):
+            got = self.link.of(kind)
+            if got:
+                self.link.sent = [m for m in self.link.sent if m.get_type() != kind]
+                return got[0]
+            self.sim.step()
+        raise AssertionError(f"no {kind}")
+
+    def upload(self, items: list[RawItem]) -> int:
+        self.link.inbox.append(self._as_gcs(mav.MAVLink_mission_count_message(1, 1, len(items), 0)))
+        while True:
+            for _ in range(int(5 * self.sim.config.physics_hz)):
+                requests, acks = self.link.of("MISSION_REQUEST_INT"), self.link.of("MISSION_ACK")
+                if requests or acks:
+                    break
+                self.sim.step()
+            if acks:
+                return int(acks[-1].type)
+            seq = requests[-1].seq
+            self.link.sent = [m for m in self.link.sent if m.get_type() != "MISSION_REQUEST_INT"]
+            it = items[seq]
+            self.link.inbox.append(
+                self._as_gcs(
+                    mav.MAVLink_mission_item_int_message(
+                        1,
+                        1,
+                        it.seq,
+                        it.frame,
+                        it.command,
+                        it.current,
+                        it.autocontinue,
+                        it.param1,
+                        it.param2,
+                        it.param3,
+                        it.param4,
+                        it.x,
+                        it.y,
+                        it.z,
+                        0,
+                    )
+                )
+            )
+
+    def download(self) -> list[RawItem]:
+        self.link.inbox.append(self._as_gcs(mav.MAVLink_mission_request_list_message(1, 1, 0)))
+        count = self._until("MISSION_COUNT").count
+        back = []
+        for seq in range(count):
+            self.link.inbox.append(
+                self._as_gcs(mav.MAVLink_mission_request_int_message(1, 1, seq, 0))
+            )
+            m = self._until("MISSION_ITEM_INT")
+            back.append(
+                RawItem(
+                    m.seq,
+                    m.frame,
+                    m.command,
+                    m.current,
+                    m.autocontinue,
+                    m.param1,
+                    m.param2,
+                    m.param3,
+                    m.param4,
+                    m.x,
+                    m.y,
+                    m.z,
+                )
+            )
+        return back
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    body=st.lists(mission_items_of(), min_size=1, max_size=25),
+    flavor=st.sampled_from(["px4", "ardupilot"]),
+    lost=st.sets(st.integers(0, 25), max_size=3),
+)
+def test_any_mission_survives_upload_download_and_compare(
+    body: list[Item], flavor: str, lost: set[int]
+) -> None:
+    """Items uploaded (some lost once on the way and asked for again) come back equal,
+    and the compare still catches a waypoint moved by 1 m or a spray item removed."""
+    mission = MissionPlan(flavor, 47.397742, 8.545594, 488.0, tuple(body))
+    items = raw_items(mission)
+    link = FakeLink()
+    config = SimConfig(flavor=flavor, faults=Faults(drop_mission_items=tuple(lost)))  # type: ignore[arg-type]
+    sim = SimAutopilot(config, link)
+    gcs = GroundStation(sim, link)
+    assert gcs.upload(items) == mav.MAV_MISSION_ACCEPTED
+    back = gcs.download()
+    assert differences(items, back) == []
+    moved = [
+        dataclasses.replace(it, x=it.x + 90) if it.command == NAV_WAYPOINT else it for it in back
+    ]  # 90e-7 degrees of latitude: 1 m
+    if any(it.command == NAV_WAYPOINT for it in back[1:]):
+        assert differences(items, moved)
+    sprays = [k for k, it in enumerate(back) if it.command in SPRAY_COMMANDS]
+    if sprays:
+        assert differences(items, back[: sprays[0]] + back[sprays[0] + 1 :])

@@ -22,7 +22,24 @@ from sprayplan.mission.source import SourceError, load_yaml
 
 
 def load_mission(path: Path | str) -> MissionSpec:
-    """Read, validate and convert a mission file; raise :class:`MissionError` on any error."""
+    """Read, validate and convert a mission file.
+
+    Parameters
+    ----------
+    path
+        The mission YAML; side files it names (CSV, GeoJSON) are read relative to it.
+
+    Returns
+    -------
+    MissionSpec
+        The mission in local ENU metres, with its warnings (``spec.warnings``).
+
+    Raises
+    ------
+    MissionError
+        On any error; its ``problems`` say file, line, key path, what is wrong and what
+        to do, all of them at once.
+    """
     spec, problems = check_mission(path)
     if spec is None:
         raise MissionError(problems)
@@ -30,7 +47,14 @@ def load_mission(path: Path | str) -> MissionSpec:
 
 
 def check_mission(path: Path | str) -> tuple[MissionSpec | None, list[Problem]]:
-    """Validate a mission file; return the spec (None if any error) and every problem."""
+    """Validate a mission file without raising.
+
+    Returns
+    -------
+    tuple[MissionSpec | None, list[Problem]]
+        The spec (None if there is any error) and every problem found, warnings included,
+        in the order found.
+    """
     diag = Diagnostics()
     path = Path(path)
     spec = _check(path, diag)

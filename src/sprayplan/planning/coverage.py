@@ -76,7 +76,27 @@ def plan_coverage(
 ) -> CoveragePlan:
     """The geometric plan for a validated mission (see the module docstring).
 
-    ``targets`` reuses :func:`~sprayplan.planning.regions.build_targets` output for this spec.
+    Parameters
+    ----------
+    spec
+        The mission.
+    progress
+        Called with each stage's name (``regions``, ``decomposition``, ``strips``,
+        ``route``) as it starts.
+    targets
+        :func:`~sprayplan.planning.regions.build_targets` of this spec, when already built.
+
+    Returns
+    -------
+    CoveragePlan
+        Pieces, strips, the route with every leg's corridor, what is sprayable and what is
+        not (with why and where).
+
+    Raises
+    ------
+    PlanningError
+        Nothing can be sprayed, home is too close to an obstacle, or a piece is cut off
+        from home (``stage`` and ``where_m`` say which and where).
     """
     say = progress or (lambda _: None)
     timings: dict[str, float] = {}

@@ -1,15 +1,23 @@
 """Paper section V: minimum-snap trajectories that provably stay in their corridors.
 
-Example::
+Example (run as a doctest by the test suite): a U-turn between two 20 m strips 4.8 m
+apart, inside corridors of half-width 0.3 m, within 5 m/s and 2.5 m/s².
 
-    import numpy as np
-    from sprayplan.trajectory import min_snap
-
-    waypoints = np.array([[0.0, 0.0], [20.0, 0.0], [20.0, 4.8], [0.0, 4.8]])
-    traj, report = min_snap(waypoints, max_speed_m_s=5.0, max_accel_m_s2=2.5,
-                            corridor_half_width_m=0.3)
-    traj.evaluate([0.0, 1.5], derivative=1)   # velocities (m/s)
-    report.worst_corridor_margin_m            # >= 0: the whole curve is inside
+>>> import numpy as np
+>>> from sprayplan.trajectory import min_snap
+>>> waypoints = np.array([[0.0, 0.0], [20.0, 0.0], [20.0, 4.8], [0.0, 4.8]])
+>>> traj, report = min_snap(
+...     waypoints, max_speed_m_s=5.0, max_accel_m_s2=2.5, corridor_half_width_m=0.3
+... )
+>>> bool(report.worst_corridor_margin_m >= 0.0)  # exact: the whole curve is inside
+True
+>>> bool(report.max_speed_m_s <= 5.0 and report.max_accel_m_s2 <= 2.5)  # exact maxima
+True
+>>> speed = np.hypot(*traj.evaluate([0.0, traj.duration_s / 2, traj.duration_s], 1).T)
+>>> [round(float(v), 3) for v in speed]  # m/s: from rest, through the turn, to rest
+[0.0, ...
+>>> bool(abs(speed[-1]) < 1e-9)
+True
 
 How it improves on the paper (which stops at every waypoint and checks its corridors only
 at sample points):
@@ -407,14 +415,44 @@ def min_snap(
     max_accel_m_s2: float | None = None,
     leg_speed_m_s: npt.ArrayLike | None = None,
 ) -> tuple[Trajectory, SolveReport]:
-    """A minimum-snap trajectory through ``waypoints_m`` (N+1, 2); see the module docstring.
+    """A minimum-snap trajectory through waypoints, inside corridors, within limits.
 
-    Durations per leg are given (``durations_s``, (N,)), or planned from ``leg_speed_m_s``
-    (per leg, default the speed limit) and the limits (:mod:`.profile`). Corridors are one
-    leg-aligned rectangle per leg ((4, 2) corners, as :func:`sprayplan.geometry.corridor.corridor`
-    makes), or rectangles of ``corridor_half_width_m`` around every leg, extended by the
-    same past each end; with neither, there is no corridor. With both limits given the
-    result respects them exactly.
+    Parameters
+    ----------
+    waypoints_m
+        (N+1, 2) waypoints [east_m, north_m]; repeated ones are dropped.
+    durations_s
+        (N,) time per leg; if None, planned from ``leg_speed_m_s`` and the limits
+        (:mod:`.profile`), which then must be given.
+    corridors_m
+        One leg-aligned rectangle per leg ((4, 2) corners, as
+        :func:`sprayplan.geometry.corridor.corridor` makes them).
+    corridor_half_width_m
+        Without ``corridors_m``: rectangles of this half-width around every leg, extended
+        by the same past each end. With neither, there is no corridor.
+    mode
+        ``"continuous"`` (through the waypoints, continuous to snap) or
+        ``"stop_at_waypoints"`` (the paper's rest-to-rest legs).
+    max_speed_m_s, max_accel_m_s2
+        Limits; with both given, the result respects them exactly (exact maxima, then one
+        uniform time scaling).
+    leg_speed_m_s
+        (N,) cruise speed per leg (default the speed limit), e.g. the spray speed.
+
+    Returns
+    -------
+    tuple[Trajectory, SolveReport]
+        The trajectory (its legs numbered as the input's) and what was verified about it:
+        the exact worst corridor margin (>= 0: the whole curve is inside), exact maximum
+        speed and acceleration, continuity and waypoint residuals, solver and timings.
+
+    Raises
+    ------
+    PlanningError
+        Fewer than two distinct finite waypoints, a corridor that does not contain its
+        own leg, or corridors that leave no room for a smooth trajectory.
+    ValueError
+        Neither durations nor both limits given.
     """
     raw = np.asarray(waypoints_m, dtype=np.float64).reshape(-1, 2)
     waypoints, legs = _clean_waypoints(raw)
