@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """sprayplan benchmarks: a table on stdout and one JSON record per benchmark.
 
-Usage: scripts/bench.py [--only NAME] [--runs N] [--json FILE] [--compare REV]
+Usage: scripts/bench.py [--only NAME] [--runs N] [--json FILE] [--compare REV [--rounds K]]
 
 Each benchmark runs in its own fresh interpreter and reports the median, min and max wall
 time of N runs, the peak resident memory of that interpreter, its target, whether the
@@ -698,13 +698,14 @@ def main() -> int:
     parser.add_argument("--runs", type=int, default=5)
     parser.add_argument("--json", type=Path, default=ROOT / "bench.json")
     parser.add_argument("--compare", metavar="REV", help="also time REV's benchmarks (ratios)")
+    parser.add_argument("--rounds", type=int, default=2, help="rounds of --compare")
     args = parser.parse_args()
     names = args.only or list(BENCHMARKS)
     records = [_run_isolated(name, args.runs) for name in names]
     print_table(records)
     data: Any = [asdict(r) for r in records]
     if args.compare:
-        data = {"records": data, "compare": compare(names, args.runs, args.compare)}
+        data = {"records": data, "compare": compare(names, args.runs, args.compare, args.rounds)}
     args.json.write_text(json.dumps(data, indent=2) + "\n")
     return 0
 

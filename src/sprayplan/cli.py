@@ -10,9 +10,9 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from sprayplan.version import __version__
 from sprayplan.commands import COMMANDS
 from sprayplan.errors import MissionError, SprayplanError
+from sprayplan.version import __version__
 
 EXIT_FAILURE = 1
 EXIT_BAD_INPUT = 2

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import dataclasses
 import math
+from collections.abc import AsyncIterator
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +30,7 @@ from sprayplan.vehicle.sim import (
     udp_link,
 )
 from sprayplan.vehicle.sim.autopilot import TRUTH_HEADER
+from sprayplan.vehicle.sim.missions import item_int_message
 from sprayplan.vehicle.sim.modes import PX4_HOLD, PX4_LAND, PX4_OFFBOARD
 from tests.strategies import mission_items_of
 
@@ -36,6 +39,30 @@ async def request_streams(tel: Any) -> None:
     """What sprayplan asks of ArduPilot, which streams nothing until asked."""
     for name, hz in STREAM_RATES_HZ.items():
         await getattr(tel, f"set_rate_{name}")(hz)
+
+
+@contextlib.asynccontextmanager
+async def healthy_system(port: int, flavor: str) -> AsyncIterator[Any]:
+    """MAVSDK's system for the simulator sending to ``port``, with its telemetry asked for
+    (ArduPilot streams nothing until asked) and every health check passed."""
+    import mavsdk
+    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+    mavsdk.log_subscribe(lambda *_: True)  # keep MAVSDK's log out of the test output
+    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    async with Mavsdk(config) as sdk:
+        await sdk.add_any_connection(f"udpin://0.0.0.0:{port}")
+        system = await sdk.first_autopilot(timeout_s=10)
+        assert system is not None
+        tel = TelemetryAsync(system)
+        if flavor == "ardupilot":
+            await request_streams(tel)
+            await tel.set_rate_landed_state(2.0)
+        async for ok in tel.subscribe_health_all_ok():
+            if ok:
+                break
+        yield system
 
 
 class FakeLink:
@@ -187,7 +214,6 @@ def test_land_then_disarm_after_touchdown() -> None:
 @pytest.mark.parametrize("flavor", ["px4", "ardupilot"])
 def test_mavsdk_flies_the_simulator_offboard_with_spray(flavor: str) -> None:
     import mavsdk
-    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
     from mavsdk.asyncio.plugins.action import ActionAsync
     from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw
     from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
@@ -200,18 +226,8 @@ def test_mavsdk_flies_the_simulator_offboard_with_spray(flavor: str) -> None:
     sim = SimAutopilot(config, udp_link(f"udpout:127.0.0.1:{port}"))
 
     async def fly() -> None:
-        config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-        async with Mavsdk(config) as sdk:
-            await sdk.add_any_connection(f"udpin://0.0.0.0:{port}")
-            system = await sdk.first_autopilot(timeout_s=10)
-            assert system is not None
+        async with healthy_system(port, flavor) as system:
             tel, act, off = TelemetryAsync(system), ActionAsync(system), OffboardAsync(system)
-            if flavor == "ardupilot":  # it streams nothing until asked
-                await request_streams(tel)
-                await tel.set_rate_landed_state(2.0)
-            async for ok in tel.subscribe_health_all_ok():
-                if ok:
-                    break
             await act.set_takeoff_altitude(3.0)
             if flavor == "px4":  # a parameter there; ArduPilot gets it with the take-off
                 assert sim.params["MIS_TAKEOFF_ALT"] == pytest.approx(3.0)
@@ -296,10 +312,8 @@ def test_mission_upload_re_requests_a_lost_item() -> None:
 @pytest.mark.parametrize("flavor", ["px4", "ardupilot"])
 def test_mavsdk_uploads_downloads_and_flies_a_mission_with_spray(flavor: str) -> None:
     import mavsdk
-    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
     from mavsdk.asyncio.plugins.action import ActionAsync
     from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync
-    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
     mavsdk.log_subscribe(lambda *_: True)
     port = free_udp_port()
@@ -347,17 +361,8 @@ def test_mavsdk_uploads_downloads_and_flies_a_mission_with_spray(flavor: str) ->
     items = [wp(k, c, p, n, e, z) for k, (c, p, n, e, z) in enumerate(body)]
 
     async def fly() -> list[Any]:
-        config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-        async with Mavsdk(config) as sdk:
-            await sdk.add_any_connection(f"udpin://0.0.0.0:{port}")
-            system = await sdk.first_autopilot(timeout_s=10)
-            assert system is not None
-            tel, act, mis = TelemetryAsync(system), ActionAsync(system), MissionRawAsync(system)
-            if flavor == "ardupilot":
-                await request_streams(tel)
-            async for ok in tel.subscribe_health_all_ok():
-                if ok:
-                    break
+        async with healthy_system(port, flavor) as system:
+            act, mis = ActionAsync(system), MissionRawAsync(system)
             await mis.upload_mission(items)
             back = await mis.download_mission()
             await act.arm()
@@ -571,27 +576,7 @@ class GroundStation:
             seq = requests[-1].seq
             self.link.sent = [m for m in self.link.sent if m.get_type() != "MISSION_REQUEST_INT"]
             it = items[seq]
-            self.link.inbox.append(
-                self._as_gcs(
-                    mav.MAVLink_mission_item_int_message(
-                        1,
-                        1,
-                        it.seq,
-                        it.frame,
-                        it.command,
-                        it.current,
-                        it.autocontinue,
-                        it.param1,
-                        it.param2,
-                        it.param3,
-                        it.param4,
-                        it.x,
-                        it.y,
-                        it.z,
-                        0,
-                    )
-                )
-            )
+            self.link.inbox.append(self._as_gcs(item_int_message(it, (1, 1), it.current)))
 
     def download(self) -> list[RawItem]:
         self.link.inbox.append(self._as_gcs(mav.MAVLink_mission_request_list_message(1, 1, 0)))

@@ -65,6 +65,27 @@ class MissionStore:
     last_current_s: float = -math.inf
 
 
+def item_int_message(it: Any, target: tuple[int, int], current: int) -> Any:
+    """MISSION_ITEM_INT of an item (a received message, or any object with its fields)."""
+    return mav.MAVLink_mission_item_int_message(
+        target[0],
+        target[1],
+        it.seq,
+        it.frame,
+        it.command,
+        current,
+        it.autocontinue,
+        it.param1,
+        it.param2,
+        it.param3,
+        it.param4,
+        it.x,
+        it.y,
+        it.z,
+        mav.MAV_MISSION_TYPE_MISSION,
+    )
+
+
 def _request(sim: MissionHost, store: MissionStore, seq: int) -> None:
     sysid, compid = store.peer
     sim.send(
@@ -143,25 +164,7 @@ def handle(sim: MissionHost, store: MissionStore, msg: Any) -> bool:
         if 0 <= msg.seq < len(store.items):
             it = store.items[msg.seq]
             sysid, compid = store.peer
-            sim.send(
-                mav.MAVLink_mission_item_int_message(
-                    sysid,
-                    compid,
-                    it.seq,
-                    it.frame,
-                    it.command,
-                    int(it.seq == store.current),
-                    it.autocontinue,
-                    it.param1,
-                    it.param2,
-                    it.param3,
-                    it.param4,
-                    it.x,
-                    it.y,
-                    it.z,
-                    mav.MAV_MISSION_TYPE_MISSION,
-                )
-            )
+            sim.send(item_int_message(it, (sysid, compid), int(it.seq == store.current)))
         return True
     if kind == "MISSION_ACK":
         return True
