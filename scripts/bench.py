@@ -565,7 +565,7 @@ def bench_upload_500(runs: int) -> Record:
     async def go(vehicle: Vehicle, log: FlightLog) -> None:
         for _ in range(runs):
             t = time.perf_counter()
-            await upload_verified(vehicle, items, log)
+            await upload_verified(vehicle, items, log, "px4")
             times.append(time.perf_counter() - t)
 
     sim = _against_sim(go)

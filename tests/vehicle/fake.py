@@ -21,6 +21,7 @@ from sprayplan.mission.model import MissionSpec
 from sprayplan.vehicle.interface import (
     CommandTimeoutError,
     GlobalPosition,
+    GpsInfo,
     Health,
     MissionProgress,
     Odometry,
@@ -98,6 +99,11 @@ class FakeVehicle:
     calls: list[tuple[float, str, Any]] = field(default_factory=list)
     setpoints: list[tuple[float, Setpoint]] = field(default_factory=list)
     spray: list[tuple[float, float]] = field(default_factory=list)  # (t, actuator value)
+    #: the vehicle's parameters (None: it has none of that name)
+    params: dict[str, float] = field(default_factory=dict)
+    gps_fix_type: int = 6  # RTK fixed
+    #: loop time until which a held servo stays at its value (a dead man's switch)
+    held_until: float | None = None
     mission: list[RawItem] = field(default_factory=list)
     armed_now: bool = False
     mode: str = "HOLD"
@@ -176,6 +182,14 @@ class FakeVehicle:
         while True:
             yield await self._texts.get()
 
+    async def gps_info(self) -> AsyncIterator[GpsInfo]:
+        async for _ in self._every(1.0):
+            yield GpsInfo(self.gps_fix_type, 14)
+
+    async def get_param(self, name: str) -> float | None:
+        await self._command("get_param", name)
+        return self.params.get(name)
+
     async def health(self) -> AsyncIterator[Health]:
         async for _ in self._every(2.0):
             yield Health()
@@ -229,6 +243,17 @@ class FakeVehicle:
     async def set_actuator(self, index: int, value: float) -> None:
         await self._command("set_actuator", index, value)
         self.spray.append((self.now(), value))
+        self.held_until = None
+
+    async def set_sprayer(self, on: bool) -> None:
+        await self._command("set_sprayer", on)
+        self.spray.append((self.now(), 1.0 if on else 0.0))
+
+    async def hold_servo(self, servo: int, pwm: float, hold_s: float) -> None:
+        await self._command("hold_servo", servo, pwm, hold_s)
+        if not self.spray or self.spray[-1][1] != pwm or self.held_until is None:
+            self.spray.append((self.now(), pwm))
+        self.held_until = self.now() + hold_s
 
     async def set_setpoint(self, setpoint: Setpoint) -> None:
         if self.link_up():  # a setpoint is fire and forget

@@ -20,7 +20,8 @@ from sprayplan.flight.mavlink_ids import NAV_WAYPOINT, SPRAY_COMMANDS
 from sprayplan.flight.mavlink_items import Item, MissionPlan
 from sprayplan.vehicle.interface import RawItem
 from sprayplan.vehicle.mavsdk_link import STREAM_RATES_HZ
-from sprayplan.vehicle.mission_mode import differences, raw_items
+from sprayplan.vehicle.mission_compare import differences
+from sprayplan.vehicle.mission_mode import raw_items
 from sprayplan.vehicle.sim import (
     Faults,
     SimAutopilot,
@@ -625,12 +626,12 @@ def test_any_mission_survives_upload_download_and_compare(
     gcs = GroundStation(sim, link)
     assert gcs.upload(items) == mav.MAV_MISSION_ACCEPTED
     back = gcs.download()
-    assert differences(items, back) == []
+    assert differences(items, back, flavor) == []
     moved = [
         dataclasses.replace(it, x=it.x + 90) if it.command == NAV_WAYPOINT else it for it in back
     ]  # 90e-7 degrees of latitude: 1 m
     if any(it.command == NAV_WAYPOINT for it in back[1:]):
-        assert differences(items, moved)
+        assert differences(items, moved, flavor)
     sprays = [k for k, it in enumerate(back) if it.command in SPRAY_COMMANDS]
     if sprays:
-        assert differences(items, back[: sprays[0]] + back[sprays[0] + 1 :])
+        assert differences(items, back[: sprays[0]] + back[sprays[0] + 1 :], flavor)

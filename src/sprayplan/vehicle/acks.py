@@ -34,8 +34,10 @@ REFUSED_ATTEMPTS = 3
 REFUSED_PAUSE_S = 0.5
 #: How long (wall seconds) MAVSDK keeps re-sending an unacknowledged command.
 COMMAND_RETRY_WINDOW_S = 2.0
-#: How long (wall seconds) a refusal waits for the autopilot's STATUSTEXT saying why.
+#: How long (wall seconds) a refusal waits for the autopilot's STATUSTEXT saying why, and
+#: how long before the command a STATUSTEXT may have come and still count.
 REASON_WAIT_S = 0.5
+REASON_SLACK_S = 0.3
 
 
 def actuator_value(spec: MissionSpec, fraction: float, ardupilot: bool = False) -> float:
@@ -165,11 +167,13 @@ async def explained(
     """``call()``, sent again when unacknowledged (``attempts`` times at most); if the
     autopilot refuses it, a VehicleError with the autopilot's reason.
 
-    The reason is the autopilot's latest STATUSTEXT since just before the command (the
-    telemetry recorder keeps them in ``seen["texts"]``); it can arrive just after the
-    refusal. Only commands that are safe to repeat go through here (arm, a mode switch).
+    The reason is the autopilot's STATUSTEXT since just before the command (the telemetry
+    recorder keeps them in ``seen["texts"]``), the latest warning or worse if there is
+    one (an autopilot says "Flight plan received" at INFO and "Arm: BRAKE mode not
+    armable" at CRITICAL); it can arrive just after the refusal. Only commands that are
+    safe to repeat go through here (arm, a mode switch).
     """
-    asked = now_s() - 1.0
+    asked = now_s() - REASON_SLACK_S
     try:
         return await until_acked(what, call, log, attempts, CommandTimeoutError)
     except CommandTimeoutError as exc:
@@ -182,11 +186,10 @@ async def explained(
         ) from exc
     except Exception as exc:
         deadline = now_s() + REASON_WAIT_S
-        texts: list[str] = []
-        while not texts and now_s() < deadline:
-            texts = [t for at, t in seen.get("texts", []) if at >= asked]
+        reason = refusal_reason(seen.get("texts", []), asked)
+        while reason is None and now_s() < deadline:
             await asyncio.sleep(0.05)
-        reason = texts[-1] if texts else None
+            reason = refusal_reason(seen.get("texts", []), asked)
         log.event("refused", command=what, why=str(exc), statustext=reason)
         raise VehicleError(
             f"the autopilot refused {what}: {reason}"
@@ -198,9 +201,25 @@ async def explained(
         ) from exc
 
 
+#: Severities (MAVSDK's names) that say why something was refused.
+SERIOUS = frozenset({"EMERGENCY", "ALERT", "CRITICAL", "ERROR", "WARNING"})
+
+
+def refusal_reason(texts: list[tuple[float, str, str]], since: float) -> str | None:
+    """The STATUSTEXT explaining a refusal: of those (time, text, severity) since
+    ``since``, the latest warning or worse, else the latest; None if there is none."""
+    recent = [(text, severity) for at, text, severity in texts if at >= since]
+    serious = [text for text, severity in recent if severity in SERIOUS]
+    if serious:
+        return serious[-1]
+    return recent[-1][0] if recent else None
+
+
 def result_name(exc: BaseException) -> str:
     """The result a failed command reports (MAVSDK's ``result`` enum name, e.g. DENIED)."""
     result = getattr(exc, "result", None)
+    if isinstance(result, str):
+        return result
     name = getattr(result, "name", None)
     if isinstance(name, str):
         return name

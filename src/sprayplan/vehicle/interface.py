@@ -29,6 +29,15 @@ class CommandTimeoutError(ConnectionError):
     acted on the command, so only commands that are safe to repeat are sent again."""
 
 
+class CommandRefusedError(Exception):
+    """The autopilot answered a command with a refusal; ``result`` names it (DENIED,
+    FAILED, UNSUPPORTED, TEMPORARILY_REJECTED)."""
+
+    def __init__(self, message: str, result: str) -> None:
+        super().__init__(message)
+        self.result = result
+
+
 @dataclass(frozen=True, slots=True)
 class Setpoint:
     """One offboard setpoint in the vehicle's local NED frame."""
@@ -77,6 +86,20 @@ class Health:
 
 
 @dataclass(frozen=True, slots=True)
+class GpsInfo:
+    """The GPS fix: MAVLink's GPS_FIX_TYPE (3 3D, 4 DGPS, 5 RTK float, 6 RTK fixed)."""
+
+    fix_type: int
+    satellites: int
+
+
+#: GPS_FIX_TYPE values.
+FIX_3D = 3
+RTK_FLOAT = 5
+RTK_FIXED = 6
+
+
+@dataclass(frozen=True, slots=True)
 class StatusText:
     text: str
     severity: str
@@ -118,8 +141,12 @@ class Vehicle(Protocol):
     def status_texts(self) -> AsyncIterator[StatusText]: ...
     def health(self) -> AsyncIterator[Health]: ...
     def mission_progress(self) -> AsyncIterator[MissionProgress]: ...
+    def gps_info(self) -> AsyncIterator[GpsInfo]: ...
     async def request_streams(self) -> None:
         """Ask for the telemetry a flight needs (ArduPilot streams nothing until asked)."""
+
+    async def get_param(self, name: str) -> float | None:
+        """A parameter's value, or None when the vehicle has no such parameter."""
 
     # commands
     async def set_takeoff_altitude(self, altitude_m: float) -> None: ...
@@ -128,7 +155,16 @@ class Vehicle(Protocol):
     async def land(self) -> None: ...
     async def return_to_launch(self) -> None: ...
     async def hold(self) -> None: ...
-    async def set_actuator(self, index: int, value: float) -> None: ...
+    async def set_actuator(self, index: int, value: float) -> None:
+        """PX4: DO_SET_ACTUATOR (value -1..1); ArduPilot: DO_SET_SERVO (value in us)."""
+
+    async def set_sprayer(self, on: bool) -> None:
+        """ArduPilot's sprayer library on or off (MAV_CMD_DO_SPRAYER)."""
+
+    async def hold_servo(self, servo: int, pwm: float, hold_s: float) -> None:
+        """ArduPilot: the servo at ``pwm`` for ``hold_s``, then back at its trim, unless
+        sent again (MAV_CMD_DO_REPEAT_SERVO, one cycle): a dead man's switch."""
+
     async def set_setpoint(self, setpoint: Setpoint) -> None: ...
     async def start_offboard(self) -> None: ...
     async def stop_offboard(self) -> None: ...

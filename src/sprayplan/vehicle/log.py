@@ -106,7 +106,7 @@ async def record_telemetry(
 
     async def texts() -> None:
         async for status in vehicle.status_texts():
-            seen.setdefault("texts", []).append((now_s(), status.text))
+            seen.setdefault("texts", []).append((now_s(), status.text, status.severity))
             log.event("statustext", text=status.text, severity=status.severity)
 
     side = [

@@ -5,13 +5,17 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import json
 from collections.abc import AsyncIterator, Awaitable
 from typing import Any, TypeVar
 
 from sprayplan.errors import VehicleError
+from sprayplan.flight.mavlink_ids import DO_REPEAT_SERVO, DO_SPRAYER
 from sprayplan.vehicle.interface import (
+    CommandRefusedError,
     CommandTimeoutError,
     GlobalPosition,
+    GpsInfo,
     Health,
     MissionProgress,
     Odometry,
@@ -25,6 +29,9 @@ from sprayplan.vehicle.interface import (
 STREAM_RATES_HZ = {"health": 1.0, "position": 5.0, "gps_info": 1.0, "position_velocity_ned": 10.0}
 #: MAVSDK results that mean no acknowledgement came (rather than a refusal).
 UNACKNOWLEDGED = frozenset({"TIMEOUT", "NO_SYSTEM", "CONNECTION_ERROR"})
+
+#: MAV_RESULT names by value.
+_MAV_RESULT = {1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED"}
 
 T = TypeVar("T")
 
@@ -44,12 +51,15 @@ class MavsdkVehicle:
 
     def __init__(self, system: Any) -> None:
         from mavsdk.asyncio.plugins.action import ActionAsync
+        from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
         from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
         from mavsdk.asyncio.plugins.offboard import OffboardAsync
+        from mavsdk.asyncio.plugins.param import ParamAsync
         from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
         self._tel, self._act = TelemetryAsync(system), ActionAsync(system)
         self._off, self._mis = OffboardAsync(system), MissionRawAsync(system)
+        self._param, self._direct = ParamAsync(system), MavlinkDirectAsync(system)
         self._streams_requested = False
 
     async def odometry(self) -> AsyncIterator[Odometry]:
@@ -84,6 +94,46 @@ class MavsdkVehicle:
     async def mission_progress(self) -> AsyncIterator[MissionProgress]:
         async for p in self._mis.subscribe_mission_progress():
             yield MissionProgress(p.current, p.total)
+
+    async def gps_info(self) -> AsyncIterator[GpsInfo]:
+        async for g in self._tel.subscribe_gps_info():
+            yield GpsInfo(int(g.fix_type), int(g.num_satellites))
+
+    async def get_param(self, name: str) -> float | None:
+        for getter in (self._param.get_param_float, self._param.get_param_int):
+            try:
+                return float(await _acked(getter(name)))
+            except CommandTimeoutError:
+                raise
+            except Exception as exc:
+                result = getattr(getattr(exc, "result", None), "name", "")
+                if result in ("DOES_NOT_EXIST", "FAILED"):
+                    return None
+                if result != "WRONG_TYPE":
+                    raise
+        return None
+
+    async def _command_long(self, command: int, *params: float) -> None:
+        """A COMMAND_LONG to the autopilot through MAVSDK's MavlinkDirect (re-sent until
+        acknowledged); a refusal raises with the MAV_RESULT's name."""
+        from mavsdk.asyncio.plugins.mavlink_direct import MavlinkMessage
+
+        values = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
+        fields: dict[str, float] = {"target_system": 1, "target_component": 1, "command": command}
+        fields |= {"confirmation": 0} | {f"param{k + 1}": v for k, v in enumerate(values)}
+        message = MavlinkMessage("COMMAND_LONG", 0, 0, 1, 1, json.dumps(fields))
+        ack = await _acked(self._direct.send_command(message))
+        result = int(json.loads(ack.fields_json or "{}").get("result", 0))
+        if result != 0:
+            name = _MAV_RESULT.get(result, str(result))
+            raise CommandRefusedError(f"command {command}: {name}", name)
+
+    async def set_sprayer(self, on: bool) -> None:
+        await self._command_long(DO_SPRAYER, 1.0 if on else 0.0)
+
+    async def hold_servo(self, servo: int, pwm: float, hold_s: float) -> None:
+        # one cycle: the servo at pwm for half the cycle time, then at its trim
+        await self._command_long(DO_REPEAT_SERVO, float(servo), float(pwm), 1.0, 2.0 * hold_s)
 
     async def request_streams(self) -> None:
         """Once per connection: ``fly`` asks before its health checks, the flight again."""

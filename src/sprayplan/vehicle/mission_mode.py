@@ -31,6 +31,7 @@ from sprayplan.mission.model import MissionSpec
 from sprayplan.vehicle.acks import actuator_value, explained, spray_off_until_acked, until_acked
 from sprayplan.vehicle.interface import CommandTimeoutError, RawItem, Vehicle
 from sprayplan.vehicle.log import FlightLog, now_s, record_telemetry, stopped
+from sprayplan.vehicle.mission_compare import differences
 from sprayplan.vehicle.waits import until_disarmed, until_healthy, within
 
 #: Attempts per mission transfer that times out as a whole.
@@ -77,30 +78,11 @@ def spray_off_items(items: list[RawItem], off_value: float, actuator: int) -> li
     return out
 
 
-def _same(a: float, b: float) -> bool:
-    return (math.isnan(a) and math.isnan(b)) or abs(a - b) <= 1e-5 * max(1.0, abs(a))
-
-
-def differences(sent: list[Any], back: list[Any]) -> list[str]:
-    """Human-readable differences between uploaded and downloaded items."""
-    if len(sent) != len(back):
-        return [f"{len(sent)} items sent, {len(back)} on the vehicle"]
-    out = []
-    for a, b in zip(sent, back, strict=True):
-        fields = ("command", "frame", "x", "y")
-        bad = [f for f in fields if getattr(a, f) != getattr(b, f)]
-        bad += [
-            f
-            for f in ("param1", "param2", "param3", "param4", "z")
-            if not _same(getattr(a, f), getattr(b, f))
-        ]
-        if bad:
-            out.append(f"item {a.seq}: {', '.join(bad)} differ")
-    return out
-
-
-async def upload_verified(vehicle: Vehicle, items: list[RawItem], log: FlightLog) -> None:
-    """Upload the items, download them back and refuse on any difference."""
+async def upload_verified(
+    vehicle: Vehicle, items: list[RawItem], log: FlightLog, autopilot: str
+) -> None:
+    """Upload the items, download them back and refuse on any difference of meaning
+    (:mod:`sprayplan.vehicle.mission_compare`)."""
     log.event("upload", items=len(items))
     # a whole transfer that timed out is started again (the protocol restarts cleanly)
     lost = CommandTimeoutError
@@ -110,7 +92,7 @@ async def upload_verified(vehicle: Vehicle, items: list[RawItem], log: FlightLog
 
     await until_acked("upload", upload, log, UPLOAD_ATTEMPTS, lost)
     back = await until_acked("download", vehicle.download_mission, log, UPLOAD_ATTEMPTS, lost)
-    diff = differences(items, back)
+    diff = differences(items, back, autopilot)
     if diff:
         log.event("verify_failed", differences=diff[:10])
         raise VehicleError(
@@ -125,7 +107,7 @@ async def upload_only(vehicle: Vehicle, mission: MissionPlan, log: FlightLog) ->
     """``sprayplan upload``: the verified upload of mission mode, without flying."""
     items = raw_items(mission)
     try:
-        await upload_verified(vehicle, items, log)
+        await upload_verified(vehicle, items, log, mission.autopilot)
     except VehicleError:
         raise
     except Exception as exc:
@@ -160,7 +142,7 @@ async def fly_mission(
     try:
         if ardupilot:  # it streams nothing until asked
             await until_acked("telemetry rates", vehicle.request_streams, log)
-        await upload_verified(vehicle, items, log)
+        await upload_verified(vehicle, items, log, mission.autopilot)
         await within(30, "position and home from the vehicle", until_healthy(vehicle))
         log.event("arm")
         await explained("arming", vehicle.arm, seen, log)
