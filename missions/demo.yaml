@@ -23,7 +23,7 @@ vehicle:
   spray_speed_m_s: 3.0
   max_speed_m_s: 8.0
   max_accel_m_s2: 2.5
-spray: {actuator: 1, on_value: 1.0, off_value: -1.0, latency_s: 0.3, flow_l_min: 1.6, flow_mode: speed}
+spray: {on_value: 1.0, off_value: -1.0, latency_s: 0.3, flow_l_min: 1.6, flow_mode: speed}
 planning:
   cluster_distance_m: 8.0
   region_shape: convex

@@ -161,10 +161,12 @@ a_value = st.floats(-1e4, 1e4, allow_nan=False).map(lambda x: round(x, 6))
 
 
 @st.composite
-def mission_items_of(draw: st.DrawFn) -> Item:
+def mission_items_of(draw: st.DrawFn, autopilot: str | None = None) -> Item:
     """Any item sprayplan writes: waypoints anywhere near the field, speed, spray (PX4
-    slots 1-4, NaN where unused; ArduPilot's sprayer), take-off, land, return."""
-    kind = draw(st.sampled_from(["waypoint", "speed", "actuator", "sprayer", "end"]))
+    slots 1-4, NaN where unused; ArduPilot's sprayer), take-off, land, return; only the
+    spray items of ``autopilot`` when one is named."""
+    spray = {"px4": ["actuator"], "ardupilot": ["sprayer"], None: ["actuator", "sprayer"]}
+    kind = draw(st.sampled_from(["waypoint", "speed", *spray[autopilot], "end"]))
     lat = 21.0381 + draw(st.floats(-0.01, 0.01))
     lon = 105.7822 + draw(st.floats(-0.01, 0.01))
     alt = round(draw(st.floats(0.0, 120.0)), 3)

@@ -96,12 +96,17 @@ class FakeVehicle:
     #: (start, end) loop times with no traffic either way
     outage_s: tuple[float, float] | None = None
     odometry_hz: float = 10.0
+    #: (loop time, mode, STATUSTEXT): the autopilot switches mode by itself then (a
+    #: failsafe, a pilot), and lands in LAND
+    failsafe: tuple[float, str, str] | None = None
     calls: list[tuple[float, str, Any]] = field(default_factory=list)
     setpoints: list[tuple[float, Setpoint]] = field(default_factory=list)
     spray: list[tuple[float, float]] = field(default_factory=list)  # (t, actuator value)
+    sprayer: list[tuple[float, bool]] = field(default_factory=list)  # ArduPilot's library
     #: the vehicle's parameters (None: it has none of that name)
     params: dict[str, float] = field(default_factory=dict)
     gps_fix_type: int = 6  # RTK fixed
+    battery: float = 90.0  # percent
     #: loop time until which a held servo stays at its value (a dead man's switch)
     held_until: float | None = None
     mission: list[RawItem] = field(default_factory=list)
@@ -110,6 +115,9 @@ class FakeVehicle:
     altitude_m: float = 0.0
 
     def __post_init__(self) -> None:
+        from sprayplan.vehicle.sim.config import FLAVOR_PARAMS
+
+        self.params = {**FLAVOR_PARAMS[self.spec.flight.autopilot], **self.params}
         x, y = self.spec.home_m
         self.home_ne = np.array([float(y), float(x)])  # the fake's frame is the mission's
         self._texts: asyncio.Queue[StatusText] = asyncio.Queue()
@@ -172,11 +180,17 @@ class FakeVehicle:
 
     async def flight_modes(self) -> AsyncIterator[str]:
         async for _ in self._every(2.0):
+            if self.failsafe is not None and self.now() >= self.failsafe[0]:
+                _, self.mode, text = self.failsafe
+                self.failsafe = None
+                self._texts.put_nowait(StatusText(text, "CRITICAL"))
+                if self.mode == "LAND":
+                    asyncio.get_running_loop().call_later(3.0, self._landed)
             yield self.mode
 
     async def battery_percent(self) -> AsyncIterator[float]:
         async for _ in self._every(1.0):
-            yield 90.0
+            yield self.battery
 
     async def status_texts(self) -> AsyncIterator[StatusText]:
         while True:
@@ -247,7 +261,7 @@ class FakeVehicle:
 
     async def set_sprayer(self, on: bool) -> None:
         await self._command("set_sprayer", on)
-        self.spray.append((self.now(), 1.0 if on else 0.0))
+        self.sprayer.append((self.now(), on))
 
     async def hold_servo(self, servo: int, pwm: float, hold_s: float) -> None:
         await self._command("hold_servo", servo, pwm, hold_s)
@@ -258,6 +272,10 @@ class FakeVehicle:
     async def set_setpoint(self, setpoint: Setpoint) -> None:
         if self.link_up():  # a setpoint is fire and forget
             self.setpoints.append((self.now(), setpoint))
+
+    async def enter_guided(self) -> None:
+        await self._command("enter_guided")
+        self.mode = "OFFBOARD"  # MAVSDK names ArduPilot's GUIDED so
 
     async def start_offboard(self) -> None:
         await self._command("start_offboard")

@@ -18,10 +18,10 @@ from sprayplan.errors import VehicleError
 from sprayplan.flight.schedule import FlightSchedule
 from sprayplan.mission import MissionSpec, load_mission
 from sprayplan.pipeline import Plan, plan_mission
-from sprayplan.vehicle.acks import actuator_value
 from sprayplan.vehicle.log import FlightLog
 from sprayplan.vehicle.offboard import LINK_LOSS_S
 from sprayplan.vehicle.procedures import fly_plan
+from sprayplan.vehicle.spray_output import SprayWiring
 from sprayplan.vehicle.tracking import TRACKING_GRACE_S
 from tests.conftest import MISSIONS
 from tests.vehicle.fake import FakeVehicle, VirtualTimeLoop, run_virtual
@@ -77,13 +77,18 @@ def fly(
     return log.events, error
 
 
+def off_value(spec: MissionSpec) -> float:
+    """The pump-off value the flight sends (the mission's wiring)."""
+    return SprayWiring.of(spec).off_value
+
+
 def kinds(events: list[dict[str, Any]]) -> list[str]:
     return [e["event"] for e in events if e["event"] != "statustext"]
 
 
 def spray_on_intervals(vehicle: FakeVehicle, spec: MissionSpec) -> list[tuple[float, float]]:
     """(start, end) loop times when the fake's spray was on."""
-    off = actuator_value(spec, 0.0)
+    off = off_value(spec)
     out, since = [], None
     for t, value in vehicle.spray:
         if value != off and since is None:
@@ -115,7 +120,7 @@ def test_a_nominal_flight_streams_on_time_and_sprays_every_leg(tmp_path: Path) -
     legs = len(schedule.spray_intervals_s)
     assert [e["leg"] for e in events if e["event"] == "leg_done"] == list(range(1, legs + 1))
     assert len(spray_on_intervals(vehicle, spec)) == legs
-    assert vehicle.spray[-1][1] == actuator_value(spec, 0.0)
+    assert vehicle.spray[-1][1] == off_value(spec)
 
 
 def _gust(start_s: float, metres: float, duration_s: float) -> Any:
@@ -160,7 +165,7 @@ def sprayed_on_track(vehicle: FakeVehicle, spec: MissionSpec) -> np.ndarray:
     positions at times with the spray on (commanded the latency earlier) and no push."""
     times = np.array([t for t, _ in vehicle.spray])
     values = np.array([v for _, v in vehicle.spray])
-    off = actuator_value(spec, 0.0)
+    off = off_value(spec)
     out = []
     for t, sp in vehicle.setpoints:
         i = int(np.searchsorted(times, t - spec.spray.latency_s, side="right")) - 1
@@ -229,7 +234,7 @@ def test_repeated_tracking_losses_abort_after_the_re_flights(tmp_path: Path) -> 
     assert order.count("refly") == 2 and order.count("tracking_lost") == 3
     after = order[order.index("aborted") :]
     assert after[1] == "spray" and "end_land" in after
-    assert vehicle.spray[-1][1] == actuator_value(spec, 0.0)
+    assert vehicle.spray[-1][1] == off_value(spec)
 
 
 def test_on_tracking_loss_abort_aborts_at_the_first_loss(tmp_path: Path) -> None:
@@ -269,7 +274,7 @@ def test_an_end_command_never_confirmed_fails_the_flight_with_the_spray_off(
     events, error = fly(tmp_path, vehicle)
     assert isinstance(error, VehicleError)
     assert "did not confirm leaving offboard" in str(error) and "take over" in str(error)
-    assert vehicle.spray[-1][1] == actuator_value(spec, 0.0)
+    assert vehicle.spray[-1][1] == off_value(spec)
     assert [e["command"] for e in events if e["event"] == "end_failed"] == ["offboard stop", "land"]
 
 
@@ -284,7 +289,7 @@ def test_a_link_outage_aborts_and_spray_off_goes_through_once_it_is_back(tmp_pat
     assert at + LINK_LOSS_S - 0.15 <= lost["t_s"] <= at + LINK_LOSS_S + 0.2
     off_t = next(t for t, name, _ in vehicle.calls if name == "set_actuator" and t > at)
     assert at + 6.0 <= off_t <= at + 6.0 + 1.2  # the first attempt after the link is back
-    assert vehicle.spray[-1][1] == actuator_value(spec, 0.0)
+    assert vehicle.spray[-1][1] == off_value(spec)
     assert "spray_off_retry" in kinds(events) and "end_land" in kinds(events)
 
 
@@ -295,7 +300,7 @@ def test_mission_mode_logs_each_leg_as_its_spray_off_item_is_passed(tmp_path: Pa
     assert error is None
     legs = [e for e in events if e["event"] == "leg_done"]
     assert [e["leg"] for e in legs] == list(range(1, len(schedule.spray_intervals_s) + 1))
-    off = actuator_value(spec, 0.0)
+    off = off_value(spec)
     for e in legs:  # the item passed is a spray-off command
         item = vehicle.mission[e["item"]]
         assert item.command == 187 and off in (item.param1, item.param2, item.param3, item.param4)
@@ -347,14 +352,14 @@ def test_a_mission_flight_cut_short_resumes_from_its_first_unfinished_leg(
     with pytest.raises(VehicleError, match="link lost"):
         run_virtual(loop, fly_mission(vehicle, spec, mission, log, 1.0, 1, legs, shown.append))
     log.finish()
-    ends = spray_off_items(raw_items(mission), spec.spray.off_value, spec.spray.actuator)
+    ends = spray_off_items(raw_items(mission), spec.spray.off_value, spec.spray.output_for("px4"))
     passed = sum(1 for seq in ends if seq < 29)
     assert 0 < passed < legs
     progress = read_progress(tmp_path / "flight")
     assert progress.done == frozenset(range(1, passed + 1))
     assert first_unfinished(progress, "abc") == passed + 1
     assert f"legs done {passed} of {legs}" in shown[-1]
-    assert vehicle.spray[-1][1] == actuator_value(spec, 0.0)  # off on the way out
+    assert vehicle.spray[-1][1] == off_value(spec)  # off on the way out
 
 
 def test_unacknowledged_start_commands_are_sent_again_and_refusals_explained(
@@ -432,7 +437,7 @@ def test_ctrl_c_while_spraying_turns_the_spray_off_first_and_lands(tmp_path: Pat
     assert order[aborted + 1] == "spray"  # spray off before anything else
     assert next(e for e in events[aborted:] if e["event"] == "spray")["was_on"] is True
     assert order.index("offboard_stop") < order.index("end_land") < order.index("disarmed")
-    assert vehicle.spray[-1][1] == actuator_value(spec, 0.0)
+    assert vehicle.spray[-1][1] == off_value(spec)
     # the stream lived until offboard was left
     stop_t = next(t for t, name, _ in vehicle.calls if name == "stop_offboard")
     assert max(t for t, _ in vehicle.setpoints) >= stop_t - 0.1
@@ -493,3 +498,47 @@ def test_a_refused_spray_off_is_sent_again_with_pauses_then_the_vehicle_comes_do
     order = kinds(events)
     assert order.count("spray_off_refused") == REFUSED_ATTEMPTS and "spray_off_failed" in order
     assert "end_land" in order and order[-1] == "disarmed"
+
+
+def test_a_failsafe_landing_mid_stream_is_left_alone_with_the_spray_off(tmp_path: Path) -> None:
+    """The autopilot lands by itself (ArduPilot's GCS failsafe): the flight stops, says
+    why, turns the spray off and commands nothing else while the vehicle comes down."""
+    spec, _, _ = _planned()
+    at = _mid_leg(3)
+    vehicle = FakeVehicle(spec, failsafe=(at, "LAND", "GCS Failsafe"))
+    events, error = fly(tmp_path, vehicle)
+    assert isinstance(error, VehicleError) and error.result == "TAKEN_OVER"
+    assert "LAND (GCS Failsafe)" in str(error)
+    taken = next(e for e in events if e["event"] == "taken_over")
+    assert at <= taken["t_s"] <= at + 0.6  # the mode is polled at 2 Hz
+    after = [name for t, name, _ in vehicle.calls if t >= taken["t_s"]]
+    assert "set_actuator" in after  # spray off first
+    assert not {"stop_offboard", "land", "hold", "return_to_launch"} & set(after)
+    assert vehicle.spray[-1][1] == off_value(spec)
+    assert kinds(events)[-2:] == ["handed_over", "disarmed"]
+    assert max(t for t, _ in vehicle.setpoints) < taken["t_s"] + 0.2  # the stream stopped
+
+
+def test_a_mission_left_for_another_mode_is_left_alone(tmp_path: Path) -> None:
+    spec, _, _ = _planned()
+    vehicle = FakeVehicle(spec, failsafe=(30.0, "POSCTL", "RC: pilot took over"))
+    events, error = fly(tmp_path, vehicle, mode="mission")
+    assert isinstance(error, VehicleError) and error.result == "TAKEN_OVER"
+    assert "POSCTL" in str(error) and "pilot took over" in str(error)
+    at = next(e["t_s"] for e in events if e["event"] == "aborted")
+    after = [name for t, name, _ in vehicle.calls if t >= at]
+    assert "set_actuator" in after and not {"land", "hold"} & set(after)
+    assert kinds(events)[-1] == "handed_over"
+
+
+def test_px4s_failsafe_hold_after_a_lost_link_still_ends_as_planned(tmp_path: Path) -> None:
+    """PX4's offboard-loss failsafe holds and waits: once the link is back, sprayplan
+    lands it as the flight's end says."""
+    spec, _, _ = _planned()
+    at = _mid_leg(4)
+    hold = (at + 1.0, "HOLD", "Failsafe: offboard signal lost, holding")
+    vehicle = FakeVehicle(spec, outage_s=(at, at + 6.0), failsafe=hold)
+    events, error = fly(tmp_path, vehicle)
+    assert isinstance(error, VehicleError) and error.result == "LINK_LOST"
+    assert "handed_over" not in kinds(events)
+    assert kinds(events)[-2:] == ["end_land", "disarmed"]

@@ -183,6 +183,7 @@ def test_spray_reaches_the_ground_after_the_nozzle_latency_and_truth_logs_it(
     tmp_path: Path,
 ) -> None:
     sim, link = sim_with()
+    link.inbox.append(command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1))  # PX4 pumps when armed
     run_for(sim, 1.0)
     link.inbox.append(command(mav.MAV_CMD_DO_SET_ACTUATOR, 1.0, math.nan, math.nan, math.nan))
     run_for(sim, 1.0)
@@ -381,7 +382,10 @@ def test_mavsdk_uploads_downloads_and_flies_a_mission_with_spray(flavor: str) ->
         back = asyncio.run(asyncio.wait_for(fly(), 90))
     assert [(i.command, i.x, i.y) for i in back] == [(i.command, i.x, i.y) for i in items]
     values = [e.value for e in sim.spray_events]
-    assert values[-2:] == [1.0, 0.0]
+    if flavor == "px4":
+        assert values[-2:] == [1.0, 0.0]
+    else:  # the sprayer library pumps with ground speed, up to full at 3.3 m/s
+        assert max(values) == pytest.approx(1.0) and values[-1] == 0.0
     assert sim.landed and not sim.armed
 
 
@@ -543,6 +547,15 @@ def test_a_gust_fault_pushes_the_vehicle_off_its_setpoint_only_while_it_blows() 
 # --- the mission protocol, item by item -------------------------------------------------
 
 
+def test_ardupilot_refuses_do_set_actuator_in_a_mission() -> None:
+    link = FakeLink()
+    sim = SimAutopilot(SimConfig(flavor="ardupilot"), link)
+    actuator = Item(187, 2, (1.0, math.nan, math.nan, math.nan))
+    mission = MissionPlan("ardupilot", 47.397742, 8.545594, 488.0, (actuator,))
+    assert GroundStation(sim, link).upload(raw_items(mission)) == mav.MAV_MISSION_UNSUPPORTED
+    assert any("DO_SET_ACTUATOR" in text for text in sim.statustexts)
+
+
 class GroundStation:
     """The ground station's side of the mission protocol, driven step by step against the
     simulator (as MAVSDK's MissionRaw does it: MISSION_COUNT, then an item per request;
@@ -609,15 +622,17 @@ class GroundStation:
 
 @settings(max_examples=30, deadline=None)
 @given(
-    body=st.lists(mission_items_of(), min_size=1, max_size=25),
-    flavor=st.sampled_from(["px4", "ardupilot"]),
+    flavor_body=st.sampled_from(["px4", "ardupilot"]).flatmap(
+        lambda f: st.tuples(st.just(f), st.lists(mission_items_of(f), min_size=1, max_size=25))
+    ),
     lost=st.sets(st.integers(0, 25), max_size=3),
 )
 def test_any_mission_survives_upload_download_and_compare(
-    body: list[Item], flavor: str, lost: set[int]
+    flavor_body: tuple[str, list[Item]], lost: set[int]
 ) -> None:
     """Items uploaded (some lost once on the way and asked for again) come back equal,
     and the compare still catches a waypoint moved by 1 m or a spray item removed."""
+    flavor, body = flavor_body
     mission = MissionPlan(flavor, 47.397742, 8.545594, 488.0, tuple(body))
     items = raw_items(mission)
     link = FakeLink()
@@ -635,3 +650,38 @@ def test_any_mission_survives_upload_download_and_compare(
     sprays = [k for k, it in enumerate(back) if it.command in SPRAY_COMMANDS]
     if sprays:
         assert differences(items, back[: sprays[0]] + back[sprays[0] + 1 :], flavor)
+
+
+def heartbeat(sysid: int) -> Any:
+    msg = mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
+    msg._header = mav.MAVLink_header(msg.id, srcSystem=sysid, srcComponent=190)
+    return msg
+
+
+def test_ardupilot_gcs_failsafe_watches_only_its_ground_station_and_lands() -> None:
+    """Heartbeats from QGroundControl (255) keep nothing alive: once sprayplan's (245,
+    MAV_GCS_SYSID) stop for FS_GCS_TIMEOUT the vehicle lands by itself."""
+    link = FakeLink()
+    sim = SimAutopilot(SimConfig(flavor="ardupilot"), link)
+    link.inbox += [heartbeat(245), command(mav.MAV_CMD_DO_SET_MODE, 1, 4)]
+    link.inbox += [command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1), command(mav.MAV_CMD_NAV_TAKEOFF)]
+    run_for(sim, 4.0)
+    timeout_s = sim.params["FS_GCS_TIMEOUT"]
+    for _ in range(int(timeout_s) + 2):  # a second ground station goes on
+        link.inbox.append(heartbeat(255))
+        run_for(sim, 1.0)
+        if sim.mode == PX4_LAND:
+            break
+    assert sim.mode == PX4_LAND
+    assert timeout_s <= sim.t_s <= timeout_s + 1.01  # from the last of 245's (at 0 s)
+    assert any(m.text == "GCS Failsafe" for m in link.of("STATUSTEXT"))
+
+
+def test_a_sped_up_run_stretches_the_link_failsafe_past_the_heartbeats() -> None:
+    """MAVSDK beats once a wall second: at 10x that is every 10 simulated seconds."""
+    from sprayplan.vehicle.sim.config import FLAVOR_PARAMS, speedup_params
+
+    stretched = speedup_params(10.0, FLAVOR_PARAMS["ardupilot"])["FS_GCS_TIMEOUT"]
+    assert stretched >= 2 * 10.0
+    assert speedup_params(1.0, FLAVOR_PARAMS["ardupilot"]) == {"FS_GCS_TIMEOUT": 5.0}
+    assert speedup_params(10.0, FLAVOR_PARAMS["px4"]) == {}

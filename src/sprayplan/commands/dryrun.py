@@ -81,7 +81,9 @@ def run(args: argparse.Namespace) -> int:
     spec = plan.spec
     flavor = spec.flight.autopilot
     port = free_udp_port()
-    sim = SimAutopilot(config_for(spec, flavor, faults), udp_link(f"udpout:127.0.0.1:{port}"))
+    sim = SimAutopilot(
+        config_for(spec, flavor, faults, args.speedup), udp_link(f"udpout:127.0.0.1:{port}")
+    )
     console.print(
         f"dry run: {spec.name} on the simulated {flavor} autopilot at {args.speedup:g}x "
         f"(planned flight {plan.schedule.duration_s:.0f} s"

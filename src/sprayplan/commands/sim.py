@@ -16,6 +16,7 @@ from pathlib import Path
 
 from sprayplan.errors import MissionError, Problem
 from sprayplan.vehicle.sim import Faults, SimAutopilot, SimConfig, udp_link
+from sprayplan.vehicle.sim.config import FLAVOR_PARAMS, speedup_params
 from sprayplan.vehicle.sim.dynamics import DynamicsConfig
 
 HELP = "run the simulated autopilot (PX4 or ArduPilot flavour) on a MAVLink UDP link"
@@ -78,7 +79,11 @@ def run(args: argparse.Namespace) -> int:
         ) from exc
     dynamics = DynamicsConfig(wind_m_s=(north, east), gust_m_s=args.gusts, noise_m=args.noise)
     config = SimConfig(
-        flavor=args.flavor, seed=args.seed, faults=parse_faults(args.faults), dynamics=dynamics
+        flavor=args.flavor,
+        seed=args.seed,
+        faults=parse_faults(args.faults),
+        dynamics=dynamics,
+        params=speedup_params(args.speedup, FLAVOR_PARAMS[args.flavor]),
     )
     sim = SimAutopilot(config, udp_link(args.mavlink))
     print(f"sprayplan sim: {args.flavor} autopilot sending to {args.mavlink}", file=sys.stderr)

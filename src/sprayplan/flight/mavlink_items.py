@@ -76,9 +76,10 @@ class MissionPlan:
 def mission_items(plan: CoveragePlan) -> MissionPlan:
     spec = plan.spec
     v, spray, flight = spec.vehicle, spec.spray, spec.flight
-    if flight.autopilot == "px4" and spray.actuator > 4:
+    actuator = spray.output_for(flight.autopilot)
+    if flight.autopilot == "px4" and actuator > 4:
         raise PlanningError(
-            f"spray.actuator {spray.actuator}: PX4 missions carry actuator values in slots 1-4 "
+            f"spray.actuator {actuator}: PX4 missions carry actuator values in slots 1-4 "
             "only (5 and 6 arrive as 0); wire the sprayer to actuator 1-4 or fly offboard",
             stage="mission items",
         )
@@ -101,7 +102,7 @@ def mission_items(plan: CoveragePlan) -> MissionPlan:
         if flight.autopilot == "ardupilot":
             return Item(DO_SPRAYER, FRAME_MISSION, (1.0 if on else 0.0, 0.0, 0.0, 0.0))
         values = [NAN, NAN, NAN, NAN]
-        values[spray.actuator - 1] = spray.on_value if on else spray.off_value
+        values[actuator - 1] = spray.on_value if on else spray.off_value
         return Item(DO_SET_ACTUATOR, FRAME_MISSION, (values[0], values[1], values[2], values[3]))
 
     home = np.asarray(spec.home_m, dtype=np.float64)

@@ -24,6 +24,10 @@ Ring = Annotated[list[Point], Len(min_length=3)]
 
 _SECTION = ConfigDict(extra="forbid", allow_inf_nan=False)
 
+#: Where the pump usually is: ArduPilot's AUX1 (SERVO9), PX4's actuator set 1.
+ARDUPILOT_PUMP_SERVO = 9
+PX4_PUMP_ACTUATOR = 1
+
 CONNECTION_SCHEMES = ("udpin", "udpout", "udp", "tcpin", "tcpout", "tcp", "serial", "raw")
 
 
@@ -91,15 +95,18 @@ class VehicleSpec:
 class SprayConfig:
     """The spray actuator and the liquid."""
 
-    actuator: int = Field(
-        default=1,
-        ge=1,
-        le=16,
-        strict=True,
-        description="Actuator (PX4) or servo (ArduPilot) number.",
+    actuator: Annotated[int, Strict(), Field(ge=1, le=16)] | Literal["auto"] = Field(
+        default="auto",
+        description="The pump's output: PX4 actuator-set index (1-6, 'Peripheral via "
+        "Actuator Set'), ArduPilot servo number (SERVOn, function 22 SprayerPump); 'auto': "
+        "actuator set 1 on PX4, SERVO9 (AUX1) on ArduPilot.",
     )
-    on_value: Number = Field(default=1.0, description="Actuator value that turns the spray on.")
-    off_value: Number = Field(default=-1.0, description="Actuator value that turns the spray off.")
+    on_value: Number = Field(
+        default=1.0, description="PX4 actuator value that turns the spray on (-1..1)."
+    )
+    off_value: Number = Field(
+        default=-1.0, description="PX4 actuator value that turns the spray off (-1..1)."
+    )
     latency_s: Number = Field(
         default=0.3,
         ge=0.0,
@@ -117,6 +124,12 @@ class SprayConfig:
         description="'constant' flow, or flow proportional to ground speed (steady L/ha "
         "through slow-downs; full flow at the spray speed).",
     )
+
+    def output_for(self, autopilot: str) -> int:
+        """The pump's output number on that autopilot (``actuator``, or its usual wiring)."""
+        if self.actuator != "auto":
+            return int(self.actuator)
+        return ARDUPILOT_PUMP_SERVO if autopilot == "ardupilot" else PX4_PUMP_ACTUATOR
 
 
 @dataclass(frozen=True, slots=True, config=_SECTION)
@@ -197,6 +210,18 @@ class FlightConfig:
         le=10,
         strict=True,
         description="Re-flights per leg before a tracking loss aborts the flight.",
+    )
+    home_tolerance_m: Number = Field(
+        default=5.0,
+        gt=0.0,
+        le=100.0,
+        description="Before arming, the vehicle must stand this close to the mission's home.",
+    )
+    min_battery_percent: Number = Field(
+        default=30.0,
+        ge=0.0,
+        le=100.0,
+        description="Before arming, the battery must hold at least this much.",
     )
     mission_item_limit: int = Field(
         default=500,

@@ -14,9 +14,9 @@ from collections.abc import Awaitable, Callable
 from typing import Any, TypeVar
 
 from sprayplan.errors import VehicleError
-from sprayplan.mission.model import MissionSpec
 from sprayplan.vehicle.interface import CommandTimeoutError, Vehicle
 from sprayplan.vehicle.log import FlightLog, now_s
+from sprayplan.vehicle.spray_output import KEEPALIVE_S, SprayWiring, set_spray, spray_off
 
 T = TypeVar("T")
 
@@ -40,15 +40,6 @@ REASON_WAIT_S = 0.5
 REASON_SLACK_S = 0.3
 
 
-def actuator_value(spec: MissionSpec, fraction: float, ardupilot: bool = False) -> float:
-    """The actuator value for a spray fraction: PX4 -1..1 between the mission's off and on
-    values; ArduPilot a servo PWM, 1000 (off) to 2000 us (full)."""
-    if ardupilot:
-        return 1000.0 + 1000.0 * fraction
-    s = spec.spray
-    return s.off_value + (s.on_value - s.off_value) * fraction
-
-
 async def until_acked(
     what: str,
     call: Callable[[], Awaitable[T]],
@@ -69,8 +60,7 @@ async def until_acked(
 
 async def spray_off_until_acked(
     vehicle: Vehicle,
-    actuator: int,
-    off_value: float,
+    wiring: SprayWiring,
     log: FlightLog,
     clock: Callable[[], float],
     was_on: bool,
@@ -88,8 +78,8 @@ async def spray_off_until_acked(
     refusals = 0
     while True:
         try:
-            await vehicle.set_actuator(actuator, off_value)
-            log.event("spray", fraction=0.0, value=off_value, was_on=was_on)
+            value = await spray_off(vehicle, wiring)
+            log.event("spray", fraction=0.0, value=value, was_on=was_on)
             return True
         except CommandTimeoutError as exc:
             if clock() > patience_end:
@@ -111,50 +101,73 @@ class SpraySender:
 
     A command waits for its ack, and MAVSDK re-sends a lost one for a second or two. Only
     the latest wish matters: one that became stale while an earlier command was being
-    retried is skipped, not sent late.
+    retried is skipped, not sent late. A lost acknowledgement is sent again
+    (:data:`SPRAY_ATTEMPTS` in all); a refusal ends the sending at once (``refused``):
+    the wiring is wrong, and repeating it would not change the autopilot's mind. With a
+    keep-alive wiring (ArduPilot offboard) the command is re-sent every
+    :data:`~sprayplan.vehicle.spray_output.KEEPALIVE_S` while the pump is on.
     """
 
     def __init__(
-        self, vehicle: Vehicle, spec: MissionSpec, ardupilot: bool, log: FlightLog, speedup: float
+        self, vehicle: Vehicle, wiring: SprayWiring, log: FlightLog, speedup: float
     ) -> None:
-        self._vehicle, self._spec, self._ardupilot = vehicle, spec, ardupilot
+        self._vehicle, self.wiring = vehicle, wiring
         self._log, self._speedup = log, speedup
         self._wanted: float | None = None
         self._changed = asyncio.Event()
         self.since: float | None = None  # loop time the command in flight was first sent
-        self.failed: Exception | None = None  # a command never acknowledged
+        self.failed: Exception | None = None  # a command never acknowledged, or refused
+        self.refused = False
 
     def want(self, fraction: float) -> None:
         self._wanted = fraction
         self._changed.set()
 
+    async def _next_wish(self, sent: float | None) -> tuple[float | None, bool]:
+        """The next fraction to send, and whether it is a keep-alive of the one sent."""
+        holding = self.wiring.keepalive and sent is not None and sent > 0
+        try:
+            if holding:
+                await asyncio.wait_for(self._changed.wait(), KEEPALIVE_S / self._speedup)
+            else:
+                await self._changed.wait()
+        except TimeoutError:
+            return sent, True
+        self._changed.clear()
+        return self._wanted, False
+
     async def run(self) -> None:
         sent: float | None = None
         while True:
-            await self._changed.wait()
-            self._changed.clear()
-            fraction = self._wanted
-            if fraction is None or fraction == sent:
+            fraction, keepalive = await self._next_wish(sent)
+            if fraction is None or (fraction == sent and not keepalive):
                 continue
-            value = actuator_value(self._spec, fraction, self._ardupilot)
             self.since = now_s()
-            for attempt in range(SPRAY_ATTEMPTS):
-                try:
-                    await self._vehicle.set_actuator(self._spec.spray.actuator, value)
-                    break
-                except Exception as exc:  # a lost ack: MAVSDK's retries are used up
-                    self._log.event(
-                        "spray_retry", fraction=fraction, attempt=attempt + 1, why=str(exc)
-                    )
-                    if attempt + 1 == SPRAY_ATTEMPTS:
-                        self.failed = exc
-                        self.since = None  # the call is over: nothing is in flight
-                        return
+            value = await self._send(fraction)
+            if value is None:
+                return
             # how long the ack took (vehicle seconds): a lossy link shows here as late spray
             ack_s = (now_s() - self.since) * self._speedup
             self.since = None
+            if not keepalive:
+                self._log.event("spray", fraction=fraction, value=value, ack_s=round(ack_s, 3))
             sent = fraction
-            self._log.event("spray", fraction=fraction, value=value, ack_s=round(ack_s, 3))
+
+    async def _send(self, fraction: float) -> float | None:
+        """The command sent (its value), or None when it failed for good."""
+        for attempt in range(SPRAY_ATTEMPTS):
+            try:
+                return await set_spray(self._vehicle, self.wiring, fraction)
+            except CommandTimeoutError as exc:  # a lost ack: MAVSDK's retries are used up
+                self._log.event("spray_retry", fraction=fraction, attempt=attempt + 1, why=str(exc))
+                if attempt + 1 == SPRAY_ATTEMPTS:
+                    self.failed = exc
+            except Exception as exc:  # refused: asking again would not help
+                self._log.event("spray_refused", fraction=fraction, why=str(exc))
+                self.failed, self.refused = exc, True
+                break
+        self.since = None  # the call is over: nothing is in flight
+        return None
 
 
 async def explained(
@@ -205,14 +218,17 @@ async def explained(
 SERIOUS = frozenset({"EMERGENCY", "ALERT", "CRITICAL", "ERROR", "WARNING"})
 
 
-def refusal_reason(texts: list[tuple[float, str, str]], since: float) -> str | None:
+def refusal_reason(
+    texts: list[tuple[float, str, str]], since: float, any_severity: bool = True
+) -> str | None:
     """The STATUSTEXT explaining a refusal: of those (time, text, severity) since
-    ``since``, the latest warning or worse, else the latest; None if there is none."""
+    ``since``, the latest warning or worse, else (``any_severity``) the latest; None if
+    there is none."""
     recent = [(text, severity) for at, text, severity in texts if at >= since]
     serious = [text for text, severity in recent if severity in SERIOUS]
     if serious:
         return serious[-1]
-    return recent[-1][0] if recent else None
+    return recent[-1][0] if recent and any_severity else None
 
 
 def result_name(exc: BaseException) -> str:

@@ -23,6 +23,9 @@ from typing import Protocol, TypeVar
 
 T = TypeVar("T")
 
+#: sprayplan's MAVLink system id: MAVSDK's as a ground station (component 190).
+SPRAYPLAN_SYSID = 245
+
 
 class CommandTimeoutError(ConnectionError):
     """No acknowledgement came (a lossy or lost link): the vehicle may or may not have
@@ -166,6 +169,10 @@ class Vehicle(Protocol):
         sent again (MAV_CMD_DO_REPEAT_SERVO, one cycle): a dead man's switch."""
 
     async def set_setpoint(self, setpoint: Setpoint) -> None: ...
+    async def enter_guided(self) -> None:
+        """ArduPilot: switch to GUIDED (it arms and takes off there under offboard or
+        before a mission; its other modes, BRAKE say, may refuse to arm)."""
+
     async def start_offboard(self) -> None: ...
     async def stop_offboard(self) -> None: ...
     async def upload_mission(self, items: list[RawItem]) -> None: ...

@@ -92,8 +92,8 @@ async def record_telemetry(
     """Telemetry rows at the position rate, with the latest armed state, mode and battery;
     the autopilot's STATUSTEXTs as events.
 
-    ``seen`` gets the latest position and battery, and when (``clock``, vehicle seconds)
-    it arrived, and the STATUSTEXTs with their loop time (for
+    ``seen`` gets the latest position, armed state, mode and battery, and when the
+    position arrived (``clock``, vehicle seconds), and the STATUSTEXTs with their loop time (for
     :func:`sprayplan.vehicle.acks.explained`).
     """
     latest: dict[str, Any] = {"armed": "", "mode": "", "battery": ""}
@@ -102,7 +102,7 @@ async def record_telemetry(
 
     async def follow(name: str, stream: Any, value: Callable[[Any], Any]) -> None:
         async for item in stream:
-            latest[name] = value(item)
+            latest[name] = seen[name] = value(item)
 
     async def texts() -> None:
         async for status in vehicle.status_texts():
@@ -119,7 +119,6 @@ async def record_telemetry(
         async for o in vehicle.odometry():
             seen["at_s"] = clock()
             seen["ne"] = np.array([o.north_m, o.east_m])
-            seen["battery"] = latest["battery"]
             values = (o.north_m, o.east_m, o.down_m, o.vn_m_s, o.ve_m_s, o.vd_m_s)
             t_s = round(log.elapsed_s() * speedup, 3)
             state = (latest["armed"], latest["mode"], latest["battery"])

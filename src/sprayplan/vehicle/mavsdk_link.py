@@ -10,7 +10,7 @@ from collections.abc import AsyncIterator, Awaitable
 from typing import Any, TypeVar
 
 from sprayplan.errors import VehicleError
-from sprayplan.flight.mavlink_ids import DO_REPEAT_SERVO, DO_SPRAYER
+from sprayplan.flight.mavlink_ids import DO_REPEAT_SERVO, DO_SET_MODE, DO_SPRAYER
 from sprayplan.vehicle.interface import (
     CommandRefusedError,
     CommandTimeoutError,
@@ -30,6 +30,9 @@ STREAM_RATES_HZ = {"health": 1.0, "position": 5.0, "gps_info": 1.0, "position_ve
 #: MAVSDK results that mean no acknowledgement came (rather than a refusal).
 UNACKNOWLEDGED = frozenset({"TIMEOUT", "NO_SYSTEM", "CONNECTION_ERROR"})
 
+#: DO_SET_MODE: custom mode enabled, and ArduCopter's GUIDED.
+MODE_CUSTOM = 1.0
+COPTER_GUIDED = 4.0
 #: MAV_RESULT names by value.
 _MAV_RESULT = {1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED"}
 
@@ -61,6 +64,7 @@ class MavsdkVehicle:
         self._off, self._mis = OffboardAsync(system), MissionRawAsync(system)
         self._param, self._direct = ParamAsync(system), MavlinkDirectAsync(system)
         self._streams_requested = False
+        self._params: dict[str, float] | None = None
 
     async def odometry(self) -> AsyncIterator[Odometry]:
         async for pv in self._tel.subscribe_position_velocity_ned():
@@ -100,18 +104,13 @@ class MavsdkVehicle:
             yield GpsInfo(int(g.fix_type), int(g.num_satellites))
 
     async def get_param(self, name: str) -> float | None:
-        for getter in (self._param.get_param_float, self._param.get_param_int):
-            try:
-                return float(await _acked(getter(name)))
-            except CommandTimeoutError:
-                raise
-            except Exception as exc:
-                result = getattr(getattr(exc, "result", None), "name", "")
-                if result in ("DOES_NOT_EXIST", "FAILED"):
-                    return None
-                if result != "WRONG_TYPE":
-                    raise
-        return None
+        """From the vehicle's whole parameter list, read once per connection (asking for a
+        parameter the vehicle does not have gets no answer, only a time-out)."""
+        if self._params is None:
+            every = await _acked(self._param.get_all_params())
+            self._params = {p.name: float(p.value) for p in every.int_params}
+            self._params |= {p.name: float(p.value) for p in every.float_params}
+        return self._params.get(name)
 
     async def _command_long(self, command: int, *params: float) -> None:
         """A COMMAND_LONG to the autopilot through MAVSDK's MavlinkDirect (re-sent until
@@ -127,6 +126,9 @@ class MavsdkVehicle:
         if result != 0:
             name = _MAV_RESULT.get(result, str(result))
             raise CommandRefusedError(f"command {command}: {name}", name)
+
+    async def enter_guided(self) -> None:
+        await self._command_long(DO_SET_MODE, MODE_CUSTOM, COPTER_GUIDED)
 
     async def set_sprayer(self, on: bool) -> None:
         await self._command_long(DO_SPRAYER, 1.0 if on else 0.0)

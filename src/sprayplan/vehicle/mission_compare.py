@@ -18,8 +18,8 @@ The rules, per item:
 - parameters 1-4 equal to float32 precision; on ArduPilot NaN and 0 are the same (it has
   no NaN to store); on PX4 NaN is "leave unchanged" and must stay NaN;
 - for items with a position: latitude and longitude within 1e-7 degree (about a
-  centimetre: one unit of MISSION_ITEM_INT), altitude within 1 cm; for the others x and y
-  exactly (PX4's DO_SET_ACTUATOR keeps parameters 5 and 6 there).
+  centimetre: one unit of MISSION_ITEM_INT); for the others x and y exactly (PX4's
+  DO_SET_ACTUATOR keeps parameters 5 and 6 there); z within 1 cm.
 """
 
 from __future__ import annotations
@@ -80,14 +80,16 @@ def item_differences(sent: Any, back: Any, autopilot: str) -> list[str]:
     nan_is_zero = autopilot == "ardupilot"
     ignored = NOT_STORED.get(autopilot, {}).get(sent.command, frozenset())
     for name in ("param1", "param2", "param3", "param4"):
-        if name not in ignored and not _same_param(float(getattr(sent, name)), float(getattr(back, name)), nan_is_zero):
+        if name not in ignored and not _same_param(
+            float(getattr(sent, name)), float(getattr(back, name)), nan_is_zero
+        ):
             bad.append(name)
     if positioned:
         bad += [f for f in ("x", "y") if abs(getattr(sent, f) - getattr(back, f)) > POSITION_UNITS]
-        if abs(float(sent.z) - float(back.z)) > ALTITUDE_TOL_M:
-            bad.append("z")
     else:
         bad += [f for f in ("x", "y") if getattr(sent, f) != getattr(back, f)]
+    if abs(float(sent.z) - float(back.z)) > ALTITUDE_TOL_M:
+        bad.append("z")
     return bad
 
 

@@ -1,12 +1,17 @@
 """Flying a plan as an uploaded mission (mission mode), through the vehicle interface.
 
-Upload the items of :mod:`sprayplan.flight.mavlink_items`, download them back and compare item by
-item — any difference and the flight is refused — then arm, start and follow the progress
-to the last item. ArduPilot keeps home as item 0, so it is prepended there. Each spray
+Upload the items of :mod:`sprayplan.flight.mavlink_items`, download them back and compare
+them by meaning (:mod:`sprayplan.vehicle.mission_compare`) — any difference and the flight
+is refused — check the vehicle (:func:`sprayplan.vehicle.preflight.check_vehicle`), then
+arm, start and follow the progress to the last item. ArduPilot keeps home as item 0, so it
+is prepended there; ArduCopter does not start a mission from the ground in its other
+modes, so it arms in GUIDED, takes off there to the spray altitude and then starts the
+mission (AUTO), whose take-off item is then already done. Each spray
 stretch whose spray-off item the vehicle has passed is logged as ``leg_done``, as offboard
 flights log them, so ``fly --resume`` works after a mission flight too. On every exit
 path the spray is turned off first (repeated until acknowledged, as offboard does); an
-aborted mission is left for hold and a landing.
+aborted mission is left for hold and a landing. A vehicle that leaves the mission by
+itself (a failsafe, a pilot's switch) is theirs: see :mod:`sprayplan.vehicle.takeover`.
 """
 
 from __future__ import annotations
@@ -28,11 +33,20 @@ from sprayplan.flight.mavlink_ids import (
 )
 from sprayplan.flight.mavlink_items import Item, MissionPlan
 from sprayplan.mission.model import MissionSpec
-from sprayplan.vehicle.acks import actuator_value, explained, spray_off_until_acked, until_acked
+from sprayplan.vehicle.acks import (
+    REASON_WAIT_S,
+    explained,
+    refusal_reason,
+    spray_off_until_acked,
+    until_acked,
+)
 from sprayplan.vehicle.interface import CommandTimeoutError, RawItem, Vehicle
 from sprayplan.vehicle.log import FlightLog, now_s, record_telemetry, stopped
 from sprayplan.vehicle.mission_compare import differences
-from sprayplan.vehicle.waits import until_disarmed, until_healthy, within
+from sprayplan.vehicle.preflight import check_vehicle, prepare_vehicle
+from sprayplan.vehicle.spray_output import SprayWiring
+from sprayplan.vehicle.takeover import ModeWatch, taken_over, until_left, wait_handed_over
+from sprayplan.vehicle.waits import until_climbed, until_disarmed, within
 
 #: Attempts per mission transfer that times out as a whole.
 UPLOAD_ATTEMPTS = 3
@@ -133,36 +147,31 @@ async def fly_mission(
     seen: dict[str, Any] = {}
     recorder = asyncio.create_task(record_telemetry(vehicle, log, speedup, seen))
     items = raw_items(mission)
-    off_value = actuator_value(spec, 0.0, ardupilot)
-    ends = spray_off_items(items, spec.spray.off_value, spec.spray.actuator)
+    wiring: SprayWiring | None = None
+    ends = spray_off_items(items, spec.spray.off_value, spec.spray.output_for(mission.autopilot))
     if legs is not None and len(ends) != legs:
         log.event("legs_unmatched", legs=legs, spray_off_items=len(ends))
         ends = []
     started = done = False
+    left_for: str | None = None
     try:
-        if ardupilot:  # it streams nothing until asked
-            await until_acked("telemetry rates", vehicle.request_streams, log)
+        await prepare_vehicle(vehicle, spec, log)
         await upload_verified(vehicle, items, log, mission.autopilot)
-        await within(30, "position and home from the vehicle", until_healthy(vehicle))
-        log.event("arm")
-        await explained("arming", vehicle.arm, seen, log)
+        wiring = await check_vehicle(vehicle, spec, log)
+        if ardupilot:
+            await _take_off_guided(vehicle, spec, seen, log)
+        else:
+            log.event("arm")
+            await explained("arming", vehicle.arm, seen, log)
         await explained("the mission start", vehicle.start_mission, seen, log)
         started = True
         log.event("mission_start")
-        legs_done = 0
-        async for at in vehicle.mission_progress():
-            log.event("progress", current=at.current, total=at.total)
-            while legs_done < len(ends) and at.current > ends[legs_done]:
-                log.event("leg_done", leg=first_leg + legs_done, item=ends[legs_done])
-                legs_done += 1
-            if progress is not None:
-                progress(
-                    f"item {at.current} of {at.total}  "
-                    f"legs done {first_leg - 1 + legs_done} of {first_leg - 1 + len(ends)}  "
-                    f"battery {seen.get('battery', '?')} %"
-                )
-            if at.current >= at.total:
-                break
+        left_for = await _follow(vehicle, ends, first_leg, seen, log, progress)
+        if left_for is not None:
+            await asyncio.sleep(REASON_WAIT_S)  # the autopilot's word on it, just behind
+            texts = seen.get("texts", [])
+            reason = refusal_reason(texts, now_s() - 5.0 / speedup, any_severity=False)
+            raise taken_over(left_for, "during the mission", reason)
         done = True
         log.event("mission_done")
         if spec.flight.end in ("land", "rtl"):
@@ -178,16 +187,16 @@ async def fly_mission(
         log.event("aborted", why=str(exc) or type(exc).__name__)
         raise VehicleError.wrapping("mission flight aborted", exc) from exc
     finally:
-        # an aborted mission may be mid-strip, with the autopilot's spray on
-        await spray_off_until_acked(
-            vehicle,
-            spec.spray.actuator,
-            off_value,
-            log,
-            lambda: now_s() * speedup,
-            was_on=started and not done,
-        )
-        if started and not done:  # an aborted mission: hold, then come down
+        # an aborted mission may be mid-strip, with the autopilot's spray on (not when
+        # the spray output was never checked: nothing was sprayed, and it may be a motor)
+        if wiring is None:
+            log.event("spray_off_skipped", why="the spray output was never checked")
+        else:
+            clock = lambda: now_s() * speedup  # noqa: E731
+            await spray_off_until_acked(vehicle, wiring, log, clock, was_on=started and not done)
+        if left_for is not None:  # the autopilot's or the pilot's now
+            await wait_handed_over(vehicle, left_for, log, 300 / max(speedup, 1.0) + 30)
+        elif started and not done:  # an aborted mission: hold, then come down
             try:
                 await until_acked("hold", vehicle.hold, log)
                 await until_acked("land", vehicle.land, log)
@@ -195,3 +204,63 @@ async def fly_mission(
             except Exception as exc:  # keep going to the landing
                 log.event("abort_land_failed", why=str(exc))
         await stopped(recorder)
+
+
+#: Wall seconds the mission progress may lag a mode change at the mission's end.
+END_GRACE_S = 1.0
+
+
+async def _follow(
+    vehicle: Vehicle,
+    ends: list[int],
+    first_leg: int,
+    seen: dict[str, Any],
+    log: FlightLog,
+    progress: Callable[[str], None] | None,
+) -> str | None:
+    """Follow the progress to the last item, logging the legs done; the mode the vehicle
+    left MISSION for, if it did before the end (:mod:`sprayplan.vehicle.takeover`)."""
+
+    async def items() -> None:
+        legs_done = 0
+        async for at in vehicle.mission_progress():
+            log.event("progress", current=at.current, total=at.total)
+            while legs_done < len(ends) and at.current > ends[legs_done]:
+                log.event("leg_done", leg=first_leg + legs_done, item=ends[legs_done])
+                legs_done += 1
+            if progress is not None:
+                progress(
+                    f"item {at.current} of {at.total}  "
+                    f"legs done {first_leg - 1 + legs_done} of {first_leg - 1 + len(ends)}  "
+                    f"battery {seen.get('battery', '?')} %"
+                )
+            if at.current >= at.total:
+                return
+
+    following = asyncio.create_task(items())
+    watching = asyncio.create_task(until_left(vehicle, ModeWatch("MISSION")))
+    try:
+        await asyncio.wait({following, watching}, return_when=asyncio.FIRST_COMPLETED)
+        if not following.done():
+            # at the end the autopilot may switch (PX4 holds) just before it says so
+            await asyncio.wait({following}, timeout=END_GRACE_S)
+        if following.done():
+            following.result()
+            return None
+        return watching.result()
+    finally:
+        await stopped(following, watching)
+
+
+async def _take_off_guided(
+    vehicle: Vehicle, spec: MissionSpec, seen: dict[str, Any], log: FlightLog
+) -> None:
+    """ArduPilot: arm in GUIDED and climb to the spray altitude there."""
+    alt = spec.vehicle.spray_altitude_m
+    await explained("GUIDED mode", vehicle.enter_guided, seen, log)
+    await until_acked("take-off altitude", lambda: vehicle.set_takeoff_altitude(alt), log)
+    log.event("arm")
+    await explained("arming", vehicle.arm, seen, log)
+    log.event("takeoff", altitude_m=alt)
+    await explained("the take-off", vehicle.takeoff, seen, log)
+    await within(60, f"climb to {alt:g} m after the take-off", until_climbed(vehicle, alt - 0.3))

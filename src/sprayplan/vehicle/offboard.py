@@ -26,7 +26,9 @@ turns the spray off first, then leaves offboard and lands, returns or holds; eac
 commands is retried (:mod:`sprayplan.vehicle.acks`), and one the vehicle never confirms
 fails the flight with a message saying so. The stream never stops while offboard is
 active: during the wind-down a hold setpoint (the last position, at rest) keeps streaming
-until offboard is left. The flight log is finished atomically on every path.
+until offboard is left. A vehicle that leaves offboard by itself (a failsafe, a pilot's
+switch) is theirs: the spray goes off and nothing else is commanded
+(:mod:`sprayplan.vehicle.takeover`). The flight log is finished atomically on every path.
 
 ``clock_speedup`` runs the same code against the simulator faster than real time: plan
 time = wall time x speed-up. The plan's NED frame is about the mission origin and the
@@ -48,17 +50,21 @@ from sprayplan.flight.schedule import FlightSchedule, SprayCommand
 from sprayplan.mission.model import MissionSpec
 from sprayplan.vehicle.acks import (
     COMMAND_RETRY_WINDOW_S,
+    REASON_WAIT_S,
     SpraySender,
-    actuator_value,
     explained,
+    refusal_reason,
+    result_name,
     spray_off_until_acked,
     until_acked,
 )
 from sprayplan.vehicle.interface import Setpoint, Vehicle, first
 from sprayplan.vehicle.log import FlightLog, now_s, record_telemetry, stopped
+from sprayplan.vehicle.preflight import check_vehicle, prepare_vehicle
 from sprayplan.vehicle.refly import Refly, Warp, plan_refly, warped_setpoint
+from sprayplan.vehicle.takeover import ModeWatch, hands_over, taken_over, wait_handed_over
 from sprayplan.vehicle.tracking import TrackingMonitor, cross_track_m
-from sprayplan.vehicle.waits import until_climbed, until_disarmed, until_healthy, within
+from sprayplan.vehicle.waits import until_climbed, until_disarmed, within
 
 #: A progress line every this many setpoints.
 PROGRESS_EVERY = 10
@@ -94,17 +100,20 @@ async def fly_offboard(
     clock = vehicle_clock or (lambda: now_s() * clock_speedup)
     run = _Run(vehicle, spec, schedule, log, clock, clock_speedup, ardupilot, first_leg)
     watchers = [asyncio.create_task(record_telemetry(vehicle, log, clock_speedup, run.seen, clock))]
-    sender = asyncio.create_task(run.spray.run())
+    sender: asyncio.Task[None] | None = None
     flown = False
     try:
-        if ardupilot:  # it streams nothing until asked
-            await until_acked("telemetry rates", vehicle.request_streams, log)
-        log.event("wait_health")
-        await within(30, "position and home from the vehicle", until_healthy(vehicle))
+        await prepare_vehicle(vehicle, spec, log)
         # the vehicle's local frame is about where it booted, the plan's about the
         # mission origin: measure the offset once, from where the vehicle is now
         run.offset = await _frame_offset(vehicle, spec)
         log.event("frame_offset", north_m=round(run.offset[0], 3), east_m=round(run.offset[1], 3))
+        run.spray = SpraySender(
+            vehicle, await check_vehicle(vehicle, spec, log), log, clock_speedup
+        )
+        sender = asyncio.create_task(run.spray.run())
+        if ardupilot:  # it arms and takes off in GUIDED (its BRAKE, LOITER... may not arm)
+            await explained("GUIDED mode", vehicle.enter_guided, run.seen, log)
         # the take-off altitude is set before arming: an autopilot disarms again when
         # nothing follows the arming for a few seconds
         alt = spec.vehicle.spray_altitude_m
@@ -136,7 +145,8 @@ async def fly_offboard(
         log.event("aborted", why=str(exc) or type(exc).__name__)
         raise VehicleError.wrapping("flight aborted", exc) from exc
     finally:
-        await stopped(sender)
+        if sender is not None:
+            await stopped(sender)
         try:
             await run.wind_down(raise_problems=flown)
         finally:
@@ -178,9 +188,11 @@ class _Run:
     offboard: bool = False
     last: Setpoint | None = None  # the last setpoint streamed (the wind-down holds there)
     spray_on: bool = False  # as commanded: the tracking monitor runs while it is
-
-    def __post_init__(self) -> None:
-        self.spray = SpraySender(self.vehicle, self.spec, self.ardupilot, self.log, self.speedup)
+    #: the spray commands, once the vehicle's wiring is checked (None: never checked, and
+    #: nothing was ever sprayed)
+    spray: SpraySender | None = None
+    mode: ModeWatch = field(default_factory=lambda: ModeWatch("OFFBOARD"))
+    link_lost: bool = False
 
     def setpoint(self, i: int) -> Setpoint:
         sch = self.schedule
@@ -219,6 +231,9 @@ class _Run:
             age_s = await self._telemetry_age()
             if age_s > LINK_LOSS_S:
                 self._link_lost(s, leg)
+            left_for = self.mode.saw(self.seen.get("mode"))
+            if left_for is not None:
+                await self._taken_over(left_for, s, leg)
             error = (
                 cross_track_m(stream.track, stream.k, self.seen.get("ne"))
                 if age_s <= FRESH_S
@@ -273,7 +288,16 @@ class _Run:
             stream.done += 1
         return self.first_leg + int(np.searchsorted(legs[:, 0], s, side="right")) - 1
 
+    async def _taken_over(self, mode: str, s: float, leg: int) -> None:
+        self.log.event("taken_over", mode=mode, plan_t_s=round(s, 2), leg=leg)
+        await asyncio.sleep(REASON_WAIT_S)  # the autopilot's word on it, just behind
+        texts = self.seen.get("texts", [])
+        reason = refusal_reason(texts, now_s() - 5.0 / self.speedup, any_severity=False)
+        where = f"at plan time {s:.1f} s (leg {max(leg, self.first_leg - 1)} of {self._last_leg})"
+        raise taken_over(mode, where, reason)
+
     def _link_lost(self, s: float, leg: int) -> None:
+        self.link_lost = True
         self.log.event("link_lost", plan_t_s=round(s, 2), leg=leg, spray_on=self.spray_on)
         raise VehicleError(
             f"no telemetry for {LINK_LOSS_S:g} s at plan time {s:.1f} s "
@@ -307,15 +331,29 @@ class _Run:
             command = stream.commands[stream.next_cmd]
             if command.t_s > s:
                 break
-            self.spray.want(command.fraction)
+            self.sender.want(command.fraction)
             self.spray_on = command.fraction > 0
             stream.next_cmd += 1
-        if self.spray.failed is not None:
+        failed = self.sender.failed
+        if failed is None:
+            return
+        if self.sender.refused:
+            reason = refusal_reason(self.seen.get("texts", []), now_s() - REASON_WAIT_S)
             raise VehicleError(
-                f"a spray command was not acknowledged: {self.spray.failed}",
+                f"the autopilot refused the spray command: {reason or failed}",
                 step="spray",
-                result="TIMEOUT",
+                result=result_name(failed),
+                reason=reason,
             )
+        raise VehicleError(
+            f"a spray command was not acknowledged: {failed}", step="spray", result="TIMEOUT"
+        )
+
+    @property
+    def sender(self) -> SpraySender:
+        """The spray sender (there is one from the pre-flight check on)."""
+        assert self.spray is not None, "the spray output is checked before the stream"
+        return self.spray
 
     def _until_next_tick(self, stream: _Stream) -> float:
         """Vehicle seconds until the next setpoint is due; in a warp the ticks are on
@@ -341,7 +379,7 @@ class _Run:
         """Spray off; the re-fly of the stretch, or a VehicleError (abort)."""
         flight = self.spec.flight
         self.log.event("tracking_lost", cross_track_m=round(error, 3), plan_t_s=round(s, 2))
-        self.spray.want(0.0)
+        self.sender.want(0.0)
         self.spray_on = False
         refly = plan_refly(self.spec, self.schedule, s, since)
         leg = self.first_leg + refly.leg_index
@@ -374,24 +412,35 @@ class _Run:
         # the stream goes on (a hold where it was) until offboard is left
         keepalive = (
             asyncio.create_task(_stream_hold(vehicle, self.last, spec, self.speedup))
-            if self.offboard and self.last is not None
+            if self.offboard and self.last is not None and self.mode.left_for is None
             else None
         )
         # spray off first, whatever happened; even when it is believed off: a lost ack
         # must not leave it on, and a lost link must not either, so it is repeated until
-        # acknowledged (the link is back)
-        off_value = actuator_value(spec, 0.0, self.ardupilot)
-        actuator = spec.spray.actuator
-        acked = await spray_off_until_acked(
-            vehicle, actuator, off_value, log, self.clock, self.spray_on
-        )
-        if acked and self.spray.since is not None:
-            # MAVSDK may still be re-sending the command that was in flight: say off again
-            # once its retries are over, so that off is the last word
-            await asyncio.sleep(max(0.0, self.spray.since + COMMAND_RETRY_WINDOW_S - now_s()))
-            await spray_off_until_acked(
-                vehicle, actuator, off_value, log, self.clock, self.spray_on
-            )
+        # acknowledged (the link is back). Not when the spray output was never checked:
+        # nothing was sprayed, and the output may be a motor's.
+        spray = self.spray
+        if spray is None:
+            log.event("spray_off_skipped", why="the spray output was never checked")
+        else:
+            wiring = spray.wiring
+            acked = await spray_off_until_acked(vehicle, wiring, log, self.clock, self.spray_on)
+            if acked and spray.since is not None:
+                # MAVSDK may still be re-sending the command that was in flight: say off
+                # again once its retries are over, so that off is the last word
+                await asyncio.sleep(max(0.0, spray.since + COMMAND_RETRY_WINDOW_S - now_s()))
+                await spray_off_until_acked(vehicle, wiring, log, self.clock, self.spray_on)
+        # the vehicle taken away by its failsafe or a pilot is theirs (see
+        # sprayplan.vehicle.takeover)
+        left_for = self.mode.saw(self.seen.get("mode"))
+        if hands_over(left_for, self.link_lost):
+            assert left_for is not None
+            if keepalive is not None:
+                await stopped(keepalive)
+            await wait_handed_over(vehicle, left_for, log, self._disarm_timeout_s)
+            if raise_problems:
+                raise taken_over(left_for, "at the end of the stream", None)
+            return
         problems: list[str] = []
         end = spec.flight.end
         try:
@@ -412,7 +461,7 @@ class _Run:
                 problems.append(f"{end} ({exc})")
                 log.event("end_failed", command=end, why=str(exc))
             if end in ("land", "rtl") and not problems:
-                timeout_s = 120 / max(self.speedup, 1.0) + 30
+                timeout_s = self._disarm_timeout_s
                 try:
                     await asyncio.wait_for(until_disarmed(vehicle), timeout_s)
                     log.event("disarmed")
@@ -427,6 +476,10 @@ class _Run:
                 "the spraying is done and the spray is off, but the vehicle did not confirm "
                 f"{'; '.join(problems)}: take over from the ground station or the RC"
             )
+
+    @property
+    def _disarm_timeout_s(self) -> float:
+        return 120 / max(self.speedup, 1.0) + 30
 
 
 async def _stream_hold(vehicle: Vehicle, last: Setpoint, spec: MissionSpec, speedup: float) -> None:

@@ -1,9 +1,18 @@
-"""Before a flight: the vehicle's health checks, each reported as it changes.
+"""Before a flight: the vehicle's health, and what it must be before it arms.
 
-``fly`` shows one status line per check (gyroscope, accelerometer, magnetometer, local and
-global position, home) and waits until the required ones hold. Whether the vehicle may
-arm is the autopilot's call when it is asked (its refusal says why, which waiting would
-not), so "armable" is waited for only briefly.
+``fly`` shows one status line per health check (gyroscope, accelerometer, magnetometer,
+local and global position, home) and waits until the required ones hold. Whether the
+vehicle may arm is the autopilot's call when it is asked (its refusal says why, which
+waiting would not), so "armable" is waited for only briefly.
+
+:func:`check_vehicle` then reads the vehicle itself, before every flight (``fly`` and the
+dry run): the configured spray output exists and is the pump's (not a motor or another
+function; on ArduPilot with the trim at pump-off and, for offboard flights, a
+ground-station failsafe that watches sprayplan's heartbeats), the vehicle stands within
+``flight.home_tolerance_m`` of the mission's home (it takes off where it stands, and the
+plan starts at home), its GPS fix is good enough for the tracking tolerance (under 1 m
+needs RTK fixed), and its battery holds ``flight.min_battery_percent``. Each refusal is
+one line saying what to set.
 """
 
 from __future__ import annotations
@@ -11,8 +20,15 @@ from __future__ import annotations
 import asyncio
 from collections.abc import Callable
 
+import numpy as np
+
 from sprayplan.errors import VehicleError
-from sprayplan.vehicle.interface import Vehicle
+from sprayplan.mission.model import MissionSpec
+from sprayplan.vehicle.acks import until_acked
+from sprayplan.vehicle.interface import FIX_3D, RTK_FIXED, SPRAYPLAN_SYSID, Vehicle, first
+from sprayplan.vehicle.log import FlightLog
+from sprayplan.vehicle.spray_output import DEFAULT_PWM, SprayWiring
+from sprayplan.vehicle.waits import until_healthy, within
 
 HEALTH_CHECKS = (
     ("is_gyrometer_calibration_ok", "gyroscope"),
@@ -63,3 +79,159 @@ async def report_health(
             step="health",
             result="TIMEOUT",
         ) from exc
+
+
+# --- what the vehicle must be before it arms ---------------------------------------------
+
+#: SERVOn_FUNCTION values: disabled, and ArduPilot's sprayer pump.
+SERVO_DISABLED, SERVO_SPRAYER_PUMP = 0, 22
+#: ArduPilot motor output functions (Motor1-8, Motor9-12).
+ARDUPILOT_MOTORS = frozenset({*range(33, 41), *range(82, 86)})
+#: PX4 output functions: motors 101-112, "Peripheral via Actuator Set k" is 300 + k.
+PX4_MOTORS = frozenset(range(101, 113))
+PX4_ACTUATOR_SET = 300
+#: PX4 output groups whose functions are parameters.
+PX4_OUTPUTS = tuple(f"PWM_{group}_FUNC{n}" for group in ("MAIN", "AUX") for n in range(1, 9))
+#: A tracking tolerance under this (m) needs an RTK fix.
+RTK_TOLERANCE_M = 1.0
+ARDUPILOT_PARAMS_FILE = "missions/ardupilot-sprayer.parm"
+
+
+async def prepare_vehicle(vehicle: Vehicle, spec: MissionSpec, log: FlightLog) -> None:
+    """Ask for telemetry where it must be asked for (ArduPilot streams nothing until a
+    ground station asks), then wait for position and home."""
+    if spec.flight.autopilot == "ardupilot":
+        await until_acked("telemetry rates", vehicle.request_streams, log)
+    log.event("wait_health")
+    await within(30, "position and home from the vehicle", until_healthy(vehicle))
+
+
+def refused(what: str, fix: str) -> VehicleError:
+    """A pre-flight refusal: one line, what is wrong and what to do."""
+    return VehicleError(f"not flown: {what}; {fix}", step="preflight", result="REFUSED")
+
+
+async def _param(vehicle: Vehicle, name: str) -> float | None:
+    value = await vehicle.get_param(name)
+    return None if value is None else float(value)
+
+
+async def ardupilot_wiring(vehicle: Vehicle, spec: MissionSpec) -> SprayWiring:
+    """The pump's servo checked against the vehicle's parameters (see
+    :mod:`sprayplan.vehicle.spray_output`)."""
+    servo = spec.spray.output_for("ardupilot")
+    name = f"SERVO{servo}_FUNCTION"
+    function = await _param(vehicle, name)
+    fix = (
+        f"load {ARDUPILOT_PARAMS_FILE} (SERVO9_FUNCTION 22, SPRAY_ENABLE 1), or set spray.actuator"
+    )
+    if function is None:
+        raise refused(f"spray.actuator {servo}: the vehicle has no {name}", fix)
+    if int(function) in ARDUPILOT_MOTORS:
+        raise refused(
+            f"spray.actuator {servo} is SERVO{servo}, a motor ({name} = {int(function)})",
+            f"wire the pump to a free output, set its SERVOn_FUNCTION 22 and set "
+            f"spray.actuator to it ({ARDUPILOT_PARAMS_FILE} uses SERVO9)",
+        )
+    if int(function) != SERVO_SPRAYER_PUMP:
+        raise refused(
+            f"spray.actuator {servo}: {name} = {int(function)}, not 22 (SprayerPump)",
+            f"set {name} 22 and SPRAY_ENABLE 1 ({ARDUPILOT_PARAMS_FILE})",
+        )
+    if (await _param(vehicle, "SPRAY_ENABLE") or 0.0) < 1.0:
+        raise refused(
+            "SPRAY_ENABLE is 0: the autopilot's sprayer is off",
+            f"set SPRAY_ENABLE 1, then reboot ({ARDUPILOT_PARAMS_FILE})",
+        )
+    low = await _param(vehicle, f"SERVO{servo}_MIN")
+    high = await _param(vehicle, f"SERVO{servo}_MAX")
+    trim = await _param(vehicle, f"SERVO{servo}_TRIM")
+    pwm = (low or DEFAULT_PWM[0], high or DEFAULT_PWM[1])
+    if trim is not None and abs(trim - pwm[0]) > 1.0:
+        raise refused(
+            f"SERVO{servo}_TRIM is {trim:g}, not SERVO{servo}_MIN ({pwm[0]:g}): the pump "
+            "would not stop when the link fails",
+            f"set SERVO{servo}_TRIM {pwm[0]:g}",
+        )
+    if spec.flight.mode == "offboard":
+        await ardupilot_link_failsafe(vehicle)
+    return SprayWiring.of(spec, pwm, servo)
+
+
+async def ardupilot_link_failsafe(vehicle: Vehicle) -> None:
+    """An offboard flight needs ArduPilot's ground-station failsafe, watching sprayplan's
+    own heartbeats: ArduPilot hears only the system id in ``MAV_GCS_SYSID`` (named
+    ``SYSID_MYGCS`` before 4.7; default 255, QGroundControl's and Mission Planner's), and
+    sprayplan is MAVSDK's ground station, system 245. Watching another ground station, the
+    failsafe would never fire when sprayplan's link dies."""
+    if not (await _param(vehicle, "FS_GCS_ENABLE") or 0.0):
+        raise refused(
+            "FS_GCS_ENABLE is 0: with the link lost the vehicle would stay in GUIDED",
+            f"set FS_GCS_ENABLE 5 (land) ({ARDUPILOT_PARAMS_FILE})",
+        )
+    for name in ("MAV_GCS_SYSID", "SYSID_MYGCS"):
+        sysid = await _param(vehicle, name)
+        if sysid is not None and int(sysid) != SPRAYPLAN_SYSID:
+            raise refused(
+                f"{name} is {int(sysid)}: the link failsafe watches that ground station, "
+                f"not sprayplan (system {SPRAYPLAN_SYSID})",
+                f"set {name} {SPRAYPLAN_SYSID} ({ARDUPILOT_PARAMS_FILE})",
+            )
+
+
+async def px4_wiring(vehicle: Vehicle, spec: MissionSpec) -> SprayWiring:
+    """The pump's actuator set checked against the outputs' functions."""
+    k = spec.spray.output_for("px4")
+    functions = {name: await _param(vehicle, name) for name in PX4_OUTPUTS}
+    known = {name: int(f) for name, f in functions.items() if f is not None}
+    if known and PX4_ACTUATOR_SET + k not in known.values():
+        motors = [n for n, f in known.items() if f in PX4_MOTORS and n.endswith(f"FUNC{k}")]
+        what = f"no output is 'Peripheral via Actuator Set {k}' (function {PX4_ACTUATOR_SET + k})"
+        if motors:
+            what += f"; {motors[0]} is a motor"
+        raise refused(
+            f"spray.actuator {k}: {what}",
+            f"set the pump's output to function {PX4_ACTUATOR_SET + k} (e.g. PWM_AUX_FUNC1 "
+            f"{PX4_ACTUATOR_SET + k}) in QGroundControl's Actuators page",
+        )
+    return SprayWiring.of(spec)
+
+
+async def check_vehicle(vehicle: Vehicle, spec: MissionSpec, log: FlightLog) -> SprayWiring:
+    """Everything the vehicle itself must be before it arms, read from it: the spray
+    output (and, on ArduPilot, its failsafes), where it stands, its GPS fix, its battery.
+    The pump's wiring; a VehicleError of one line (what, and what to do) when not."""
+    wiring = await (
+        ardupilot_wiring(vehicle, spec)
+        if spec.flight.autopilot == "ardupilot"
+        else px4_wiring(vehicle, spec)
+    )
+    log.event("spray_wiring", output=wiring.output, off=wiring.off_value, on=wiring.on_value)
+    position = await within(10, "position from the vehicle", first(vehicle.global_positions()))
+    east, north = spec.frame.to_local([[position.lon_deg, position.lat_deg]])[0]
+    home_e, home_n = spec.home_m
+    away = float(np.hypot(east - home_e, north - home_n))
+    if away > spec.flight.home_tolerance_m:
+        raise refused(
+            f"the vehicle stands {away:.1f} m from the mission's home "
+            f"[{home_e:.1f}, {home_n:.1f}] (at [{east:.1f}, {north:.1f}])",
+            "carry it to home, or set home: to where it stands and plan again",
+        )
+    gps = await within(10, "GPS fix from the vehicle", first(vehicle.gps_info()))
+    needed = RTK_FIXED if spec.vehicle.tracking_tolerance_m < RTK_TOLERANCE_M else FIX_3D
+    if gps.fix_type < needed:
+        raise refused(
+            f"GPS fix type {gps.fix_type} ({gps.satellites} satellites), and a tracking "
+            f"tolerance of {spec.vehicle.tracking_tolerance_m:g} m needs "
+            + ("an RTK fix (6)" if needed == RTK_FIXED else "a 3D fix (3)"),
+            "wait for the fix (RTK base station linked?), or raise tracking_tolerance_m",
+        )
+    battery = await within(10, "battery state from the vehicle", first(vehicle.battery_percent()))
+    if battery < spec.flight.min_battery_percent:
+        raise refused(
+            f"battery at {battery:.0f} %, under flight.min_battery_percent "
+            f"({spec.flight.min_battery_percent:g} %)",
+            "charge or swap it",
+        )
+    log.event("preflight_ok", home_distance_m=round(away, 2), gps_fix=gps.fix_type, battery=battery)
+    return wiring

@@ -66,6 +66,7 @@ class SimAutopilot(SimState):
         self.body.extra_wind_m_s = (gust[2], gust[3]) if gust is not None and active else None
         self.body.step(dt, self.target, self.landed)
         self.t_s += dt
+        self.update_spray()
         if self.armed and not self.landed:
             self.battery = max(0.0, self.battery - dt / self.config.battery_capacity_s)
         if self.t_s + 1e-9 >= self._next_truth:

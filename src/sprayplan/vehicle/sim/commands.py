@@ -15,9 +15,9 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from sprayplan.flight.mavlink_ids import SPRAY_COMMANDS
+from sprayplan.flight.mavlink_ids import DO_SET_ACTUATOR, SPRAY_COMMANDS
 from sprayplan.vehicle.sim import telemetry
-from sprayplan.vehicle.sim.config import RATES_HZ
+from sprayplan.vehicle.sim.config import ARDUPILOT_GCS_SYSID, RATES_HZ
 from sprayplan.vehicle.sim.dynamics import Target
 from sprayplan.vehicle.sim.modes import (
     PX4_LAND,
@@ -32,6 +32,7 @@ from sprayplan.vehicle.sim.state import SimState
 ACCEPTED: int = int(mav.MAV_RESULT_ACCEPTED)
 DENIED: int = int(mav.MAV_RESULT_DENIED)
 UNSUPPORTED: int = int(mav.MAV_RESULT_UNSUPPORTED)
+FAILED: int = int(mav.MAV_RESULT_FAILED)
 
 Handler = Callable[[SimState, Any], int | None]
 
@@ -104,7 +105,12 @@ def _set_mode(sim: SimState, msg: Any) -> int:
 
 
 def _spray(sim: SimState, msg: Any) -> int:
-    sim.spray(msg)
+    if sim.ardupilot and msg.command == DO_SET_ACTUATOR:
+        return UNSUPPORTED  # not an ArduCopter command
+    reason = sim.spray(msg)
+    if reason is not None:
+        sim.say(reason, mav.MAV_SEVERITY_INFO)  # ArduPilot says it at INFO
+        return FAILED
     return ACCEPTED
 
 
@@ -218,7 +224,16 @@ def _param_set(sim: SimState, msg: Any) -> None:
     _param_value(sim, name)
 
 
+def _heartbeat(sim: SimState, msg: Any) -> None:
+    """A ground station's heartbeat. ArduPilot's GCS failsafe watches only the system id in
+    ``MAV_GCS_SYSID`` (default 255): another ground station's heartbeats keep nothing alive."""
+    gcs = int(sim.params.get("MAV_GCS_SYSID", ARDUPILOT_GCS_SYSID))
+    if msg.get_srcSystem() == gcs:
+        sim.gcs_heartbeat_s = sim.t_s
+
+
 MESSAGES: dict[str, Callable[[SimState, Any], None]] = {
+    "HEARTBEAT": _heartbeat,
     "COMMAND_LONG": _command,
     "COMMAND_INT": _command,
     "SET_POSITION_TARGET_LOCAL_NED": _setpoint,

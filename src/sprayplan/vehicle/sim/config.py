@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from sprayplan.mission.model import MissionSpec
+from sprayplan.mission.schema import ARDUPILOT_PUMP_SERVO, PX4_PUMP_ACTUATOR
 from sprayplan.vehicle.sim.dynamics import DynamicsConfig
 
 Flavor = Literal["px4", "ardupilot"]
@@ -32,6 +33,50 @@ DEFAULT_PARAMS: dict[str, float] = {
     "COM_DISARM_PRFLT": 10.0,  # after arming without taking off
 }
 
+#: Each flavour's own parameters, as its autopilot wires a sprayer (ArduPilot: the quad's
+#: motors on SERVO1-4, the pump on SERVO9 as ``missions/ardupilot-sprayer.parm`` sets it;
+#: PX4: motors on MAIN1-4, the pump on MAIN5 as "Peripheral via Actuator Set 1").
+FLAVOR_PARAMS: dict[str, dict[str, float]] = {
+    "ardupilot": {
+        **{f"SERVO{n}_FUNCTION": 32.0 + n for n in range(1, 5)},
+        **{f"SERVO{n}_FUNCTION": 0.0 for n in range(5, 17)},
+        "SERVO9_FUNCTION": 22.0,
+        "SERVO9_MIN": 1000.0,
+        "SERVO9_TRIM": 1000.0,
+        "SERVO9_MAX": 2000.0,
+        "SPRAY_ENABLE": 1.0,
+        "SPRAY_PUMP_RATE": 30.0,
+        "SPRAY_PUMP_MIN": 0.0,
+        "SPRAY_SPEED_MIN": 100.0,
+        "GUID_TIMEOUT": 1.0,
+        "FS_GCS_ENABLE": 5.0,
+        "FS_GCS_TIMEOUT": 5.0,
+        "MAV_GCS_SYSID": 245.0,  # MAVSDK's own system id (ArduPilot's default is 255)
+    },
+    "px4": {
+        **{f"PWM_MAIN_FUNC{n}": 100.0 + n for n in range(1, 5)},
+        **{f"PWM_MAIN_FUNC{n}": 0.0 for n in range(5, 9)},
+        "PWM_MAIN_FUNC5": 301.0,
+    },
+}
+
+
+#: ArduPilot's default ground-station system id: the GCS failsafe watches only its heartbeats.
+ARDUPILOT_GCS_SYSID = 255
+
+#: A ground station's heartbeat interval in wall seconds (MAVSDK sends one a second).
+GCS_HEARTBEAT_S = 1.0
+
+
+def speedup_params(speedup: float, params: dict[str, float]) -> dict[str, float]:
+    """Timeouts an autopilot counts in its own (simulated) seconds, stretched for a run at
+    ``speedup``: the ground station's heartbeats come once a wall second, so at 10x they
+    arrive every 10 simulated seconds and ArduPilot's ``FS_GCS_TIMEOUT`` of 5 s would fire
+    between two of them. The stretched timeout still spans three heartbeats."""
+    if "FS_GCS_TIMEOUT" not in params:
+        return {}
+    return {"FS_GCS_TIMEOUT": max(params["FS_GCS_TIMEOUT"], 3.0 * GCS_HEARTBEAT_S * speedup)}
+
 
 @dataclass(slots=True)
 class Faults:
@@ -54,7 +99,7 @@ class SimConfig:
     home_lat_deg: float = 47.397742
     home_lon_deg: float = 8.545594
     home_alt_amsl_m: float = 488.0
-    spray_actuator: int = 1
+    spray_actuator: int | None = None  # the pump's output; None: the flavour's usual one
     spray_on_value: float = 1.0
     spray_off_value: float = -1.0
     nozzle_latency_s: float = 0.3
@@ -63,19 +108,31 @@ class SimConfig:
     seed: int = 0
     dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
     faults: Faults = field(default_factory=Faults)
+    params: dict[str, float] = field(default_factory=dict)  # over the flavour's own
+
+    @property
+    def pump_output(self) -> int:
+        """The pump's servo (ArduPilot) or actuator set (PX4)."""
+        if self.spray_actuator is not None:
+            return self.spray_actuator
+        return ARDUPILOT_PUMP_SERVO if self.flavor == "ardupilot" else PX4_PUMP_ACTUATOR
 
 
-def config_for(spec: MissionSpec, flavor: Flavor, faults: Faults | None = None) -> SimConfig:
-    """A simulator for ``spec``: booting at its home, its sprayer wired as the mission says."""
+def config_for(
+    spec: MissionSpec, flavor: Flavor, faults: Faults | None = None, speedup: float = 1.0
+) -> SimConfig:
+    """A simulator for ``spec``: booting at its home, its sprayer wired as the mission says,
+    its timeouts stretched for a run at ``speedup``."""
     lon, lat = spec.frame.to_geodetic([spec.home_m])[0]
     return SimConfig(
         flavor=flavor,
         home_lat_deg=float(lat),
         home_lon_deg=float(lon),
         home_alt_amsl_m=spec.frame.alt_amsl_m,
-        spray_actuator=spec.spray.actuator,
+        spray_actuator=spec.spray.output_for(flavor),
         spray_on_value=spec.spray.on_value,
         spray_off_value=spec.spray.off_value,
         nozzle_latency_s=spec.spray.latency_s,
         faults=faults or Faults(),
+        params=speedup_params(speedup, FLAVOR_PARAMS[flavor]),
     )

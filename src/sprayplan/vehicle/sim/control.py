@@ -33,10 +33,17 @@ def _mission(sim: SimState) -> None:
 
 
 def _offboard(sim: SimState) -> None:
-    if sim.ardupilot:
-        sim.target = sim.offboard_target  # GUIDED keeps the last target
-        return
     last = sim.setpoint_times[-1] if sim.setpoint_times else -math.inf
+    if sim.ardupilot:
+        # GUIDED follows the last target; GUID_TIMEOUT after the last one it drops the
+        # velocity and acceleration and holds the last position
+        target = sim.offboard_target
+        if target is not None and sim.t_s - last > sim.params["GUID_TIMEOUT"]:
+            position = sim.body.position_m if target.position_m is None else target.position_m
+            target = Target(position_m=position.copy())
+            sim.offboard_target = target
+        sim.target = target
+        return
     if sim.t_s - last > sim.params["COM_OF_LOSS_T"]:  # PX4's offboard-loss failsafe
         if int(sim.params["COM_OBL_RC_ACT"]) == 4:
             sim.say("Failsafe: offboard signal lost, landing")
@@ -97,6 +104,7 @@ def control(sim: SimState) -> None:
         behaviour(sim)
     _auto_disarm(sim)
     _battery_fault(sim)
+    _gcs_failsafe(sim)
 
 
 def _auto_disarm(sim: SimState) -> None:
@@ -120,3 +128,21 @@ def _battery_fault(sim: SimState) -> None:
         sim.say("Low battery: returning", mav.MAV_SEVERITY_CRITICAL)
         if sim.armed and not sim.landed:
             sim.set_mode(PX4_RTL)
+
+
+def _gcs_failsafe(sim: SimState) -> None:
+    """ArduPilot's ground-station failsafe: no GCS heartbeat for ``FS_GCS_TIMEOUT`` s while
+    flying lands (``FS_GCS_ENABLE`` 5) or returns (any other non-zero value)."""
+    if not sim.ardupilot or not sim.params.get("FS_GCS_ENABLE", 0.0):
+        return
+    heard = sim.gcs_heartbeat_s
+    lost = heard is not None and sim.t_s - heard > sim.params.get("FS_GCS_TIMEOUT", 5.0)
+    if not lost:
+        sim.gcs_failsafe = False
+        return
+    if sim.gcs_failsafe or not sim.armed or sim.landed:
+        return
+    sim.gcs_failsafe = True
+    land = int(sim.params["FS_GCS_ENABLE"]) == 5
+    sim.say("GCS Failsafe", mav.MAV_SEVERITY_CRITICAL)
+    sim.set_mode(PX4_LAND if land else PX4_RTL)

@@ -19,7 +19,7 @@ from typing import Any, Protocol
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from sprayplan.flight.mavlink_ids import NAV_COMMANDS
+from sprayplan.flight.mavlink_ids import DO_SET_ACTUATOR, NAV_COMMANDS
 from sprayplan.geometry.frame import LocalFrame
 from sprayplan.vehicle.sim.config import SimConfig
 from sprayplan.vehicle.sim.dynamics import PointMass, Target
@@ -131,6 +131,11 @@ def handle(sim: MissionHost, store: MissionStore, msg: Any) -> bool:
         if store.expected == 0:
             return True
         if kind == "MISSION_ITEM":
+            _ack(sim, store, mav.MAV_MISSION_UNSUPPORTED)
+            return True
+        if sim.config.flavor == "ardupilot" and msg.command == DO_SET_ACTUATOR:
+            store.expected = 0  # ArduCopter does not take DO_SET_ACTUATOR in a mission
+            sim.say("Mission: DO_SET_ACTUATOR is not supported")
             _ack(sim, store, mav.MAV_MISSION_UNSUPPORTED)
             return True
         if msg.seq in store.drop_items:

@@ -17,13 +17,20 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from sprayplan.flight.mavlink_ids import DO_CHANGE_SPEED, DO_SET_SERVO, DO_SPRAYER, SPRAY_COMMANDS
+from sprayplan.flight.mavlink_ids import (
+    DO_CHANGE_SPEED,
+    DO_REPEAT_SERVO,
+    DO_SET_SERVO,
+    DO_SPRAYER,
+    SPRAY_COMMANDS,
+)
 from sprayplan.geometry.frame import LocalFrame
-from sprayplan.vehicle.sim.config import DEFAULT_PARAMS, RATES_HZ, SimConfig
+from sprayplan.vehicle.sim.config import DEFAULT_PARAMS, FLAVOR_PARAMS, RATES_HZ, SimConfig
 from sprayplan.vehicle.sim.dynamics import PointMass, Target
 from sprayplan.vehicle.sim.link import FaultyLink
 from sprayplan.vehicle.sim.missions import MissionStore
 from sprayplan.vehicle.sim.modes import PX4_HOLD, PX4_LAND, PX4_OFFBOARD, PX4_POSCTL, PX4_RTL, Mode
+from sprayplan.vehicle.sim.pump import Pump
 
 
 @dataclass(slots=True)
@@ -46,7 +53,10 @@ class SimState:
         self.armed = False
         self.mode: Mode = PX4_HOLD
         self.landed = True
-        self.params = dict(DEFAULT_PARAMS)
+        self.params = {**DEFAULT_PARAMS, **FLAVOR_PARAMS[config.flavor], **config.params}
+        self.pump = Pump(self.params, config.pump_output)
+        self.gcs_heartbeat_s: float | None = None  # when the ground station was last heard
+        self.gcs_failsafe = False
         self.target: Target | None = None
         self.offboard_target: Target | None = None
         self.setpoint_times: deque[float] = deque(maxlen=200)
@@ -104,26 +114,39 @@ class SimState:
 
     # --- spray ---------------------------------------------------------------------------
 
-    def spray_value(self, msg: Any) -> float | None:
-        """The spray fraction a spray command sets, or None when it is not for the sprayer."""
-        cfg = self.config
-        span = cfg.spray_on_value - cfg.spray_off_value
-        if msg.command == DO_SPRAYER:
-            return 1.0 if msg.param1 >= 0.5 else 0.0
-        if msg.command == DO_SET_SERVO:
-            if int(msg.param1) != cfg.spray_actuator:
-                return None
-            return float(np.clip((msg.param2 - 1000.0) / 1000.0, 0.0, 1.0))
-        params = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6]
-        raw = params[cfg.spray_actuator - 1]
-        if raw is None or math.isnan(raw):
+    def spray(self, msg: Any) -> str | None:
+        """Act on a spray command (a command, or a mission item as one); the autopilot's
+        reason when it refuses it (see :mod:`.pump`)."""
+        command = msg.command
+        if command == DO_SPRAYER:
+            self.pump.sprayer(msg.param1 >= 0.5)
             return None
-        return float(np.clip((raw - cfg.spray_off_value) / span, 0.0, 1.0))
+        if command in (DO_SET_SERVO, DO_REPEAT_SERVO):
+            servo = int(msg.param1)
+            if self.ardupilot and not self.pump.servo_free(servo):
+                return f"ServoRelayEvent: Channel {servo} is already in use"
+            if command == DO_SET_SERVO:
+                self.pump.set_servo(servo, float(msg.param2))
+            else:
+                self.pump.repeat_servo(
+                    servo, float(msg.param2), int(msg.param3), float(msg.param4), self.t_s
+                )
+            return None
+        params = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6]
+        raw = params[self.config.pump_output - 1]
+        if raw is not None and not math.isnan(raw):
+            self.pump.px4_value = float(raw)
+        return None
 
-    def spray(self, msg: Any) -> None:
-        """Record a spray command (a command or a mission item) with its time."""
-        value = self.spray_value(msg)
-        if value is not None:
+    def update_spray(self) -> None:
+        """Record the pump's flow when it changes (the truth then logs it after the
+        nozzle latency)."""
+        cfg = self.config
+        speed = math.hypot(*self.body.velocity_m_s[:2])
+        value = self.pump.fraction(
+            self.t_s, speed, self.armed, (cfg.spray_on_value, cfg.spray_off_value)
+        )
+        if value != self.spray_events[-1].value:
             self.spray_events.append(SprayEvent(self.t_s, value))
 
     # --- what the mission service asks of the vehicle ----------------------------------
@@ -133,7 +156,9 @@ class SimState:
         if item.command == DO_CHANGE_SPEED and item.param2 > 0:
             self.mission.speed_m_s = float(item.param2)
         elif item.command in SPRAY_COMMANDS:
-            self.spray(_ItemCommand(item))
+            reason = self.spray(_ItemCommand(item))
+            if reason is not None:
+                self.say(reason)
 
     def mission_finished(self) -> None:
         self.set_mode(PX4_HOLD)

@@ -75,7 +75,7 @@ def _sys_status(sim: SimState) -> Any:
 def _gps_raw(sim: SimState) -> Any:
     pos, vel = sim.body.estimate()
     lat, lon, amsl = _geodetic(sim, pos)
-    fix = 3 if sim.gps_ok else 0
+    fix = 6 if sim.gps_ok else 0  # RTK fixed, as ArduPilot's SITL reports it
     return mav.MAVLink_gps_raw_int_message(
         int(sim.t_s * 1e6),
         fix,

@@ -1,0 +1,119 @@
+"""The pre-flight checks read the vehicle and refuse, in one line saying what to set,
+before anything is armed or sprayed (on the recording fake, virtual time)."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from sprayplan.errors import VehicleError
+from sprayplan.mission import MissionSpec
+from sprayplan.vehicle.log import FlightLog
+from sprayplan.vehicle.preflight import check_vehicle
+from sprayplan.vehicle.spray_output import SprayWiring
+from tests.vehicle.fake import FakeVehicle, VirtualTimeLoop, run_virtual
+from tests.vehicle.test_procedures import _planned, _spec, fly, kinds
+
+
+def check(tmp_path: Path, vehicle: FakeVehicle) -> SprayWiring:
+    loop = VirtualTimeLoop()
+    log = FlightLog(tmp_path / "flight", clock=loop.time)
+    try:
+        return run_virtual(loop, check_vehicle(vehicle, vehicle.spec, log))
+    finally:
+        log.finish()
+
+
+def refusal(tmp_path: Path, vehicle: FakeVehicle) -> str:
+    """The one-line refusal ``check_vehicle`` gives."""
+    with pytest.raises(VehicleError) as caught:
+        check(tmp_path, vehicle)
+    error = caught.value
+    assert error.step == "preflight" and error.result == "REFUSED"
+    assert "\n" not in str(error)
+    return str(error)
+
+
+def ardupilot(mode: str = "offboard", **spray: Any) -> MissionSpec:
+    spec = _spec(autopilot="ardupilot", mode=mode)
+    return dataclasses.replace(spec, spray=dataclasses.replace(spec.spray, **spray))
+
+
+def test_an_ardupilot_sprayer_wired_as_the_parameter_file_says_passes(tmp_path: Path) -> None:
+    wiring = check(tmp_path, FakeVehicle(ardupilot()))
+    assert (wiring.output, wiring.off_value, wiring.on_value) == (9, 1000.0, 2000.0)
+
+
+def test_a_motor_as_the_spray_output_is_refused_before_arming_with_no_command_sent(
+    tmp_path: Path,
+) -> None:
+    """``spray.actuator: 1`` on a quad: SERVO1 is motor 1. Refused before arming; no
+    spray command is ever sent (not even the spray-off of the wind-down)."""
+    vehicle = FakeVehicle(ardupilot(actuator=1))
+    events, error = fly(tmp_path, vehicle)
+    assert isinstance(error, VehicleError) and error.result == "REFUSED"
+    assert "SERVO1_FUNCTION = 33" in str(error) and "a motor" in str(error)
+    assert "SERVOn_FUNCTION 22" in str(error)
+    sent = set(vehicle.names())
+    assert not {"arm", "set_actuator", "hold_servo", "set_sprayer", "takeoff"} & sent
+    assert "spray_off_skipped" in kinds(events)
+
+
+@pytest.mark.parametrize(
+    ("params", "named"),
+    [
+        ({"SERVO9_FUNCTION": 0.0}, "SERVO9_FUNCTION = 0, not 22"),
+        ({"SPRAY_ENABLE": 0.0}, "SPRAY_ENABLE"),
+        ({"SERVO9_TRIM": 1500.0}, "SERVO9_TRIM 1000"),
+        ({"FS_GCS_ENABLE": 0.0}, "FS_GCS_ENABLE 5"),
+        ({"MAV_GCS_SYSID": 255.0}, "MAV_GCS_SYSID 245"),
+    ],
+)
+def test_an_ardupilot_vehicle_wired_otherwise_is_refused_naming_the_fix(
+    tmp_path: Path, params: dict[str, float], named: str
+) -> None:
+    assert named in refusal(tmp_path, FakeVehicle(ardupilot(), params=params))
+
+
+def test_a_servo_the_vehicle_does_not_have_is_refused(tmp_path: Path) -> None:
+    vehicle = FakeVehicle(ardupilot())
+    del vehicle.params["SERVO9_FUNCTION"]  # a flight controller with eight outputs
+    assert "the vehicle has no SERVO9_FUNCTION" in refusal(tmp_path, vehicle)
+
+
+def test_a_mission_flight_needs_no_link_failsafe(tmp_path: Path) -> None:
+    """The mission flies itself without the link: only offboard needs FS_GCS_ENABLE."""
+    vehicle = FakeVehicle(ardupilot(mode="mission"), params={"FS_GCS_ENABLE": 0.0})
+    assert check(tmp_path, vehicle).output == 9
+
+
+def test_a_px4_actuator_no_output_is_assigned_to_is_refused(tmp_path: Path) -> None:
+    spec = _planned()[0]
+    check(tmp_path, FakeVehicle(spec))  # actuator set 1 on MAIN5, as shipped
+    spec2 = dataclasses.replace(spec, spray=dataclasses.replace(spec.spray, actuator=2))
+    assert "function 302" in refusal(tmp_path, FakeVehicle(spec2))
+
+
+def test_a_vehicle_away_from_home_is_refused_naming_the_distance(tmp_path: Path) -> None:
+    vehicle = FakeVehicle(_planned()[0])
+    vehicle.home_ne = vehicle.home_ne + np.array([14.0, 0.0])
+    assert "stands 14.0 m from the mission's home" in refusal(tmp_path, vehicle)
+
+
+def test_a_tolerance_under_a_metre_needs_an_rtk_fix(tmp_path: Path) -> None:
+    spec = _planned()[0]
+    assert spec.vehicle.tracking_tolerance_m < 1.0
+    assert "needs an RTK fix (6)" in refusal(tmp_path, FakeVehicle(spec, gps_fix_type=3))
+    loose = dataclasses.replace(
+        spec, vehicle=dataclasses.replace(spec.vehicle, tracking_tolerance_m=1.5)
+    )
+    check(tmp_path, FakeVehicle(loose, gps_fix_type=3))
+    assert "a 3D fix (3)" in refusal(tmp_path, FakeVehicle(loose, gps_fix_type=2))
+
+
+def test_a_low_battery_is_refused(tmp_path: Path) -> None:
+    assert "battery at 20 %" in refusal(tmp_path, FakeVehicle(_planned()[0], battery=20.0))
