@@ -204,3 +204,34 @@ def test_upload_verifies_the_items_for_the_autopilot_named_and_leaves_the_vehicl
     assert len(sim.mission.items) == next(e for e in events if e["event"] == "upload")["items"]
     assert firmware_type(out / "plan") == 3
     assert 216 in {item.command for item in sim.mission.items}  # DO_SPRAYER
+
+
+@pytest.mark.timeout(90)
+def test_a_dry_run_that_fails_says_why_and_where_its_log_is(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "refused"
+    args = ["dry-run", str(SMALL), "--out", str(out), "--no-plot", "--speedup", "8"]
+    assert main([*args, "--faults", "refuse_arming=battery too cold"]) != 0
+    err = " ".join(capsys.readouterr().err.split())
+    assert "battery too cold" in err
+    assert f"flight log in {out / 'flight'}" in err
+    assert "armed" not in events_of(out / "flight")
+
+
+@pytest.mark.timeout(90)
+def test_an_upload_that_fails_says_why_and_where_its_log_is(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    mission = MISSIONS / "nospray.yaml"
+    sim, port = loopback_sim(load_mission(mission), "px4")
+    sim.params["MIS_ITEM_LIMIT"] = 10
+    out = tmp_path / "up"
+    with running(sim, join_s=5):
+        args = ["upload", str(mission), "--connect", f"udpin://127.0.0.1:{port}"]
+        assert main([*args, "--out", str(out)]) != 0
+    err = " ".join(capsys.readouterr().err.split())
+    assert "upload failed: upload_mission(): TOO_MANY_MISSION_ITEMS" in err
+    assert "object at" not in err  # MAVSDK's text of the call's arguments is left out
+    assert f"upload log in {out / 'flight'}" in err
+    assert not sim.mission.items

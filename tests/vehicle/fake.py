@@ -106,6 +106,10 @@ class FakeVehicle:
     #: the vehicle's parameters (None: it has none of that name)
     params: dict[str, float] = field(default_factory=dict)
     gps_fix_type: int = 6  # RTK fixed
+    gps_lost_at_s: float | None = None  # loop time from which the fix type is 0
+    #: missions: ArduPilot never reports the item after the last; a disarm at this item
+    stops_at_last_item: bool = False
+    disarm_at_item: int | None = None
     battery: float = 90.0  # percent
     #: loop time until which a held servo stays at its value (a dead man's switch)
     held_until: float | None = None
@@ -198,7 +202,12 @@ class FakeVehicle:
 
     async def gps_info(self) -> AsyncIterator[GpsInfo]:
         async for _ in self._every(1.0):
-            yield GpsInfo(self.gps_fix_type, 14)
+            lost = self.gps_lost_at_s is not None and self.now() >= self.gps_lost_at_s
+            yield GpsInfo(0, 0) if lost else GpsInfo(self.gps_fix_type, 14)
+
+    async def boot_times(self) -> AsyncIterator[float]:
+        async for _ in self._every(self.odometry_hz):
+            yield self.now()
 
     async def get_param(self, name: str) -> float | None:
         await self._command("get_param", name)
@@ -209,12 +218,18 @@ class FakeVehicle:
             yield Health()
 
     async def mission_progress(self) -> AsyncIterator[MissionProgress]:
+        """PX4's way: the item after the last when done. ArduPilot's
+        (``stops_at_last_item``): the last item, then nothing more."""
         total = len(self.mission)
-        for current in range(total + 1):
+        last = total - 1 if self.stops_at_last_item else total
+        for current in range(last + 1):
             await asyncio.sleep(0.5)
-            if current == total and self.mission[-1].command in (20, 21):  # RTL, land
+            if current == self.disarm_at_item:
+                self._landed()
+            if current == last and self.mission[-1].command in (20, 21):  # RTL, land
                 asyncio.get_running_loop().call_later(3.0, self._landed)
             yield MissionProgress(current, total)
+        await asyncio.Event().wait()  # the stream stays open
 
     async def request_streams(self) -> None:
         await self._command("request_streams")

@@ -85,6 +85,11 @@ def test_a_servo_the_vehicle_does_not_have_is_refused(tmp_path: Path) -> None:
     assert "the vehicle has no SERVO9_FUNCTION" in refusal(tmp_path, vehicle)
 
 
+def test_a_mission_flight_with_the_sprayers_speed_gate_is_refused(tmp_path: Path) -> None:
+    vehicle = FakeVehicle(ardupilot(mode="mission"), params={"SPRAY_SPEED_MIN": 100.0})
+    assert "set SPRAY_SPEED_MIN 0" in refusal(tmp_path, vehicle)
+
+
 def test_a_mission_flight_needs_no_link_failsafe(tmp_path: Path) -> None:
     """The mission flies itself without the link: only offboard needs FS_GCS_ENABLE."""
     vehicle = FakeVehicle(ardupilot(mode="mission"), params={"FS_GCS_ENABLE": 0.0})

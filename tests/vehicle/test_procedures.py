@@ -293,6 +293,20 @@ def test_a_link_outage_aborts_and_spray_off_goes_through_once_it_is_back(tmp_pat
     assert "spray_off_retry" in kinds(events) and "end_land" in kinds(events)
 
 
+def test_a_lost_gps_fix_aborts_with_the_spray_off_first(tmp_path: Path) -> None:
+    spec, _, _ = _planned()
+    at = _mid_leg(4)
+    vehicle = FakeVehicle(spec, gps_lost_at_s=at)
+    events, error = fly(tmp_path, vehicle)
+    assert isinstance(error, VehicleError) and error.result == "GPS_LOST"
+    assert "GPS fix lost (fix type 0)" in str(error) and "--resume" in str(error)
+    lost = next(e for e in events if e["event"] == "gps_lost")
+    assert at <= lost["t_s"] <= at + 1.1  # the next fix report (1 Hz)
+    off_t = next(t for t, name, _ in vehicle.calls if name == "set_actuator" and t > at)
+    assert off_t <= lost["t_s"] + 0.2 and vehicle.spray[-1][1] == off_value(spec)
+    assert kinds(events)[-2:] == ["end_land", "disarmed"]
+
+
 def test_mission_mode_logs_each_leg_as_its_spray_off_item_is_passed(tmp_path: Path) -> None:
     spec, _, schedule = _planned()
     vehicle = FakeVehicle(spec)
@@ -304,6 +318,20 @@ def test_mission_mode_logs_each_leg_as_its_spray_off_item_is_passed(tmp_path: Pa
     for e in legs:  # the item passed is a spray-off command
         item = vehicle.mission[e["item"]]
         assert item.command == 187 and off in (item.param1, item.param2, item.param3, item.param4)
+
+
+def test_an_ardupilot_mission_ends_with_the_disarm_at_its_last_item(tmp_path: Path) -> None:
+    """ArduPilot stays at the last item (it never reports the one after): the disarm after
+    the mission's own landing is the end; a disarm before the last item is a failure."""
+    spec = _spec(autopilot="ardupilot")
+    plan = plan_mission(spec, autopilot="ardupilot", mode="mission")
+    events, error = fly(tmp_path, FakeVehicle(spec, stops_at_last_item=True), "mission", plan)
+    assert error is None, error
+    assert "mission_end_disarmed" in kinds(events)
+    early = FakeVehicle(spec, stops_at_last_item=True, disarm_at_item=5)
+    events, error = fly(tmp_path / "early", early, "mission", plan)
+    assert isinstance(error, VehicleError) and error.result == "DISARMED"
+    assert "disarmed at mission item" in str(error) and "before the end" in str(error)
 
 
 def test_a_mission_that_comes_back_different_is_not_flown(tmp_path: Path) -> None:
@@ -542,3 +570,19 @@ def test_px4s_failsafe_hold_after_a_lost_link_still_ends_as_planned(tmp_path: Pa
     assert isinstance(error, VehicleError) and error.result == "LINK_LOST"
     assert "handed_over" not in kinds(events)
     assert kinds(events)[-2:] == ["end_land", "disarmed"]
+
+
+def test_a_failsafe_landing_during_a_link_outage_is_left_to_the_autopilot(
+    tmp_path: Path,
+) -> None:
+    """ArduPilot's GCS failsafe lands while the link is down: once it is back, sprayplan
+    turns the spray off and leaves the landing alone (it does not send its own)."""
+    spec, _, _ = _planned()
+    at = _mid_leg(4)
+    land = (at + 3.0, "LAND", "GCS Failsafe")
+    vehicle = FakeVehicle(spec, outage_s=(at, at + 6.0), failsafe=land)
+    events, error = fly(tmp_path, vehicle)
+    assert isinstance(error, VehicleError) and error.result == "LINK_LOST"
+    assert "handed_over" in kinds(events) and "end_land" not in kinds(events)
+    assert not any(name in ("land", "stop_offboard") for _, name, _ in vehicle.calls)
+    assert vehicle.spray[-1][1] == off_value(spec)

@@ -282,6 +282,21 @@ def count(n: int) -> Any:
     return msg
 
 
+def test_parameters_are_read_by_index_or_by_name_and_a_list_counts_them_all() -> None:
+    """A ground station re-reads by index what a lossy link dropped from the list."""
+    sim, link = sim_with()
+    names = sorted(sim.params)
+    link.inbox.append(mav.MAVLink_param_request_list_message(1, 1))
+    link.inbox.append(mav.MAVLink_param_request_read_message(1, 1, b"", 3))
+    link.inbox.append(mav.MAVLink_param_request_read_message(1, 1, names[1].encode(), -1))
+    link.inbox.append(mav.MAVLink_param_request_read_message(1, 1, b"NO_SUCH_PARAM", -1))
+    run_for(sim, 0.1)
+    values = link.of("PARAM_VALUE")
+    assert [v.param_index for v in values] == [*range(len(names)), 3, 1]
+    assert {v.param_count for v in values} == {len(names)}
+    assert values[-2].param_id == names[3] and values[-1].param_value == sim.params[names[1]]
+
+
 def test_mission_upload_beyond_the_limit_is_no_space() -> None:
     sim, link = sim_with()
     sim.params["MIS_ITEM_LIMIT"] = 10

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -63,6 +64,16 @@ class Prepared:
 
     plan: Plan
     written: WrittenPlan
+
+
+@contextlib.contextmanager
+def saying_where(what: str, folder: Path) -> Iterator[None]:
+    """Print where ``what`` (a flight or an upload log) is, on every exit path: after a
+    failure it is the first place the operator looks."""
+    try:
+        yield
+    finally:
+        print(f"{what} in {folder}", file=sys.stderr)
 
 
 def prepare(
@@ -128,3 +139,14 @@ def live_status() -> Iterator[Callable[[str], None] | None]:
         return
     with console.status("flying") as status:
         yield lambda text: status.update(f"flying: {text}")
+
+
+def speedup(text: str) -> float:
+    """An argparse type: a speed-up factor, a number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = 0.0
+    if not value > 0.0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"{text!r}: give a number above 0, e.g. 10")
+    return value

@@ -19,7 +19,14 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-from sprayplan.commands.common import add_resume_argument, live_status, prepare, to_fly
+from sprayplan.commands.common import (
+    add_resume_argument,
+    live_status,
+    prepare,
+    saying_where,
+    speedup,
+    to_fly,
+)
 from sprayplan.commands.sim import parse_faults
 from sprayplan.files import write_bytes_atomic, write_json_atomic
 from sprayplan.flight.asflown import score, truth_in_mission_frame
@@ -38,7 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("mission", type=Path, metavar="MISSION")
     parser.add_argument("--out", type=Path, default=None, help="default: out/<mission>-dryrun")
     parser.add_argument("--flavor", choices=("px4", "ardupilot"), default=None)
-    parser.add_argument("--speedup", type=float, default=10.0, help="simulated s per wall s")
+    parser.add_argument("--speedup", type=speedup, default=10.0, help="simulated s per wall s")
     parser.add_argument("--faults", default="", help="simulator faults (see sprayplan sim)")
     parser.add_argument(
         "--mode", choices=("offboard", "mission"), default=None, help="default: flight.mode"
@@ -48,11 +55,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 async def fly_against(
-    sim: SimAutopilot, port: int, plan: Plan, out: Path, speedup: float, plan_sha256: str
+    sim: SimAutopilot, port: int, plan: Plan, folder: Path, speedup: float, plan_sha256: str
 ) -> None:
     """Fly ``plan`` through MAVSDK against ``sim`` (sending to ``port``); the log goes to
-    the first free flight folder in ``out``, whatever happens."""
-    log = FlightLog(log_folder(out))
+    ``folder``, whatever happens."""
+    log = FlightLog(folder)
     try:
         async with connected(f"udpin://127.0.0.1:{port}", timeout_s=15) as vehicle:
             with live_status() as status:
@@ -90,9 +97,10 @@ def run(args: argparse.Namespace) -> int:
         + (f", from spray leg {plan.first_leg})" if plan.first_leg > 1 else ")"),
         highlight=False,
     )
+    folder = log_folder(out)
     try:
-        with running(sim, args.speedup):
-            asyncio.run(fly_against(sim, port, plan, out, args.speedup, ready.written.sha256))
+        with saying_where("flight log", folder), running(sim, args.speedup):
+            asyncio.run(fly_against(sim, port, plan, folder, args.speedup, ready.written.sha256))
     finally:
         sim.write_truth(out / "truth.csv")
     truth = truth_in_mission_frame(sim.truth_array(), spec.home_m)

@@ -11,16 +11,25 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import sys
+import contextlib
+from collections.abc import Callable
 from pathlib import Path
 
 from rich.console import Console
 
-from sprayplan.commands.common import add_resume_argument, live_status, prepare_flight, to_fly
+from sprayplan.commands.common import (
+    add_resume_argument,
+    live_status,
+    prepare_flight,
+    saying_where,
+    speedup,
+    to_fly,
+)
 from sprayplan.errors import VehicleError
 from sprayplan.vehicle.acks import until_acked
-from sprayplan.vehicle.interface import CommandTimeoutError, first
-from sprayplan.vehicle.log import FlightLog, log_folder
+from sprayplan.vehicle.clock import VehicleClock, follow_clock
+from sprayplan.vehicle.interface import CommandTimeoutError, Vehicle, first
+from sprayplan.vehicle.log import FlightLog, log_folder, stopped
 from sprayplan.vehicle.mavsdk_link import connected
 from sprayplan.vehicle.preflight import report_health
 from sprayplan.vehicle.procedures import fly_plan
@@ -42,6 +51,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--autopilot", choices=("px4", "ardupilot"), default=None)
     parser.add_argument("--mode", choices=("offboard", "mission"), default=None)
     parser.add_argument("--yes", action="store_true", help="do not ask before arming")
+    parser.add_argument(
+        "--speedup",
+        type=speedup,
+        default=1.0,
+        help="for a simulated autopilot (SITL) running this many times faster than real "
+        "time: the flight is paced on the vehicle's own clock (default 1: a real vehicle)",
+    )
     add_resume_argument(parser)
 
 
@@ -68,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
 
     async def go() -> None:
         log = FlightLog(folder)
+        stack = contextlib.AsyncExitStack()
         try:
             say(f"connecting to {url} ...")
             async with connected(url) as vehicle:
@@ -98,6 +115,7 @@ def run(args: argparse.Namespace) -> int:
                         log.event("cancelled_by_operator")
                         say("not flown")
                         return
+                clock = await _vehicle_clock(vehicle, args.speedup, stack)
                 with live_status() as status:
                     await fly_plan(
                         vehicle,
@@ -105,18 +123,30 @@ def run(args: argparse.Namespace) -> int:
                         schedule,
                         mission,
                         log,
+                        speedup=args.speedup,
+                        vehicle_clock=clock,
                         plan_sha256=ready.written.sha256,
                         first_leg=plan.first_leg,
                         status=status,
                     )
         finally:
+            await stack.aclose()
             log.finish()
 
     folder = log_folder(out)
-    try:
+    with saying_where("flight log", folder):
         asyncio.run(go())
-    except BaseException:
-        print(f"flight log in {folder}", file=sys.stderr)
-        raise
-    print(f"flight log in {folder}", file=sys.stderr)
     return 0
+
+
+async def _vehicle_clock(
+    vehicle: Vehicle, speedup: float, stack: contextlib.AsyncExitStack
+) -> Callable[[], float] | None:
+    """The vehicle's clock for a sped-up simulator (None at 1x: the wall clock's)."""
+    if speedup == 1.0:
+        return None
+    clock = VehicleClock(speedup)
+    task = asyncio.create_task(follow_clock(vehicle, clock))
+    stack.push_async_callback(stopped, task)
+    await within(10, "time stamps from the vehicle", clock.stamped.wait())
+    return clock

@@ -14,6 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from sprayplan.commands.common import speedup
 from sprayplan.errors import MissionError, Problem
 from sprayplan.vehicle.sim import Faults, SimAutopilot, SimConfig, udp_link
 from sprayplan.vehicle.sim.config import FLAVOR_PARAMS, speedup_params
@@ -27,7 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--mavlink", default="udpout:127.0.0.1:14540", help="pymavlink URL to send telemetry to"
     )
-    parser.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per second")
+    parser.add_argument("--speedup", type=speedup, default=1.0, help="simulated seconds per second")
     parser.add_argument("--truth", type=Path, default=None, help="write truth.csv here on exit")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--faults", default="", help="comma-separated fault settings")

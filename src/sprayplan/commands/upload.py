@@ -10,12 +10,11 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import sys
 from pathlib import Path
 
 from rich.console import Console
 
-from sprayplan.commands.common import prepare_flight
+from sprayplan.commands.common import prepare_flight, saying_where
 from sprayplan.vehicle.log import FlightLog, log_folder
 from sprayplan.vehicle.mavsdk_link import connected
 from sprayplan.vehicle.mission_mode import upload_only
@@ -53,11 +52,11 @@ def run(args: argparse.Namespace) -> int:
         finally:
             log.finish()
 
-    count = asyncio.run(go())
+    with saying_where("upload log", folder):
+        count = asyncio.run(go())
     console.print(
         f"{spec.name}: {count} items uploaded to the {spec.flight.autopilot} autopilot and "
         "verified item by item; start the mission from the ground station",
         highlight=False,
     )
-    print(f"upload log in {folder}", file=sys.stderr)
     return 0

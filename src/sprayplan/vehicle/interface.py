@@ -145,6 +145,9 @@ class Vehicle(Protocol):
     def health(self) -> AsyncIterator[Health]: ...
     def mission_progress(self) -> AsyncIterator[MissionProgress]: ...
     def gps_info(self) -> AsyncIterator[GpsInfo]: ...
+    def boot_times(self) -> AsyncIterator[float]:
+        """The vehicle's time since boot (s), as its position messages are stamped."""
+
     async def request_streams(self) -> None:
         """Ask for the telemetry a flight needs (ArduPilot streams nothing until asked)."""
 

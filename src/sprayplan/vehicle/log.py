@@ -92,7 +92,7 @@ async def record_telemetry(
     """Telemetry rows at the position rate, with the latest armed state, mode and battery;
     the autopilot's STATUSTEXTs as events.
 
-    ``seen`` gets the latest position, armed state, mode and battery, and when the
+    ``seen`` gets the latest position, armed state, mode, battery and GPS fix type, and when the
     position arrived (``clock``, vehicle seconds), and the STATUSTEXTs with their loop time (for
     :func:`sprayplan.vehicle.acks.explained`).
     """
@@ -103,6 +103,7 @@ async def record_telemetry(
     async def follow(name: str, stream: Any, value: Callable[[Any], Any]) -> None:
         async for item in stream:
             latest[name] = seen[name] = value(item)
+            seen[f"{name}_at_wall_s"] = now_s()
 
     async def texts() -> None:
         async for status in vehicle.status_texts():
@@ -113,11 +114,12 @@ async def record_telemetry(
         asyncio.create_task(follow("armed", vehicle.armed(), int)),
         asyncio.create_task(follow("mode", vehicle.flight_modes(), str)),
         asyncio.create_task(follow("battery", vehicle.battery_percent(), lambda b: round(b, 1))),
+        asyncio.create_task(follow("gps_fix", vehicle.gps_info(), lambda g: g.fix_type)),
         asyncio.create_task(texts()),
     ]
     try:
         async for o in vehicle.odometry():
-            seen["at_s"] = clock()
+            seen["at_s"], seen["at_wall_s"] = clock(), now_s()
             seen["ne"] = np.array([o.north_m, o.east_m])
             values = (o.north_m, o.east_m, o.down_m, o.vn_m_s, o.ve_m_s, o.vd_m_s)
             t_s = round(log.elapsed_s() * speedup, 3)

@@ -3,6 +3,7 @@ through MAVSDK 4.x: the only module of sprayplan that imports mavsdk."""
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import dataclasses
 import json
@@ -11,6 +12,7 @@ from typing import Any, TypeVar
 
 from sprayplan.errors import VehicleError
 from sprayplan.flight.mavlink_ids import DO_REPEAT_SERVO, DO_SET_MODE, DO_SPRAYER
+from sprayplan.vehicle.blocking_calls import DaemonCallExecutor
 from sprayplan.vehicle.interface import (
     CommandRefusedError,
     CommandTimeoutError,
@@ -39,14 +41,32 @@ _MAV_RESULT = {1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAI
 T = TypeVar("T")
 
 
-async def _acked(call: Awaitable[T]) -> T:
-    """``await call``, with MAVSDK's lost acknowledgements raised as CommandTimeoutError."""
+#: Wall seconds a MAVSDK call may take before sprayplan stops waiting for it: a command
+#: (MAVSDK gives up on a lost acknowledgement after about 1.5 s), a transfer (a mission,
+#: the parameter list).
+COMMAND_DEADLINE_S = 10.0
+TRANSFER_DEADLINE_S = 120.0
+
+
+async def _acked(call: Awaitable[T], deadline_s: float = COMMAND_DEADLINE_S) -> T:
+    """``await call``, with MAVSDK's lost acknowledgements raised as CommandTimeoutError,
+    and so is a call that never returns within ``deadline_s``: MAVSDK's Python API blocks
+    a thread per call, and a flight must not wait on one for ever (its wind-down least
+    of all)."""
     try:
-        return await call
+        return await asyncio.wait_for(call, deadline_s)
+    except TimeoutError as exc:
+        raise CommandTimeoutError(f"no answer from MAVSDK within {deadline_s:g} s") from exc
     except Exception as exc:
-        if getattr(getattr(exc, "result", None), "name", "") in UNACKNOWLEDGED:
-            raise CommandTimeoutError(str(exc)) from exc
-        raise
+        result = str(getattr(getattr(exc, "result", None), "name", ""))
+        if not result:
+            raise
+        # MAVSDK's own text repeats the call's arguments (a whole mission, say): keep the
+        # call and its result only
+        what = f"{getattr(exc, 'origin', 'MAVSDK')}: {result}"
+        if result in UNACKNOWLEDGED:
+            raise CommandTimeoutError(what) from exc
+        raise CommandRefusedError(what, result) from exc
 
 
 class MavsdkVehicle:
@@ -103,11 +123,17 @@ class MavsdkVehicle:
         async for g in self._tel.subscribe_gps_info():
             yield GpsInfo(int(g.fix_type), int(g.num_satellites))
 
+    async def boot_times(self) -> AsyncIterator[float]:
+        async for message in self._direct.subscribe_message("LOCAL_POSITION_NED"):
+            fields = json.loads(message.fields_json or "{}")
+            if "time_boot_ms" in fields:
+                yield float(fields["time_boot_ms"]) / 1000.0
+
     async def get_param(self, name: str) -> float | None:
         """From the vehicle's whole parameter list, read once per connection (asking for a
         parameter the vehicle does not have gets no answer, only a time-out)."""
         if self._params is None:
-            every = await _acked(self._param.get_all_params())
+            every = await _acked(self._param.get_all_params(), TRANSFER_DEADLINE_S)
             self._params = {p.name: float(p.value) for p in every.int_params}
             self._params |= {p.name: float(p.value) for p in every.float_params}
         return self._params.get(name)
@@ -189,12 +215,13 @@ class MavsdkVehicle:
         await _acked(
             self._mis.upload_mission(
                 [MissionItem(*dataclasses.astuple(i), mission_type) for i in items]
-            )
+            ),
+            TRANSFER_DEADLINE_S,
         )
 
     async def download_mission(self) -> list[RawItem]:
         names = [f.name for f in dataclasses.fields(RawItem)]
-        back = await _acked(self._mis.download_mission())
+        back = await _acked(self._mis.download_mission(), TRANSFER_DEADLINE_S)
         return [RawItem(*(getattr(i, n) for n in names)) for i in back]
 
     async def start_mission(self) -> None:
@@ -208,6 +235,8 @@ async def connected(url: str, timeout_s: float = 30.0) -> AsyncIterator[MavsdkVe
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 
     mavsdk.log_subscribe(lambda *_: True)  # MAVSDK's own log stays out of the terminal
+    # MAVSDK's blocking calls run in the loop's default executor (see blocking_calls)
+    asyncio.get_running_loop().set_default_executor(DaemonCallExecutor("mavsdk"))
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(config) as sdk:
         await sdk.add_any_connection(url)

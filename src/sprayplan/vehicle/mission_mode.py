@@ -40,7 +40,7 @@ from sprayplan.vehicle.acks import (
     spray_off_until_acked,
     until_acked,
 )
-from sprayplan.vehicle.interface import CommandTimeoutError, RawItem, Vehicle
+from sprayplan.vehicle.interface import CommandTimeoutError, MissionProgress, RawItem, Vehicle
 from sprayplan.vehicle.log import FlightLog, now_s, record_telemetry, stopped
 from sprayplan.vehicle.mission_compare import differences
 from sprayplan.vehicle.preflight import check_vehicle, prepare_vehicle
@@ -218,10 +218,17 @@ async def _follow(
     log: FlightLog,
     progress: Callable[[str], None] | None,
 ) -> str | None:
-    """Follow the progress to the last item, logging the legs done; the mode the vehicle
-    left MISSION for, if it did before the end (:mod:`sprayplan.vehicle.takeover`)."""
+    """Follow the progress to the end, logging the legs done; the mode the vehicle left
+    MISSION for, if it did before the end (:mod:`sprayplan.vehicle.takeover`).
+
+    The end: PX4 reports the item after the last (``current == total``); ArduPilot stays
+    at the last item, so there a disarm on the last item (the mission's landing done) is
+    the end too. A disarm before it is not: a VehicleError says where it happened.
+    """
+    at = MissionProgress(0, 0)
 
     async def items() -> None:
+        nonlocal at
         legs_done = 0
         async for at in vehicle.mission_progress():
             log.event("progress", current=at.current, total=at.total)
@@ -239,17 +246,29 @@ async def _follow(
 
     following = asyncio.create_task(items())
     watching = asyncio.create_task(until_left(vehicle, ModeWatch("MISSION")))
+    landing = asyncio.create_task(until_disarmed(vehicle))
     try:
-        await asyncio.wait({following, watching}, return_when=asyncio.FIRST_COMPLETED)
+        tasks = {following, watching, landing}
+        await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
         if not following.done():
-            # at the end the autopilot may switch (PX4 holds) just before it says so
+            # at the end the autopilot may switch (PX4 holds) or disarm just before it
+            # says so
             await asyncio.wait({following}, timeout=END_GRACE_S)
         if following.done():
             following.result()
             return None
-        return watching.result()
+        if watching.done():
+            return watching.result()
+        if at.total and at.current >= at.total - 1:
+            log.event("mission_end_disarmed", current=at.current, total=at.total)
+            return None
+        raise VehicleError(
+            f"the vehicle disarmed at mission item {at.current} of {at.total}, before the end",
+            step="mission",
+            result="DISARMED",
+        )
     finally:
-        await stopped(following, watching)
+        await stopped(following, watching, landing)
 
 
 async def _take_off_guided(

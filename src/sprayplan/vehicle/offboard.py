@@ -14,8 +14,13 @@ refly`` (the default), the stretch is re-flown on the planned track
 (:mod:`sprayplan.vehicle.refly`) up to ``flight.refly_attempts`` times per leg; otherwise,
 or when the attempts are used up, the flight is aborted. No telemetry for
 :data:`LINK_LOSS_S` is a lost link: the flight is aborted, and the spray-off command is
-repeated until the vehicle acknowledges it, which is as soon as the link is back (the
-autopilot's own offboard-loss failsafe holds or lands meanwhile).
+repeated until the vehicle acknowledges it, which is as soon as the link is back.
+Meanwhile the autopilot itself must be safe (:mod:`sprayplan.vehicle.spray_output`):
+ArduPilot's pump falls back to off when its keep-alive stops, and the vehicle holds
+(``GUID_TIMEOUT``) then lands (``FS_GCS_ENABLE``); PX4 holds or lands on its offboard-loss
+failsafe, but keeps the pump's value until it disarms (the README's residual risk). A GPS
+fix under 3D (no position to follow a strip by) aborts the flight at once: spray off,
+then the wind-down (an autopilot without a position lands by its own failsafe).
 
 Legs: the operator's legs are the spray runs, the intervals when liquid reaches the ground
 (a strip, or a pulse on a point), numbered from 1 in flying order. Each one flown to its
@@ -58,7 +63,7 @@ from sprayplan.vehicle.acks import (
     spray_off_until_acked,
     until_acked,
 )
-from sprayplan.vehicle.interface import Setpoint, Vehicle, first
+from sprayplan.vehicle.interface import FIX_3D, Setpoint, Vehicle, first
 from sprayplan.vehicle.log import FlightLog, now_s, record_telemetry, stopped
 from sprayplan.vehicle.preflight import check_vehicle, prepare_vehicle
 from sprayplan.vehicle.refly import Refly, Warp, plan_refly, warped_setpoint
@@ -68,12 +73,18 @@ from sprayplan.vehicle.waits import until_climbed, until_disarmed, within
 
 #: A progress line every this many setpoints.
 PROGRESS_EVERY = 10
-#: No telemetry for this long (vehicle seconds) is a lost link.
+#: No telemetry for this long (vehicle seconds) is a lost link...
 LINK_LOSS_S = 2.0
+#: ...and for at least this long on the wall clock: a simulator's clock at a high
+#: speed-up runs on through a busy machine's hiccup, and that is not a lost link.
+LINK_LOSS_WALL_S = 0.5
 #: Telemetry older than this (vehicle seconds) is not used for the cross-track check.
 FRESH_S = 0.5
 #: Clock rounding (s) below which a tick counts as due.
 TICK_EPSILON_S = 1e-6
+#: Vehicle seconds to wait for a fresh flight mode once a lost link is back (autopilots
+#: report it with their 1 Hz heartbeat).
+MODE_WAIT_S = 3.0
 #: Setpoints streamed before the switch to offboard.
 PRE_STREAM = 10
 
@@ -223,7 +234,7 @@ class _Run:
             yaw_unwrapped=np.unwrap(sch.yaw_deg, period=360.0),  # for the warp's interpolation
             monitor=TrackingMonitor(self.spec.vehicle.tracking_tolerance_m),
         )
-        self.seen["at_s"] = clock()
+        self.seen["at_s"], self.seen["at_wall_s"] = clock(), now_s()
         while True:
             s, phase = self._tick_setpoint(stream)
             await self.vehicle.set_setpoint(self.last)  # type: ignore[arg-type]
@@ -231,6 +242,9 @@ class _Run:
             age_s = await self._telemetry_age()
             if age_s > LINK_LOSS_S:
                 self._link_lost(s, leg)
+            fix = self.seen.get("gps_fix", FIX_3D)
+            if fix < FIX_3D:
+                self._gps_lost(fix, s, leg)
             left_for = self.mode.saw(self.seen.get("mode"))
             if left_for is not None:
                 await self._taken_over(left_for, s, leg)
@@ -307,6 +321,16 @@ class _Run:
             result="LINK_LOST",
         )
 
+    def _gps_lost(self, fix: int, s: float, leg: int) -> None:
+        self.log.event("gps_lost", fix_type=fix, plan_t_s=round(s, 2), leg=leg)
+        raise VehicleError(
+            f"GPS fix lost (fix type {fix}) at plan time {s:.1f} s "
+            f"(leg {max(leg, self.first_leg - 1)} of {self._last_leg}): spray off, the "
+            "vehicle comes down; fly the rest with --resume once the fix is back",
+            step="gps",
+            result="GPS_LOST",
+        )
+
     @property
     def _last_leg(self) -> int:
         return self.first_leg + len(self.schedule.spray_intervals_s) - 1
@@ -367,12 +391,15 @@ class _Run:
 
     async def _telemetry_age(self) -> float:
         """Vehicle seconds since the last position; telemetry queued while this loop was
-        busy counts (a busy loop is not a lost link)."""
+        busy counts (a busy loop is not a lost link), and so does a hiccup shorter than
+        :data:`LINK_LOSS_WALL_S` on the wall clock (the age is capped at the limit then)."""
         age_s = self.clock() - float(self.seen["at_s"])
         if age_s > LINK_LOSS_S:
             for _ in range(3):
                 await asyncio.sleep(0)
             age_s = self.clock() - float(self.seen["at_s"])
+            if now_s() - float(self.seen.get("at_wall_s", -float("inf"))) < LINK_LOSS_WALL_S:
+                return min(age_s, LINK_LOSS_S)
         return age_s
 
     def _tracking_lost(self, error: float, s: float, since: float, reflown: list[int]) -> Refly:
@@ -431,7 +458,10 @@ class _Run:
                 await asyncio.sleep(max(0.0, spray.since + COMMAND_RETRY_WINDOW_S - now_s()))
                 await spray_off_until_acked(vehicle, wiring, log, self.clock, self.spray_on)
         # the vehicle taken away by its failsafe or a pilot is theirs (see
-        # sprayplan.vehicle.takeover)
+        # sprayplan.vehicle.takeover); after a lost link the mode last seen is from before
+        # it, and the failsafe may have landed the vehicle meanwhile
+        if self.link_lost:
+            await self._mode_reported_since(now_s())
         left_for = self.mode.saw(self.seen.get("mode"))
         if hands_over(left_for, self.link_lost):
             assert left_for is not None
@@ -476,6 +506,13 @@ class _Run:
                 "the spraying is done and the spray is off, but the vehicle did not confirm "
                 f"{'; '.join(problems)}: take over from the ground station or the RC"
             )
+
+    async def _mode_reported_since(self, wall_s: float) -> None:
+        """Until the vehicle reports its mode after ``wall_s``, for at most
+        :data:`MODE_WAIT_S` vehicle seconds."""
+        deadline = now_s() + max(MODE_WAIT_S / self.speedup, 0.5)
+        while self.seen.get("mode_at_wall_s", 0.0) <= wall_s and now_s() < deadline:
+            await asyncio.sleep(0.02)
 
     @property
     def _disarm_timeout_s(self) -> float:

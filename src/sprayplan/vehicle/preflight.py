@@ -155,6 +155,13 @@ async def ardupilot_wiring(vehicle: Vehicle, spec: MissionSpec) -> SprayWiring:
         )
     if spec.flight.mode == "offboard":
         await ardupilot_link_failsafe(vehicle)
+    gate = await _param(vehicle, "SPRAY_SPEED_MIN")
+    if spec.flight.mode == "mission" and gate:
+        raise refused(
+            f"SPRAY_SPEED_MIN is {gate:g} cm/s: ArduCopter slows below that where a strip "
+            "starts, and the pump would start metres into every strip",
+            f"set SPRAY_SPEED_MIN 0 (the flow follows the speed anyway) ({ARDUPILOT_PARAMS_FILE})",
+        )
     return SprayWiring.of(spec, pwm, servo)
 
 

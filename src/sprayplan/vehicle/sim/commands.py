@@ -213,8 +213,14 @@ def _param_list(sim: SimState, _msg: Any) -> None:
 
 
 def _param_read(sim: SimState, msg: Any) -> None:
+    """By index when ``param_index`` is 0 or more, else by name (MAVLink's PARAM_REQUEST_READ;
+    a ground station fetches the entries a lossy link dropped from a list by index)."""
+    names = sorted(sim.params)
+    if 0 <= msg.param_index < len(names):
+        _param_value(sim, names[msg.param_index])
+        return
     name = _param_name(msg)
-    if name in sim.params:
+    if msg.param_index < 0 and name in sim.params:
         _param_value(sim, name)
 
 

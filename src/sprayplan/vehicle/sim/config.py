@@ -47,7 +47,7 @@ FLAVOR_PARAMS: dict[str, dict[str, float]] = {
         "SPRAY_ENABLE": 1.0,
         "SPRAY_PUMP_RATE": 30.0,
         "SPRAY_PUMP_MIN": 0.0,
-        "SPRAY_SPEED_MIN": 100.0,
+        "SPRAY_SPEED_MIN": 0.0,
         "GUID_TIMEOUT": 1.0,
         "FS_GCS_ENABLE": 5.0,
         "FS_GCS_TIMEOUT": 5.0,

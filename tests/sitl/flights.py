@@ -1,0 +1,103 @@
+"""Flying ``sprayplan`` (the command, as an operator runs it) against a SITL, and scoring
+the flight from the SITL's own recorder."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+from sprayplan.flight.asflown import score
+from sprayplan.mission import load_mission
+from sprayplan.pipeline import Plan, plan_mission
+from tests.sitl.harness import REPO, Sitl
+
+MISSIONS = REPO / "missions"
+#: The speed-up the flights run at (``scripts/sitl_speedup.py`` measured it against 1x).
+SPEEDUP = float(os.environ.get("SPRAYPLAN_SITL_SPEEDUP", "10"))
+
+
+@cache
+def planned(mission: Path, mode: str) -> Plan:
+    assert mode in ("offboard", "mission")
+    return plan_mission(load_mission(mission), autopilot="ardupilot", mode=mode)  # type: ignore[arg-type]
+
+
+@dataclass
+class Flight:
+    """A finished ``sprayplan fly``: its exit code, its terminal output, its log folder."""
+
+    code: int
+    stderr: str
+    folder: Path
+
+    def events(self) -> list[dict[str, Any]]:
+        return json.loads((self.folder / "events.json").read_text())  # type: ignore[no-any-return]
+
+    def kinds(self) -> list[str]:
+        return [e["event"] for e in self.events()]
+
+
+def command(mission: Path, mode: str, url: str, out: Path, speedup: float = SPEEDUP) -> list[str]:
+    return [
+        sys.executable, "-m", "sprayplan", "fly", str(mission), "--autopilot", "ardupilot",
+        "--mode", mode, "--connect", url, "--yes", "--speedup", f"{speedup:g}",
+        "--out", str(out),
+    ]  # fmt: skip
+
+
+def start(mission: Path, mode: str, url: str, out: Path, speedup: float = SPEEDUP) -> Any:
+    """``sprayplan fly`` started in its own process (so that it can be sent Ctrl-C)."""
+    return subprocess.Popen(
+        command(mission, mode, url, out, speedup),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=out.parent,
+    )
+
+
+def finish(process: Any, out: Path, timeout_s: float) -> Flight:
+    try:
+        _, stderr = process.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired as exc:
+        process.send_signal(signal.SIGINT)
+        _, stderr = process.communicate(timeout=60)
+        raise AssertionError(
+            f"sprayplan fly did not finish within {timeout_s:g} s:\n{stderr}"
+        ) from exc
+    return Flight(process.returncode, stderr, out / "flight")
+
+
+def fly(sitl: Sitl, mission: Path, mode: str, out: Path, url: str | None = None) -> Flight:
+    """Fly ``mission`` to the end; the flight."""
+    plan = planned(mission, mode)
+    budget_s = 3.0 * plan.schedule.duration_s / sitl.speedup + 120.0
+    return finish(start(mission, mode, url or sitl.url, out, sitl.speedup), out, budget_s)
+
+
+def scored(sitl: Sitl, plan: Plan) -> dict[str, Any]:
+    """The flight scored from the recorder (the SITL's truth), as the dry run scores."""
+    time.sleep(0.5)  # the last messages in
+    servo = plan.spec.spray.output_for("ardupilot")
+    truth = sitl.recorder.truth(plan.spec, servo, plan.spec.spray.latency_s)
+    return score(plan.coverage, plan.path, plan.schedule, truth)
+
+
+def assert_flown_as_planned(sitl: Sitl, plan: Plan, flight: Flight) -> dict[str, Any]:
+    """What every complete flight must give: exit 0, the target covered, nothing sprayed
+    where it must not be, landed and disarmed."""
+    assert flight.code == 0, flight.stderr[-2000:]
+    result = scored(sitl, plan)
+    assert result["asflown_coverage_ratio"] >= 0.995, result
+    assert result["no_spray_intrusion_m2"] == 0.0, result
+    assert result["spray_on_over_transit_s"] <= 0.3, result
+    assert sitl.recorder.landed_and_disarmed(), sitl.recorder.modes_seen()
+    return result

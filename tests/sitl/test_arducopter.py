@@ -1,0 +1,247 @@
+"""sprayplan against ArduPilot's own flight code (ArduCopter SITL), scored from the SITL.
+
+Each flight boots a wiped SITL at the mission's home with the sprayer parameter file an
+operator loads, runs ``sprayplan fly`` as an operator would, and scores what the SITL's
+physics model says was flown and sprayed (:mod:`tests.sitl.harness`), not sprayplan's
+telemetry.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import dataclasses
+import os
+import signal
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sprayplan.cli import main
+from sprayplan.flight.mavlink_ids import DO_SPRAYER
+from sprayplan.vehicle.mavsdk_link import connected
+from sprayplan.vehicle.mission_compare import differences
+from sprayplan.vehicle.mission_mode import raw_items
+from tests.sitl.flights import (
+    MISSIONS,
+    SPEEDUP,
+    assert_flown_as_planned,
+    finish,
+    fly,
+    planned,
+    scored,
+    start,
+)
+from tests.sitl.harness import Sitl, cutter
+
+NOSPRAY = MISSIONS / "nospray.yaml"
+DEMO = MISSIONS / "demo.yaml"
+PUMP = 9  # SERVO9, as missions/ardupilot-sprayer.parm wires it
+PUMP_OFF = 1000
+#: ``sitl_for(mission, mode, params)``: a started SITL for the mission.
+SitlFor = Callable[..., Sitl]
+
+
+def _instance() -> int:
+    """A SITL instance per xdist worker (its ports are 5760 + 10 N)."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
+    return 2 + int(worker.removeprefix("gw") or 0)
+
+
+@pytest.fixture
+def sitl_for() -> Iterator[SitlFor]:
+    """A factory: ``sitl_for(mission, mode, params)`` -> a started SITL, always stopped."""
+    started: list[Sitl] = []
+
+    def make(mission: Path, mode: str, params: dict[str, float] | None = None) -> Sitl:
+        sitl = Sitl(planned(mission, mode).spec, _instance(), SPEEDUP, params)
+        started.append(sitl.__enter__())
+        return sitl
+
+    yield make
+    for sitl in started:
+        sitl.__exit__()
+
+
+def pump_on(sitl: Sitl) -> bool:
+    pwm = sitl.recorder.servo_pwm(PUMP)
+    return len(pwm) > 0 and pwm[-1, 1] > PUMP_OFF
+
+
+def wait_spraying(sitl: Sitl, vehicle_s: float, timeout_s: float = 120.0) -> float:
+    """Until the pump has been on for ``vehicle_s``; the vehicle time then."""
+    deadline = time.monotonic() + timeout_s
+    since: float | None = None
+    while time.monotonic() < deadline:
+        if pump_on(sitl):
+            since = sitl.recorder.boot_s if since is None else since
+            if sitl.recorder.boot_s - since >= vehicle_s:
+                return sitl.recorder.boot_s
+        else:
+            since = None
+        time.sleep(0.01)
+    raise AssertionError("the pump never ran")
+
+
+def pump_off_after(sitl: Sitl, t_s: float) -> float:
+    """Vehicle seconds from ``t_s`` until the pump was first seen off."""
+    pwm = sitl.recorder.servo_pwm(PUMP)
+    later = pwm[(pwm[:, 0] >= t_s) & (pwm[:, 1] <= PUMP_OFF)]
+    assert len(later), "the pump never went off"
+    return float(later[0, 0] - t_s)
+
+
+# --- mission upload ----------------------------------------------------------------------
+
+
+def test_every_shipped_mission_uploads_and_verifies(sitl_for: SitlFor, tmp_path: Path) -> None:
+    sitl = sitl_for(DEMO, "mission")
+    missions = sorted(MISSIONS.glob("*.yaml"))
+    assert len(missions) >= 5
+    for mission in missions:
+        out = tmp_path / mission.stem
+        args = ["upload", str(mission), "--autopilot", "ardupilot", "--connect", sitl.url]
+        assert main([*args, "--out", str(out)]) == 0, mission.name
+        events = (out / "flight" / "events.json").read_text()
+        assert '"verified"' in events
+
+
+def test_a_moved_waypoint_or_a_lost_spray_item_is_a_difference(sitl_for: SitlFor) -> None:
+    """What the vehicle holds is compared by meaning: ArduPilot's rewrites pass, a
+    waypoint 1 m away or a spray item missing does not."""
+    sitl = sitl_for(DEMO, "mission")
+    mission = planned(DEMO, "mission").mission
+    assert mission is not None
+    items = raw_items(mission)
+    k = next(i for i, it in enumerate(items) if it.command == 16 and i > 5)
+    moved = list(items)
+    moved[k] = dataclasses.replace(items[k], x=items[k].x + 90)  # 1e-7 deg: 1.0 m north
+    spray = next(i for i, it in enumerate(items) if it.command == DO_SPRAYER)
+    lost = [
+        dataclasses.replace(it, seq=n) for n, it in enumerate(items[:spray] + items[spray + 1 :])
+    ]
+
+    async def held(upload: list) -> tuple[list[str], list[str]]:  # type: ignore[type-arg]
+        async with connected(sitl.url) as vehicle:
+            await vehicle.upload_mission(upload)
+            back = await vehicle.download_mission()
+            return differences(items, back, "ardupilot"), differences(upload, back, "ardupilot")
+
+    same, own = asyncio.run(held(items))
+    assert same == [] and own == []
+    moved_diff, own = asyncio.run(held(moved))
+    assert own == [] and any(d.startswith(f"item {k}:") and "x" in d for d in moved_diff)
+    lost_diff, own = asyncio.run(held(lost))
+    assert own == [] and lost_diff
+
+
+# --- complete flights --------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("mode", ["mission", "offboard"])
+def test_the_nospray_mission_flies_as_planned(sitl_for: SitlFor, tmp_path: Path, mode: str) -> None:
+    sitl = sitl_for(NOSPRAY, mode)
+    flight = fly(sitl, NOSPRAY, mode, tmp_path / "out")
+    assert_flown_as_planned(sitl, planned(NOSPRAY, mode), flight)
+
+
+def test_the_demo_mission_flies_as_planned_in_mission_mode(
+    sitl_for: SitlFor, tmp_path: Path
+) -> None:
+    sitl = sitl_for(DEMO, "mission")
+    flight = fly(sitl, DEMO, "mission", tmp_path / "out")
+    assert_flown_as_planned(sitl, planned(DEMO, "mission"), flight)
+    assert "leg_done" in flight.kinds()
+
+
+@pytest.mark.xfail(reason="offboard tracking on ArduPilot's controller: issue 14", strict=False)
+def test_the_demo_mission_flies_as_planned_offboard(sitl_for: SitlFor, tmp_path: Path) -> None:
+    sitl = sitl_for(DEMO, "offboard")
+    flight = fly(sitl, DEMO, "offboard", tmp_path / "out")
+    assert_flown_as_planned(sitl, planned(DEMO, "offboard"), flight)
+
+
+# --- interruptions and failures ----------------------------------------------------------
+
+
+def test_ctrl_c_while_spraying_stops_the_pump_then_lands(sitl_for: SitlFor, tmp_path: Path) -> None:
+    sitl = sitl_for(NOSPRAY, "offboard")
+    out = tmp_path / "out"
+    process = start(NOSPRAY, "offboard", sitl.url, out)
+    at = wait_spraying(sitl, 2.0)
+    process.send_signal(signal.SIGINT)
+    flight = finish(process, out, 120)
+    assert flight.code != 0
+    # sprayplan reacts on the wall clock: 0.3 s of it, in vehicle seconds
+    assert pump_off_after(sitl, at) <= 0.3 * SPEEDUP
+    assert sitl.recorder.landed_and_disarmed()
+    kinds = flight.kinds()
+    assert "aborted" in kinds and kinds[-1] == "disarmed"
+    assert f"flight log in {flight.folder}" in flight.stderr
+
+
+def test_a_link_outage_stops_the_pump_and_the_vehicle_by_themselves(
+    sitl_for: SitlFor, tmp_path: Path
+) -> None:
+    """The radio goes out of range mid-strip for longer than the link failsafe: the pump
+    stops within a second (its servo is held on a dead man's switch), the vehicle holds
+    (GUID_TIMEOUT), then lands by itself (FS_GCS_ENABLE); sprayplan, back in range, leaves
+    it to land and says so. (Speeds here are vehicle seconds: the cut lasts the stretched
+    FS_GCS_TIMEOUT plus 10 s.)"""
+    sitl = sitl_for(NOSPRAY, "offboard")
+    timeout_s = sitl.params["FS_GCS_TIMEOUT"]
+    with cutter(sitl.port) as relay:
+        out = tmp_path / "out"
+        process = start(NOSPRAY, "offboard", relay.url, out)
+        at = wait_spraying(sitl, 1.0)
+        relay.cut(sitl.wall_s(timeout_s + 10.0))
+        flight = finish(process, out, 180)
+    assert pump_off_after(sitl, at) <= 1.0
+    state = np.asarray(sitl.recorder.record.state)
+    # GUID_TIMEOUT after the last setpoint ArduPilot stops and goes back to the last
+    # position it was sent (a swing of a few metres): it holds there until the failsafe
+    held = state[(state[:, 0] >= at + 10.0) & (state[:, 0] <= at + timeout_s - 1.0)]
+    assert len(held) and np.max(np.hypot(held[:, 2], held[:, 3])) < 0.3
+    modes = sitl.recorder.record.modes
+    landed_by_itself = [t for t, mode, _ in modes if mode == "LAND" and t < at + timeout_s + 10]
+    assert landed_by_itself, sitl.recorder.modes_seen()
+    assert sitl.recorder.landed_and_disarmed()
+    assert flight.code != 0
+    assert "handed_over" in flight.kinds()
+    result = scored(sitl, planned(NOSPRAY, "offboard"))
+    assert result["no_spray_intrusion_m2"] == 0.0 and result["spray_on_over_transit_s"] <= 0.3
+
+
+def test_gps_loss_mid_flight_stops_the_pump_and_comes_down(
+    sitl_for: SitlFor, tmp_path: Path
+) -> None:
+    sitl = sitl_for(NOSPRAY, "offboard")
+    out = tmp_path / "out"
+    process = start(NOSPRAY, "offboard", sitl.url, out)
+    at = wait_spraying(sitl, 1.0)
+    sitl.recorder.set_param("SIM_GPS1_ENABLE", 0.0)
+    flight = finish(process, out, 180)
+    assert flight.code != 0
+    assert pump_off_after(sitl, at) <= 5.0  # the 1 Hz fix report after ArduPilot gives up the GPS
+    assert sitl.recorder.landed_and_disarmed(), sitl.recorder.modes_seen()
+    result = scored(sitl, planned(NOSPRAY, "offboard"))
+    assert result["no_spray_intrusion_m2"] == 0.0
+
+
+def test_a_motor_as_the_spray_output_is_refused_before_arming(
+    sitl_for: SitlFor, tmp_path: Path
+) -> None:
+    """``spray.actuator: 1`` on a quad (SERVO1 is motor 1): one line naming the parameter,
+    nothing armed, no command sent to the output."""
+    text = DEMO.read_text().replace("spray: {", "spray: {actuator: 1, ")
+    mission = tmp_path / "motor.yaml"
+    mission.write_text(text)
+    sitl = sitl_for(DEMO, "offboard")
+    flight = finish(start(mission, "offboard", sitl.url, tmp_path / "out"), tmp_path / "out", 120)
+    assert flight.code != 0
+    lines = [line for line in flight.stderr.splitlines() if "SERVO1_FUNCTION" in line]
+    assert len(lines) == 1 and "motor" in lines[0], flight.stderr
+    assert not any(armed for _, _, armed in sitl.recorder.record.modes)
+    assert not any("ServoRelayEvent" in text for _, text in sitl.recorder.record.texts)
