@@ -235,3 +235,42 @@ def test_an_upload_that_fails_says_why_and_where_its_log_is(
     assert "object at" not in err  # MAVSDK's text of the call's arguments is left out
     assert f"upload log in {out / 'flight'}" in err
     assert not sim.mission.items
+
+
+@pytest.mark.timeout(120)
+def test_sigterm_or_an_ignored_sigint_stops_a_dry_run_as_ctrl_c_does(tmp_path: Path) -> None:
+    """``kill`` (SIGTERM), and SIGINT to a dry run started with ``&`` from a script (which
+    starts it with SIGINT ignored): the spray goes off first, the vehicle lands, the log
+    and the truth are written, exit 130."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    for sent in (signal.SIGTERM, signal.SIGINT):
+        out = tmp_path / sent.name
+        args = ["dry-run", str(SMALL), "--out", str(out), "--no-plot", "--speedup", "8"]
+        process = subprocess.Popen(
+            [sys.executable, "-m", "sprayplan", *args],
+            stderr=subprocess.PIPE,
+            text=True,
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+        )
+        journal = out / "flight" / "events.jsonl.part"
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            lines = journal.read_text().splitlines() if journal.exists() else []
+            if any('"fraction": 1.0' in line for line in lines):
+                break
+            time.sleep(0.1)
+        process.send_signal(sent)
+        _, err = process.communicate(timeout=60)
+        assert process.returncode == 130, err
+        assert "interrupted" in err and f"flight log in {out / 'flight'}" in err
+        events = json.loads((out / "flight" / "events.json").read_text())
+        kinds = [e["event"] for e in events]
+        assert "aborted" in kinds and kinds[-1] == "disarmed"
+        sprays = [e for e in events if e["event"] == "spray"]
+        assert sprays[-1]["fraction"] == 0.0
+        assert kinds.index("aborted") < kinds.index("end_land")
+        assert (out / "truth.csv").exists() and not journal.exists()

@@ -4,11 +4,14 @@ folder of a flight (``MISSION|PLANDIR``), ``--resume``, and the live status line
 from __future__ import annotations
 
 import argparse
+import asyncio
 import contextlib
+import signal
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Awaitable, Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -18,6 +21,8 @@ from sprayplan.mission import MissionSpec, load_mission
 from sprayplan.output.plan_folder import WrittenPlan, plan_sha256, read_plan_source, write_plan
 from sprayplan.pipeline import STAGES, Autopilot, FlightMode, Plan, plan_mission, resume_plan
 from sprayplan.vehicle.log import read_progress
+
+T = TypeVar("T")
 
 #: The progress bar's stages: the pipeline's, then writing the files.
 BAR_STAGES = (*STAGES, "files")
@@ -64,6 +69,35 @@ class Prepared:
 
     plan: Plan
     written: WrittenPlan
+
+
+async def stoppable(flight: Awaitable[T]) -> T:
+    """Await ``flight`` so that SIGTERM (``kill``, a service manager, a closed session) and
+    SIGINT, also when the launching shell left it ignored (a job started with ``&``),
+    stop it as Ctrl-C does: the flight is cancelled, so its own exit path runs (spray off
+    first, then land) and its log is written; then KeyboardInterrupt (exit 130)."""
+    loop = asyncio.get_running_loop()
+    task = asyncio.ensure_future(flight)
+    signals = [signal.SIGTERM]
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signals.append(signal.SIGINT)
+    caught: list[int] = []
+
+    def stop(number: int) -> None:
+        caught.append(number)
+        task.cancel()
+
+    for number in signals:
+        loop.add_signal_handler(number, stop, number)
+    try:
+        return await task
+    except asyncio.CancelledError:
+        if caught:
+            raise KeyboardInterrupt(signal.Signals(caught[0]).name) from None
+        raise
+    finally:
+        for number in signals:
+            loop.remove_signal_handler(number)
 
 
 @contextlib.contextmanager

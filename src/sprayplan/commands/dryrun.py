@@ -25,6 +25,7 @@ from sprayplan.commands.common import (
     prepare,
     saying_where,
     speedup,
+    stoppable,
     to_fly,
 )
 from sprayplan.commands.sim import parse_faults
@@ -100,7 +101,8 @@ def run(args: argparse.Namespace) -> int:
     folder = log_folder(out)
     try:
         with saying_where("flight log", folder), running(sim, args.speedup):
-            asyncio.run(fly_against(sim, port, plan, folder, args.speedup, ready.written.sha256))
+            flight = fly_against(sim, port, plan, folder, args.speedup, ready.written.sha256)
+            asyncio.run(stoppable(flight))
     finally:
         sim.write_truth(out / "truth.csv")
     truth = truth_in_mission_frame(sim.truth_array(), spec.home_m)

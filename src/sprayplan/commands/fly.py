@@ -23,6 +23,7 @@ from sprayplan.commands.common import (
     prepare_flight,
     saying_where,
     speedup,
+    stoppable,
     to_fly,
 )
 from sprayplan.errors import VehicleError
@@ -135,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
 
     folder = log_folder(out)
     with saying_where("flight log", folder):
-        asyncio.run(go())
+        asyncio.run(stoppable(go()))
     return 0
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from rich.console import Console
 
-from sprayplan.commands.common import prepare_flight, saying_where
+from sprayplan.commands.common import prepare_flight, saying_where, stoppable
 from sprayplan.vehicle.log import FlightLog, log_folder
 from sprayplan.vehicle.mavsdk_link import connected
 from sprayplan.vehicle.mission_mode import upload_only
@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
             log.finish()
 
     with saying_where("upload log", folder):
-        count = asyncio.run(go())
+        count = asyncio.run(stoppable(go()))
     console.print(
         f"{spec.name}: {count} items uploaded to the {spec.flight.autopilot} autopilot and "
         "verified item by item; start the mission from the ground station",

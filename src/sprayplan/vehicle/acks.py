@@ -17,6 +17,7 @@ from sprayplan.errors import VehicleError
 from sprayplan.vehicle.interface import CommandTimeoutError, Vehicle
 from sprayplan.vehicle.log import FlightLog, now_s
 from sprayplan.vehicle.spray_output import KEEPALIVE_S, SprayWiring, set_spray, spray_off
+from sprayplan.vehicle.waits import bounded
 
 T = TypeVar("T")
 
@@ -128,7 +129,7 @@ class SpraySender:
         holding = self.wiring.keepalive and sent is not None and sent > 0
         try:
             if holding:
-                await asyncio.wait_for(self._changed.wait(), KEEPALIVE_S / self._speedup)
+                await bounded(self._changed.wait(), KEEPALIVE_S / self._speedup)
             else:
                 await self._changed.wait()
         except TimeoutError:

@@ -1,10 +1,12 @@
 """The flight log: telemetry CSV and events JSON, written incrementally and finished
-atomically on every exit path (an aborted flight keeps its log); and reading a log back
-for ``--resume`` (:func:`read_progress`)."""
+atomically on every exit path (an aborted flight keeps its log; a killed one keeps
+``telemetry.csv.part`` and ``events.jsonl.part``, its events as they happened); and
+reading a log back for ``--resume`` (:func:`read_progress`)."""
 
 from __future__ import annotations
 
 import asyncio
+import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -40,12 +42,20 @@ class FlightLog:
         self._telemetry = self.folder / "telemetry.csv.part"
         self._rows = self._telemetry.open("w", encoding="utf-8", newline="\n")
         self._rows.write(TELEMETRY_HEADER + "\n")
+        # every event also goes at once to a journal, one JSON line each, so that a flight
+        # killed before finish() still says what happened
+        self._journal_path = self.folder / "events.jsonl.part"
+        self._journal = self._journal_path.open("w", encoding="utf-8", newline="\n")
 
     def elapsed_s(self) -> float:
         return self.clock() - self.started
 
     def event(self, kind: str, **data: Any) -> None:
-        self.events.append({"t_s": round(self.elapsed_s(), 3), "event": kind, **data})
+        entry = {"t_s": round(self.elapsed_s(), 3), "event": kind, **data}
+        self.events.append(entry)
+        if not self._journal.closed:
+            self._journal.write(json.dumps(clean(entry), default=str) + "\n")
+            self._journal.flush()
 
     def row(self, values: list[Any]) -> None:
         self._rows.write(",".join(str(v) for v in values) + "\n")
@@ -57,6 +67,9 @@ class FlightLog:
             self._rows.close()
             self._telemetry.replace(self.folder / "telemetry.csv")
         write_json_atomic(self.folder / "events.json", clean(self.events))
+        if not self._journal.closed:
+            self._journal.close()
+            self._journal_path.unlink(missing_ok=True)
 
 
 def log_folder(out: Path) -> Path:
@@ -70,11 +83,24 @@ def log_folder(out: Path) -> Path:
     return folder
 
 
+#: Seconds between cancellations of a task that has not finished.
+RECANCEL_S = 0.5
+
+
 async def stopped(*tasks: asyncio.Task[Any]) -> None:
-    """Cancel ``tasks`` and wait until they have finished (their ``finally`` blocks run)."""
-    for task in tasks:
-        task.cancel()
-    await asyncio.gather(*tasks, return_exceptions=True)
+    """Cancel ``tasks`` and wait until they have finished (their ``finally`` blocks run).
+
+    A task that lost its cancellation (a library's ``wait_for`` completing at that moment)
+    is cancelled again every :data:`RECANCEL_S`, so stopping never waits for ever.
+    """
+    pending = set(tasks)
+    while pending:
+        for task in pending:
+            task.cancel()
+        _, pending = await asyncio.wait(pending, timeout=RECANCEL_S)
+    for task in tasks:  # their errors are theirs: retrieved, so none goes unreported
+        if not task.cancelled():
+            task.exception()
 
 
 def now_s() -> float:

@@ -25,6 +25,7 @@ from sprayplan.vehicle.interface import (
     Setpoint,
     StatusText,
 )
+from sprayplan.vehicle.waits import bounded
 
 #: Telemetry rates (Hz) asked of an autopilot that streams nothing until asked (ArduPilot);
 #: the local position feeds the cross-track monitor.
@@ -54,7 +55,7 @@ async def _acked(call: Awaitable[T], deadline_s: float = COMMAND_DEADLINE_S) -> 
     a thread per call, and a flight must not wait on one for ever (its wind-down least
     of all)."""
     try:
-        return await asyncio.wait_for(call, deadline_s)
+        return await bounded(call, deadline_s)
     except TimeoutError as exc:
         raise CommandTimeoutError(f"no answer from MAVSDK within {deadline_s:g} s") from exc
     except Exception as exc:

@@ -69,7 +69,7 @@ from sprayplan.vehicle.preflight import check_vehicle, prepare_vehicle
 from sprayplan.vehicle.refly import Refly, Warp, plan_refly, warped_setpoint
 from sprayplan.vehicle.takeover import ModeWatch, hands_over, taken_over, wait_handed_over
 from sprayplan.vehicle.tracking import TrackingMonitor, cross_track_m
-from sprayplan.vehicle.waits import until_climbed, until_disarmed, within
+from sprayplan.vehicle.waits import bounded, until_climbed, until_disarmed, within
 
 #: A progress line every this many setpoints.
 PROGRESS_EVERY = 10
@@ -493,7 +493,7 @@ class _Run:
             if end in ("land", "rtl") and not problems:
                 timeout_s = self._disarm_timeout_s
                 try:
-                    await asyncio.wait_for(until_disarmed(vehicle), timeout_s)
+                    await bounded(until_disarmed(vehicle), timeout_s)
                     log.event("disarmed")
                 except TimeoutError:
                     problems.append(f"disarm (not seen within {timeout_s:.0f} s)")

@@ -28,7 +28,7 @@ from sprayplan.vehicle.acks import until_acked
 from sprayplan.vehicle.interface import FIX_3D, RTK_FIXED, SPRAYPLAN_SYSID, Vehicle, first
 from sprayplan.vehicle.log import FlightLog
 from sprayplan.vehicle.spray_output import DEFAULT_PWM, SprayWiring
-from sprayplan.vehicle.waits import until_healthy, within
+from sprayplan.vehicle.waits import bounded, until_healthy, within
 
 HEALTH_CHECKS = (
     ("is_gyrometer_calibration_ok", "gyroscope"),
@@ -71,7 +71,7 @@ async def report_health(
                     return
 
     try:
-        await asyncio.wait_for(watch(), timeout_s)
+        await bounded(watch(), timeout_s)
     except TimeoutError as exc:
         missing = [label for attr, label in HEALTH_CHECKS if not shown.get(attr)]
         raise VehicleError(

@@ -13,13 +13,12 @@ A landing or a return is waited for until the vehicle disarms; the flight exits 
 
 from __future__ import annotations
 
-import asyncio
 from dataclasses import dataclass
 
 from sprayplan.errors import VehicleError
 from sprayplan.vehicle.interface import Vehicle
 from sprayplan.vehicle.log import FlightLog
-from sprayplan.vehicle.waits import until_disarmed
+from sprayplan.vehicle.waits import bounded, until_disarmed
 
 #: Modes that come down by themselves (MAVSDK's names).
 COMING_DOWN = frozenset({"LAND", "RETURN_TO_LAUNCH"})
@@ -77,7 +76,7 @@ async def wait_handed_over(vehicle: Vehicle, mode: str, log: FlightLog, timeout_
     if mode not in COMING_DOWN:
         return
     try:
-        await asyncio.wait_for(until_disarmed(vehicle), timeout_s)
+        await bounded(until_disarmed(vehicle), timeout_s)
         log.event("disarmed")
     except TimeoutError:
         log.event("end_failed", command="disarm", why="timeout")

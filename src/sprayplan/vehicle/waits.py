@@ -12,10 +12,23 @@ from sprayplan.vehicle.interface import Vehicle
 T = TypeVar("T")
 
 
+async def bounded(waiting: Awaitable[T], seconds: float) -> T:
+    """``await waiting``, or TimeoutError after ``seconds``.
+
+    Not ``asyncio.wait_for``: on Python 3.11 it returns the result, and drops the
+    cancellation, when its task is cancelled just as ``waiting`` completes; a flight task
+    that cannot be stopped then hangs the wind-down (seen on ArduCopter SITL: the spray
+    sender, cancelled at the abort just as its spray-off was acknowledged, waited for ever
+    for its next command while the vehicle hovered).
+    """
+    async with asyncio.timeout(seconds):
+        return await waiting
+
+
 async def within(seconds: float, what: str, waiting: Awaitable[T]) -> T:
     """``waiting``, or a VehicleError saying ``no {what} within {seconds} s``."""
     try:
-        return await asyncio.wait_for(waiting, seconds)
+        return await bounded(waiting, seconds)
     except TimeoutError as exc:
         raise VehicleError(f"no {what} within {seconds:g} s") from exc
 

@@ -1,0 +1,75 @@
+"""The flight log keeps what happened even when the process is killed before the end."""
+
+import json
+import sys
+from pathlib import Path
+
+from sprayplan.vehicle.log import FlightLog
+
+
+def test_events_are_journalled_as_they_happen_and_finished_atomically(tmp_path: Path) -> None:
+    t = [0.0]
+    log = FlightLog(tmp_path / "flight", clock=lambda: t[0])
+    log.event("arm")
+    t[0] = 1.5
+    log.event("spray", fraction=1.0, value=2000.0)
+    log.row([1.5, 0.0, 0.0, -3.0, 0.0, 0.0, 0.0, 1, "OFFBOARD", 90.0])
+    # killed here: the journal already holds both events, in order, one JSON line each
+    journal = (tmp_path / "flight" / "events.jsonl.part").read_text().splitlines()
+    assert [json.loads(line)["event"] for line in journal] == ["arm", "spray"]
+    assert json.loads(journal[1]) == {
+        "t_s": 1.5,
+        "event": "spray",
+        "fraction": 1.0,
+        "value": 2000.0,
+    }
+    log.finish()
+    names = sorted(p.name for p in (tmp_path / "flight").iterdir())
+    assert names == ["events.json", "telemetry.csv"]
+    events = json.loads((tmp_path / "flight" / "events.json").read_text())
+    assert [e["event"] for e in events] == ["arm", "spray"]
+
+
+def test_stopping_a_task_that_lost_its_cancellation_does_not_wait_for_ever() -> None:
+    """Python 3.11's ``asyncio.wait_for`` drops a cancellation that arrives as its call
+    completes: the task goes on, and must be cancelled again."""
+    import asyncio
+
+    from sprayplan.vehicle.log import stopped
+    from sprayplan.vehicle.waits import bounded
+
+    async def sender(acked: asyncio.Future[int], after: list[str]) -> None:
+        await asyncio.wait_for(acked, 10.0)  # the 3.11 behaviour under test
+        after.append("went on")
+        await asyncio.Event().wait()  # the next command, which never comes
+
+    async def scene() -> list[str]:
+        acked: asyncio.Future[int] = asyncio.get_running_loop().create_future()
+        after: list[str] = []
+        task = asyncio.create_task(sender(acked, after))
+        await asyncio.sleep(0)
+        acked.set_result(1)  # the ack and the cancellation in the same loop turn
+        await bounded(stopped(task), 5.0)
+        assert task.cancelled()
+        return after
+
+    after = asyncio.run(scene())
+    if sys.version_info < (3, 12):
+        assert after == ["went on"]  # the cancellation was lost once, and stopped anyway
+
+
+def test_bounded_keeps_a_cancellation_that_arrives_as_its_call_completes() -> None:
+    import asyncio
+
+    from sprayplan.vehicle.waits import bounded
+
+    async def scene() -> None:
+        acked: asyncio.Future[int] = asyncio.get_running_loop().create_future()
+        task = asyncio.create_task(bounded(acked, 10.0))
+        await asyncio.sleep(0)
+        acked.set_result(1)
+        task.cancel()
+        await asyncio.wait({task})
+        assert task.cancelled()
+
+    asyncio.run(scene())
