@@ -54,7 +54,7 @@ def spray_cross_track(sitl: Sitl, plan: Any) -> tuple[float, float]:
     strips = shapely.union_all(
         [
             LineString([leg.start_m, leg.end_m]) if leg.length_m > 0 else Point(leg.start_m)
-            for leg in plan.route.legs
+            for leg in plan.coverage.route.legs
             if leg.kind == "SPRAY"
         ]
     )

@@ -20,7 +20,12 @@ from sprayplan.pipeline import Plan, plan_mission
 from tests.sitl.harness import REPO, Sitl
 
 MISSIONS = REPO / "missions"
-#: The speed-up the flights run at (``scripts/sitl_speedup.py`` measured it against 1x).
+#: The speed-up the flights run at. ``scripts/sitl_speedup.py`` flew the nospray mission
+#: at 1x, 10x and 20x: offboard, the spray cross-track max/p95 was 0.757/0.521 m at 1x,
+#: 0.744/0.522 at 10x, 0.788/0.527 at 20x (coverage 1.0 each, one re-flight fewer at 10x
+#: and 20x); in mission mode, flight time 334.0 s at 1x and 334.1 s at 10x, cross-track
+#: 0.52/0.24 and 0.55/0.24 m. 20x matched as well, but 10x leaves the timing tests headroom
+#: when the SITL shares the two cores with the rest of the suite.
 SPEEDUP = float(os.environ.get("SPRAYPLAN_SITL_SPEEDUP", "10"))
 
 

@@ -18,6 +18,7 @@ simulator.
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import select
 import shutil
@@ -104,12 +105,14 @@ class Recorder(threading.Thread):
         deadline = time.monotonic() + timeout_s
         while True:
             try:
-                self.conn = mavutil.mavlink_connection(
-                    f"tcp:127.0.0.1:{self.port}",
-                    source_system=RECORDER_SYSID,
-                    source_component=1,
-                    dialect="ardupilotmega",
-                )
+                # pymavlink prints each refused attempt while the SITL boots
+                with contextlib.redirect_stdout(io.StringIO()):
+                    self.conn = mavutil.mavlink_connection(
+                        f"tcp:127.0.0.1:{self.port}",
+                        source_system=RECORDER_SYSID,
+                        source_component=1,
+                        dialect="ardupilotmega",
+                    )
                 break
             except OSError:
                 if time.monotonic() > deadline:
@@ -262,7 +265,7 @@ class Sitl:
             )
         try:
             self.recorder.connect()
-            wall_s = 120.0 / self.speedup + 30.0
+            wall_s = 300.0 / self.speedup + 30.0  # at 1x the EKF may take minutes to use the GPS
             self.recorder.wait_for("pre-arm checks passed", lambda r: r.prearm_ok, wall_s)
         except BaseException:
             self.__exit__()

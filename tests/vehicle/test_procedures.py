@@ -559,30 +559,25 @@ def test_a_mission_left_for_another_mode_is_left_alone(tmp_path: Path) -> None:
     assert kinds(events)[-1] == "handed_over"
 
 
-def test_px4s_failsafe_hold_after_a_lost_link_still_ends_as_planned(tmp_path: Path) -> None:
-    """PX4's offboard-loss failsafe holds and waits: once the link is back, sprayplan
-    lands it as the flight's end says."""
-    spec, _, _ = _planned()
-    at = _mid_leg(4)
-    hold = (at + 1.0, "HOLD", "Failsafe: offboard signal lost, holding")
-    vehicle = FakeVehicle(spec, outage_s=(at, at + 6.0), failsafe=hold)
-    events, error = fly(tmp_path, vehicle)
-    assert isinstance(error, VehicleError) and error.result == "LINK_LOST"
-    assert "handed_over" not in kinds(events)
-    assert kinds(events)[-2:] == ["end_land", "disarmed"]
-
-
-def test_a_failsafe_landing_during_a_link_outage_is_left_to_the_autopilot(
-    tmp_path: Path,
+@pytest.mark.parametrize(
+    ("failsafe", "text"),
+    [("HOLD", "Failsafe: offboard signal lost, holding"), ("LAND", "GCS Failsafe")],
+)
+def test_after_a_lost_link_a_failsafe_landing_is_left_alone_and_a_hold_is_ended_as_planned(
+    tmp_path: Path, failsafe: str, text: str
 ) -> None:
-    """ArduPilot's GCS failsafe lands while the link is down: once it is back, sprayplan
-    turns the spray off and leaves the landing alone (it does not send its own)."""
+    """During the outage the autopilot's failsafe takes the vehicle. PX4's offboard-loss
+    hold waits: once the link is back sprayplan lands it as the flight's end says.
+    ArduPilot's GCS failsafe lands: sprayplan turns the spray off and sends nothing else."""
     spec, _, _ = _planned()
     at = _mid_leg(4)
-    land = (at + 3.0, "LAND", "GCS Failsafe")
-    vehicle = FakeVehicle(spec, outage_s=(at, at + 6.0), failsafe=land)
+    vehicle = FakeVehicle(spec, outage_s=(at, at + 6.0), failsafe=(at + 2.0, failsafe, text))
     events, error = fly(tmp_path, vehicle)
     assert isinstance(error, VehicleError) and error.result == "LINK_LOST"
-    assert "handed_over" in kinds(events) and "end_land" not in kinds(events)
-    assert not any(name in ("land", "stop_offboard") for _, name, _ in vehicle.calls)
     assert vehicle.spray[-1][1] == off_value(spec)
+    if failsafe == "HOLD":
+        assert "handed_over" not in kinds(events)
+        assert kinds(events)[-2:] == ["end_land", "disarmed"]
+    else:
+        assert "handed_over" in kinds(events) and "end_land" not in kinds(events)
+        assert not any(name in ("land", "stop_offboard") for _, name, _ in vehicle.calls)
