@@ -293,7 +293,10 @@ class FakeVehicle:
         self.mode = "OFFBOARD"  # MAVSDK names ArduPilot's GUIDED so
 
     async def start_offboard(self) -> None:
+        """Accepted with a live setpoint stream only (PX4: >= 2 Hz over the last second)."""
         await self._command("start_offboard")
+        if sum(t > self.now() - 1.0 for t, _ in self.setpoints) < 2:
+            raise RuntimeError("start_offboard: COMMAND_DENIED (no setpoint stream)")
         self.mode = "OFFBOARD"
 
     async def stop_offboard(self) -> None:

@@ -394,6 +394,8 @@ def test_unacknowledged_start_commands_are_sent_again_and_refusals_explained(
     tmp_path: Path,
 ) -> None:
     spec, _, _ = _planned()
+    # the fake refuses offboard without a live stream: the switch re-sent after a lost
+    # acknowledgement must find the setpoints still coming
     vehicle = FakeVehicle(spec, lose={"arm": 1, "takeoff": 1, "start_offboard": 2})
     events, error = fly(tmp_path / "lossy", vehicle)
     assert error is None

@@ -144,7 +144,13 @@ async def fly_offboard(
         for _ in range(PRE_STREAM):
             await vehicle.set_setpoint(run.last)
             await asyncio.sleep(0.05 / clock_speedup)
-        await explained("offboard mode", vehicle.start_offboard, run.seen, log)
+        # and during it: a switch command lost and re-sent by MAVSDK a second later must
+        # still find a live stream (PX4 refuses offboard without one over the last second)
+        switching = asyncio.create_task(_stream_hold(vehicle, run.last, spec, clock_speedup))
+        try:
+            await explained("offboard mode", vehicle.start_offboard, run.seen, log)
+        finally:
+            await stopped(switching)
         run.offboard = True
         log.event("offboard_start")
         await run.follow(k, progress)
