@@ -30,7 +30,6 @@ from typing import Any
 
 import numpy as np
 import shapely
-from shapely.geometry import LineString, Point
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -40,6 +39,7 @@ from tests.sitl.flights import fly, planned, scored  # noqa: E402
 from tests.sitl.harness import Sitl, binary  # noqa: E402
 
 from sprayplan.files import write_json_atomic  # noqa: E402
+from sprayplan.flight.asflown import spray_leg_lines  # noqa: E402
 
 FIGURES = ("flight_time_s", "coverage", "spray_xtrack_max_m", "spray_xtrack_p95_m", "reflights")
 
@@ -51,13 +51,7 @@ def spray_cross_track(sitl: Sitl, plan: Any) -> tuple[float, float]:
     on = truth[:, 7] > 0
     if not on.any():
         return 0.0, 0.0
-    strips = shapely.union_all(
-        [
-            LineString([leg.start_m, leg.end_m]) if leg.length_m > 0 else Point(leg.start_m)
-            for leg in plan.coverage.route.legs
-            if leg.kind == "SPRAY"
-        ]
-    )
+    strips = shapely.union_all(spray_leg_lines(plan.coverage))
     d = shapely.distance(shapely.points(truth[on][:, [2, 1]]), strips)
     return float(np.max(d)), float(np.percentile(d, 95))
 

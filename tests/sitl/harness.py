@@ -37,6 +37,7 @@ import numpy as np
 
 from sprayplan.mission import MissionSpec
 from sprayplan.vehicle.sim.config import speedup_params
+from sprayplan.vehicle.spray_output import DEFAULT_PWM
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
@@ -198,7 +199,7 @@ class Recorder(threading.Thread):
         down = -np.interp(t, state[:, 0], state[:, 1])
         vn, ve, vd = (np.interp(t, state[:, 0], state[:, k]) for k in (2, 3, 4))
         pwm = self.servo_pwm(servo)
-        low, high = 1000.0, 2000.0
+        low, high = DEFAULT_PWM  # SERVO9_MIN and _MAX of missions/ardupilot-sprayer.parm
         # the output held until the next sample, seen on the ground latency_s later
         k = np.searchsorted(pwm[:, 0], t - latency_s, side="right") - 1
         value = np.where(k >= 0, pwm[np.clip(k, 0, None), 1], low)

@@ -37,6 +37,15 @@ def _runs(mask: BoolArray) -> list[tuple[int, int]]:
     return list(zip(edges[0::2], edges[1::2], strict=True))
 
 
+def spray_leg_lines(plan: CoveragePlan) -> list[LineString | Point]:
+    """The plan's spray legs as straight lines (a point for a pulse on one spot)."""
+    return [
+        LineString([leg.start_m, leg.end_m]) if leg.length_m > 0 else Point(leg.start_m)
+        for leg in plan.route.legs
+        if leg.kind == "SPRAY"
+    ]
+
+
 def score(
     plan: CoveragePlan, path: FlightPath, schedule: FlightSchedule, truth: FloatArray
 ) -> dict[str, Any]:
@@ -63,15 +72,7 @@ def score(
         else 0.0
     )
     near = v.corridor_half_width_m * 2 + v.tracking_tolerance_m
-    spray_legs = shapely.union_all(
-        [
-            (
-                LineString([leg.start_m, leg.end_m]) if leg.length_m > 0 else Point(leg.start_m)
-            ).buffer(near)
-            for leg in plan.route.legs
-            if leg.kind == "SPRAY"
-        ]
-    )
+    spray_legs = shapely.union_all([leg.buffer(near) for leg in spray_leg_lines(plan)])
     dt = np.diff(truth[:, 0], append=truth[-1, 0])
     away = on & ~shapely.contains_xy(spray_legs, xy[:, 0], xy[:, 1])
     moving = np.flatnonzero(np.hypot(truth[:, 4], truth[:, 5]) > 0.1)

@@ -27,7 +27,6 @@ class DaemonCallExecutor(concurrent.futures.ThreadPoolExecutor):
 
     def __init__(self, name: str = "blocking-call") -> None:
         super().__init__(max_workers=1, thread_name_prefix=name)
-        self._name = name
         self._closed = False
 
     def submit(
@@ -47,7 +46,7 @@ class DaemonCallExecutor(concurrent.futures.ThreadPoolExecutor):
             else:
                 future.set_result(result)
 
-        threading.Thread(target=run, name=self._name, daemon=True).start()
+        threading.Thread(target=run, name=self._thread_name_prefix, daemon=True).start()
         return future
 
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:  # noqa: ARG002
