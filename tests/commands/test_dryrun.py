@@ -103,9 +103,14 @@ def test_twenty_percent_packet_loss_each_way_flies_to_the_end_and_logs_late_spra
     tmp_path: Path,
 ) -> None:
     """The stream and the telemetry ride out the loss; lost spray commands are re-sent by
-    MAVSDK, late, and the log says by how much (the as-flown report shows the cost)."""
+    MAVSDK, late, and the log says by how much (the as-flown report shows the cost).
+
+    At 4x, not 8x: MAVSDK re-sends a lost command after 0.5 s of wall time, which at 8x is
+    4 s of the vehicle's, and three lost take-off commands in a row outlast the autopilot's
+    10 s disarm-before-take-off (a dry-run artefact no vehicle flying at 1x has)."""
     out = tmp_path / "run"
-    result = dry_run(out, "--mode", "offboard", "--faults", "loss_rx=0.2,loss_tx=0.2")
+    faults = ("--faults", "loss_rx=0.2,loss_tx=0.2")
+    result = dry_run(out, "--mode", "offboard", *faults, "--speedup", "4")
     assert result["flight_time_s"] == pytest.approx(result["planned_flight_time_s"], rel=0.1)
     assert result["max_cross_track_m"] <= 0.3
     events = json.loads((out / "flight" / "events.json").read_text())

@@ -162,10 +162,8 @@ async def fly_offboard(
         log.event("aborted", why=str(exc) or type(exc).__name__)
         raise VehicleError.wrapping("flight aborted", exc) from exc
     finally:
-        if sender is not None:
-            await stopped(sender)
         try:
-            await run.wind_down(raise_problems=flown)
+            await run.wind_down(raise_problems=flown, sender=sender)
         finally:
             await stopped(*watchers)
 
@@ -437,17 +435,23 @@ class _Run:
         )
         return refly
 
-    async def wind_down(self, raise_problems: bool) -> None:
+    async def wind_down(self, raise_problems: bool, sender: asyncio.Task[None] | None) -> None:
         """Spray off first, then leave offboard and land, return or hold (see the module
         docstring). ``raise_problems``: a command the vehicle never confirmed fails the
-        flight (otherwise it is only logged, under the exception already raised)."""
+        flight (otherwise it is only logged, under the exception already raised).
+        ``sender``: the spray sender's task, stopped here once the hold stream runs."""
         vehicle, spec, log = self.vehicle, self.spec, self.log
-        # the stream goes on (a hold where it was) until offboard is left
+        # the stream goes on (a hold where it was) until offboard is left, from the first
+        # moment: stopping the spray sender may take a while (a command in flight), and a
+        # gap longer than the autopilot's offboard-loss time (1 s on PX4; 0.125 s of wall
+        # time in an 8x dry run) hands the vehicle to its failsafe
         keepalive = (
             asyncio.create_task(_stream_hold(vehicle, self.last, spec, self.speedup))
             if self.offboard and self.last is not None and self.mode.left_for is None
             else None
         )
+        if sender is not None:
+            await stopped(sender)
         # spray off first, whatever happened; even when it is believed off: a lost ack
         # must not leave it on, and a lost link must not either, so it is repeated until
         # acknowledged (the link is back). Not when the spray output was never checked:
