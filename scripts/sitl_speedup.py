@@ -7,7 +7,8 @@ Usage: scripts/sitl_speedup.py [--mission FILE] [--mode offboard|mission]
 Each run boots a wiped ArduCopter SITL (``SPRAYPLAN_ARDUCOPTER``, as the tests do), flies
 ``sprayplan fly`` at that speed-up and scores the flight from the SITL's own recorder
 (``tests/sitl/harness.py``): exit code, flight time in vehicle seconds, as-flown coverage,
-the cross-track error while spraying (distance of the true position to its strip, max and
+the cross-track error while spraying (distance of the true position from the planned
+trajectory, max and
 p95), tracking losses and re-flights. A table goes to stdout (medians over the runs, and
 each figure's ratio to the 1x run or, without one, to the slowest speed-up measured), and
 every run to JSON. Speed-ups at which the figures match the slowest one are safe for
@@ -28,32 +29,16 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import shapely
-
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "src"))
 
-from tests.sitl.flights import fly, planned, scored  # noqa: E402
+from tests.sitl.flights import fly, planned, scored, spray_cross_track  # noqa: E402
 from tests.sitl.harness import Sitl, binary  # noqa: E402
 
 from sprayplan.files import write_json_atomic  # noqa: E402
-from sprayplan.flight.asflown import spray_leg_lines  # noqa: E402
 
 FIGURES = ("flight_time_s", "coverage", "spray_xtrack_max_m", "spray_xtrack_p95_m", "reflights")
-
-
-def spray_cross_track(sitl: Sitl, plan: Any) -> tuple[float, float]:
-    """Max and p95 distance (m) of the true position to the nearest strip, spray on."""
-    servo = plan.spec.spray.output_for("ardupilot")
-    truth = sitl.recorder.truth(plan.spec, servo, plan.spec.spray.latency_s)
-    on = truth[:, 7] > 0
-    if not on.any():
-        return 0.0, 0.0
-    strips = shapely.union_all(spray_leg_lines(plan.coverage))
-    d = shapely.distance(shapely.points(truth[on][:, [2, 1]]), strips)
-    return float(np.max(d)), float(np.percentile(d, 95))
 
 
 def one_run(mission: Path, mode: str, speedup: float, instance: int) -> dict[str, Any]:

@@ -72,9 +72,20 @@ def test_dry_run_offboard_covers_the_target_and_keeps_out_of_no_spray(
     assert events.index("arm") < events.index("offboard_start") < events.index("stream_done")
     assert "disarmed" in events
     rows = (out / "flight" / "telemetry.csv").read_text().splitlines()
-    assert rows[0].endswith("armed,mode,battery")
+    header = rows[0].split(",")
+    assert header[7:10] == ["armed", "mode", "battery"]
     mode = "OFFBOARD"  # MAVSDK names ArduPilot's GUIDED so too
     assert any(r.split(",")[7:9] == ["1", mode] for r in rows[1:])
+    # once armed (the offset is measured before), the global position in the mission frame
+    # agrees with the local one moved by the frame offset followed (the simulator's two
+    # frames differ by home only)
+    table = [dict(zip(header, r.split(","), strict=True)) for r in rows[1:]]
+    table = [r for r in table if r["armed"] == "1"]
+    both = [r for r in table if r["global_north_m"] and r["offset_north_m"]]
+    assert len(both) > 0.8 * len(table)
+    for r in both[:: max(1, len(both) // 50)]:
+        moved = float(r["north_m"]) + float(r["offset_north_m"])
+        assert abs(moved - float(r["global_north_m"])) < 0.5
     # the mission files are for the autopilot flown, not the one the mission file names
     assert firmware_type(out) == {"px4": 12, "ardupilot": 3}[flavor]
 

@@ -151,3 +151,24 @@ def test_a_coverage_gap_is_refused_saying_where() -> None:
     figures = footprint_figures(spec, plan.sprayable, broken.trajectory, spray_intervals(broken))
     with pytest.raises(PlanningError, match=r"covers only 0\.\d+ of the target .* near \["):
         check_footprint(figures)
+
+
+def test_the_nose_stays_on_the_strip_axis_and_turns_within_the_yaw_rate_limit(
+    demo: tuple[MissionSpec, FlightPath, FlightSchedule],
+) -> None:
+    """No swing at the strip ends: one heading through every spray leg (along its line,
+    either way), and nowhere a yaw rate over ``max_yaw_rate_deg_s``."""
+    spec, _, sched = demo
+    yaw = np.unwrap(np.radians(sched.yaw_deg))
+    rate = np.degrees(np.abs(np.diff(yaw)) / np.diff(sched.t_s))
+    assert rate.max() <= spec.vehicle.max_yaw_rate_deg_s * (1 + 1e-6)
+    for a, b in sched.spray_intervals_s:
+        inside = (sched.t_s >= a) & (sched.t_s <= b)
+        pos = sched.position_ned_m[inside, :2]
+        if len(pos) < 2 or np.hypot(*(pos[-1] - pos[0])) < 1.0:
+            continue
+        axis = np.degrees(np.arctan2(*(pos[-1] - pos[0])[::-1]))
+        off_axis = (sched.yaw_deg[inside] - axis + 90.0) % 180.0 - 90.0
+        # strips bend round obstacles; the heading is their mean line's
+        assert np.ptp(np.degrees(yaw[inside])) < 1e-6
+        assert np.all(np.abs(off_axis) < 15.0)

@@ -174,3 +174,26 @@ def test_fixed_sweep_bearing_is_honoured() -> None:
                 longest = steps[np.argmax(np.hypot(*steps.T))]
                 assert abs(longest[0]) <= 1e-9 * np.hypot(*longest)
     assert_plan_guarantees(plan)
+
+
+def test_every_strip_is_entered_straight_along_its_line_after_a_free_lead_in() -> None:
+    """The leg before each strip runs along the strip's own line, up to ``lead_in_m`` long,
+    inside the transit space (so the turn onto the strip is behind the vehicle when the
+    spray starts); most strips of the demo get the whole lead-in."""
+    plan = plan_coverage(TEMPLATE)
+    legs = plan.route.legs
+    graph_space = plan.targets.transit_space
+    lead = TEMPLATE.planning.lead_in_m
+    full = entered = 0
+    for k, leg in enumerate(legs):
+        if leg.kind != "SPRAY" or k == 0 or legs[k - 1].kind != "TRANSIT" or leg.length_m == 0:
+            continue
+        entered += 1
+        before = legs[k - 1]
+        u = (leg.end_m - leg.start_m) / leg.length_m
+        d = before.end_m - before.start_m
+        if before.length_m <= lead + 1e-9 and abs(u[0] * d[1] - u[1] * d[0]) < 1e-9:
+            assert float(np.dot(u, d)) > 0
+            assert graph_space.buffer(1e-6).covers(LineString([before.start_m, before.end_m]))
+            full += before.length_m >= lead - 1e-9
+    assert entered > 10 and full >= 0.8 * entered

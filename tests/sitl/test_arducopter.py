@@ -28,6 +28,7 @@ from tests.sitl.flights import (
     MISSIONS,
     SPEEDUP,
     assert_flown_as_planned,
+    assert_tracked_offboard,
     finish,
     fly,
     planned,
@@ -144,7 +145,9 @@ def test_a_moved_waypoint_or_a_lost_spray_item_is_a_difference(sitl_for: SitlFor
 def test_the_nospray_mission_flies_as_planned(sitl_for: SitlFor, tmp_path: Path, mode: str) -> None:
     sitl = sitl_for(NOSPRAY, mode)
     flight = fly(sitl, NOSPRAY, mode, tmp_path / "out")
-    assert_flown_as_planned(sitl, planned(NOSPRAY, mode), flight)
+    result = assert_flown_as_planned(sitl, planned(NOSPRAY, mode), flight)
+    if mode == "offboard":
+        assert_tracked_offboard(sitl, planned(NOSPRAY, mode), flight, result)
 
 
 def test_the_demo_mission_flies_as_planned_in_mission_mode(
@@ -156,11 +159,11 @@ def test_the_demo_mission_flies_as_planned_in_mission_mode(
     assert "leg_done" in flight.kinds()
 
 
-@pytest.mark.xfail(reason="offboard tracking on ArduPilot's controller: issue 14", strict=False)
 def test_the_demo_mission_flies_as_planned_offboard(sitl_for: SitlFor, tmp_path: Path) -> None:
     sitl = sitl_for(DEMO, "offboard")
     flight = fly(sitl, DEMO, "offboard", tmp_path / "out")
-    assert_flown_as_planned(sitl, planned(DEMO, "offboard"), flight)
+    result = assert_flown_as_planned(sitl, planned(DEMO, "offboard"), flight)
+    assert_tracked_offboard(sitl, planned(DEMO, "offboard"), flight, result)
 
 
 # --- interruptions and failures ----------------------------------------------------------

@@ -315,3 +315,20 @@ def test_corridor_qp_is_the_optimum_of_the_full_problem() -> None:
     # 8: no descent direction left at machine precision (it is at the optimum)
     assert best.status in (0, 8) and np.abs(a_eq @ best.x - b_eq).max() < 1e-6
     assert traj.snap_cost() == pytest.approx(best.fun, rel=1e-6)
+
+
+def test_the_jerk_limit_holds_exactly_and_slows_only_where_needed() -> None:
+    """A lawnmower with short strips: the exact maximum jerk is within the limit, and the
+    flight gets longer than without it, but by less than a uniform scaling would make it."""
+    w = np.array([[0.0, 0.0], [30.0, 0.0], [30.0, 4.8], [26.0, 4.8], [26.0, 9.6], [60.0, 9.6]])
+    free, _ = min_snap(w, max_speed_m_s=8.0, max_accel_m_s2=2.5, corridor_half_width_m=0.3)
+    free_jerk = free.max_norm_overall(3)
+    limit = 0.5 * free_jerk
+    traj, report = min_snap(
+        w, max_speed_m_s=8.0, max_accel_m_s2=2.5, corridor_half_width_m=0.3, max_jerk_m_s3=limit
+    )
+    assert report.max_jerk_m_s3 <= limit * (1 + 1e-6)
+    assert traj.max_norm_overall(3) == pytest.approx(report.max_jerk_m_s3)
+    assert report.worst_corridor_margin_m >= 0.0
+    uniform_s = free.duration_s * (free_jerk / limit) ** (1 / 3)
+    assert free.duration_s < traj.duration_s <= uniform_s * (1 + 1e-6)

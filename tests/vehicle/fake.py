@@ -96,6 +96,7 @@ class FakeVehicle:
     #: (start, end) loop times with no traffic either way
     outage_s: tuple[float, float] | None = None
     odometry_hz: float = 10.0
+    _fix: tuple[float, float, float] | None = None  # the latest local position: t, n, e
     #: (loop time, mode, STATUSTEXT): the autopilot switches mode by itself then (a
     #: failsafe, a pilot), and lands in LAND
     failsafe: tuple[float, str, str] | None = None
@@ -169,14 +170,17 @@ class FakeVehicle:
     async def odometry(self) -> AsyncIterator[Odometry]:
         async for _ in self._every(self.odometry_hz):
             n, e = self.position_ne()
+            self._fix = (self.now(), float(n), float(e))
             v = self.setpoints[-1][1].velocity_ned_m_s if self.setpoints else (0.0, 0.0, 0.0)
-            yield Odometry(float(n), float(e), -self.altitude_m, *v)
+            yield Odometry(float(n), float(e), -self.altitude_m, *v, time_boot_s=self._fix[0])
 
     async def global_positions(self) -> AsyncIterator[GlobalPosition]:
-        async for _ in self._every(5.0):
-            n, e = self.position_ne()
+        """The latest local position's, on its stamp (as an autopilot sends both from one
+        estimate), at the same rate (sprayplan asks for both at 10 Hz)."""
+        async for _ in self._every(self.odometry_hz):
+            t, n, e = self._fix if self._fix is not None else (self.now(), *self.position_ne())
             lon, lat = self.spec.frame.to_geodetic([[e, n]])[0]
-            yield GlobalPosition(float(lat), float(lon), self.altitude_m)
+            yield GlobalPosition(float(lat), float(lon), self.altitude_m, time_boot_s=t)
 
     async def armed(self) -> AsyncIterator[bool]:
         async for _ in self._every(5.0):

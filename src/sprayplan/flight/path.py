@@ -54,6 +54,7 @@ def plan_flight_path(plan: CoveragePlan) -> FlightPath:
         "corridors_m": corridors,
         "max_speed_m_s": v.max_speed_m_s,
         "max_accel_m_s2": v.max_accel_m_s2,
+        "max_jerk_m_s3": v.max_jerk_m_s3,
         "leg_speed_m_s": speed,
     }
     t0 = time.perf_counter()
@@ -94,6 +95,8 @@ def check_flight_path(plan: CoveragePlan, path: FlightPath) -> None:
         problems.append(f"reaches {r.max_speed_m_s:.3f} m/s over the {v.max_speed_m_s} m/s limit")
     if r.max_accel_m_s2 > v.max_accel_m_s2 * (1 + 1e-6):
         problems.append(f"reaches {r.max_accel_m_s2:.3f} m/s^2 over the {v.max_accel_m_s2} limit")
+    if r.max_jerk_m_s3 > v.max_jerk_m_s3 * (1 + 1e-6):
+        problems.append(f"reaches {r.max_jerk_m_s3:.3f} m/s^3 over the {v.max_jerk_m_s3} limit")
     if r.waypoint_error_m > 1e-6:
         problems.append(f"misses a waypoint by {r.waypoint_error_m:.3g} m")
     if problems:

@@ -147,26 +147,62 @@ def build_schedule(spec: MissionSpec, path: FlightPath) -> FlightSchedule:
         xy = traj.evaluate(tt, r)
         out[~climb, 0], out[~climb, 1] = xy[:, 1], xy[:, 0]
     pos[~climb, 2] = -alt
-    yaw = _yaw_deg(vel)
     intervals = spray_intervals(path) + t_to
+    yaw = _yaw_deg(t, pos, vel, intervals, v.max_yaw_rate_deg_s)
     lead = spec.spray.latency_s
     commands, fraction = _spray_commands(spec, path, t, intervals, lead, t_to)
     return FlightSchedule(t, pos, vel, acc, yaw, fraction, commands, t_to, intervals)
 
 
-def _yaw_deg(vel: FloatArray) -> FloatArray:
-    """Heading along the track (0 north, 90 east), held through slow parts."""
-    speed = np.hypot(vel[:, 0], vel[:, 1])
-    yaw = np.degrees(np.arctan2(vel[:, 1], vel[:, 0]))
-    moving = speed >= YAW_MIN_SPEED_M_S
-    if not moving.any():
-        return np.zeros(len(vel))
-    idx = np.where(moving, np.arange(len(vel)), 0)
-    np.maximum.accumulate(idx, out=idx)
-    first = int(np.argmax(moving))
-    held = yaw[idx]
-    held[:first] = yaw[first]
-    return np.asarray(held)
+def _yaw_deg(
+    t: FloatArray, pos: FloatArray, vel: FloatArray, intervals: FloatArray, max_rate_deg_s: float
+) -> FloatArray:
+    """The nose along the strips, turned only between pieces, within ``max_rate_deg_s``.
+
+    A heading along the track swings the nose through 180 degrees at every strip end (about
+    200 deg/s at the turns of a lawnmower), which a real autopilot slews at its own rate
+    (ArduCopter's ATC_SLEW_YAW, 60 deg/s) while its position controller, sharing the motors,
+    falls off the track. The footprint is a disc, so the heading does not change what is
+    sprayed: the nose is kept on the strip axis (either way along it, whichever is nearer
+    the heading already held), so a piece is flown at one heading, and the turn to the next
+    piece's axis is a constant-rate ramp over the transit between them (widened into the
+    strips' ends only where the transit is too short at the rate limit).
+    """
+    headings: list[tuple[float, float, float]] = []  # (start, end, heading) per strip
+    for a, b in intervals:
+        ia, ib = np.searchsorted(t, [a, b])
+        ib = min(int(ib), len(t) - 1)
+        d = pos[ib, :2] - pos[min(int(ia), ib), :2]
+        if np.hypot(*d) >= 1.0:  # a pulse on one spot has no axis
+            headings.append((float(a), float(b), math.degrees(math.atan2(d[1], d[0]))))
+    if not headings:  # nothing with an axis: face the first motion, and keep that
+        speed = np.hypot(vel[:, 0], vel[:, 1])
+        moving = np.flatnonzero(speed >= YAW_MIN_SPEED_M_S)
+        first = math.degrees(math.atan2(vel[moving[0], 1], vel[moving[0], 0])) if len(moving) else 0
+        return np.full(len(t), first)
+    knots_t: list[float] = []
+    knots_yaw: list[float] = []
+    held = headings[0][2]
+    for a, b, h in headings:
+        # the strip axis, pointing whichever way is nearer the heading held
+        turn = (h - held + 90.0) % 180.0 - 90.0
+        target = held + turn
+        if knots_t and abs(turn) > 1e-9:
+            gap_start, gap_end = knots_t[-1], a
+            need = abs(turn) / max_rate_deg_s
+            if gap_end - gap_start < need:
+                middle = 0.5 * (gap_start + gap_end)
+                gap_start = max(middle - need / 2, knots_t[-2] if len(knots_t) > 1 else -math.inf)
+                gap_end = gap_start + need
+                knots_t[-1] = min(knots_t[-1], gap_start)
+            knots_t += [gap_start, gap_end]
+            knots_yaw += [held, target]
+        knots_t += [a, b]
+        knots_yaw += [target, target]
+        held = target
+    order = np.maximum.accumulate(np.asarray(knots_t))  # overlapping ramps: keep it monotone
+    yaw = np.interp(t, order, np.asarray(knots_yaw))
+    return np.asarray((yaw + 180.0) % 360.0 - 180.0)
 
 
 def _spray_commands(

@@ -84,6 +84,20 @@ class VehicleSpec:
     max_accel_m_s2: Number = Field(
         default=2.5, gt=0.0, le=20.0, description="Horizontal acceleration limit."
     )
+    max_jerk_m_s3: Number = Field(
+        default=4.0,
+        gt=0.0,
+        le=100.0,
+        description="Horizontal jerk limit: a position controller shapes its target within "
+        "its own (ArduCopter PSC_JERK_XY 5, PX4 MPC_JERK_AUTO 4 m/s^3) and lags beyond it.",
+    )
+    max_yaw_rate_deg_s: Number = Field(
+        default=30.0,
+        gt=0.0,
+        le=360.0,
+        description="Yaw-rate limit of the plan (ArduCopter ATC_SLEW_YAW 60, PX4 "
+        "MPC_YAWRAUTO_MAX 45 deg/s); the nose stays along the strips of a piece.",
+    )
 
     @property
     def sweep_half_width_m(self) -> float:
@@ -171,6 +185,13 @@ class PlanningConfig:
     )
     setpoint_rate_hz: Number = Field(
         default=20.0, ge=1.0, le=100.0, description="Rate of offboard setpoints."
+    )
+    lead_in_m: Number = Field(
+        default=5.0,
+        ge=0.0,
+        le=50.0,
+        description="Straight run along each strip's line before its spray starts (where "
+        "free of obstacles), so the turn onto it is settled before spraying.",
     )
 
     @field_validator("sweep_angle_deg", mode="before")

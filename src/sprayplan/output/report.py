@@ -40,6 +40,7 @@ def trajectory_summary(path: FlightPath) -> dict[str, Any]:
         "worst_corridor_margin_m": r.worst_corridor_margin_m,
         "max_speed_m_s": r.max_speed_m_s,
         "max_accel_m_s2": r.max_accel_m_s2,
+        "max_jerk_m_s3": r.max_jerk_m_s3,
         "continuity_residual": r.continuity_residual,
         "waypoint_error_m": r.waypoint_error_m,
         "equality_residual": r.equality_residual,

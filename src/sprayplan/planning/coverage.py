@@ -168,6 +168,7 @@ def plan_coverage(
         graph,
         spec.vehicle.corridor_half_width_m,
         names,
+        spec.planning.lead_in_m,
     )
     timings["route_s"] = time.perf_counter() - t
     timings["planning_s"] = time.perf_counter() - t0

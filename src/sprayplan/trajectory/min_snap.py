@@ -114,6 +114,7 @@ class SolveReport:
     worst_corridor_margin_m: float  # exact; >= 0 means the whole curve is inside
     max_speed_m_s: float  # exact
     max_accel_m_s2: float  # exact
+    max_jerk_m_s3: float  # exact
     pieces: int
     splits: int
     time_scale: float  # the final uniform scaling applied for the limits
@@ -343,11 +344,18 @@ def _stop_trajectory(waypoints: FloatArray, durations: FloatArray) -> _Solved:
     )
 
 
-def _limit_ratio(traj: Trajectory, max_speed_m_s: float, max_accel_m_s2: float) -> float:
-    """The uniform time scale (>= 1) that brings the trajectory within both limits."""
-    top_speed = traj.max_norm_overall(1)
-    top_accel = traj.max_norm_overall(2)
-    return max(1.0, top_speed / max_speed_m_s, math.sqrt(top_accel / max_accel_m_s2))
+def _limit_ratio(
+    traj: Trajectory, max_speed_m_s: float, max_accel_m_s2: float, max_jerk_m_s3: float
+) -> float:
+    """The uniform time scale (>= 1) that brings the trajectory within the limits."""
+    ratio = max(
+        1.0,
+        traj.max_norm_overall(1) / max_speed_m_s,
+        math.sqrt(traj.max_norm_overall(2) / max_accel_m_s2),
+    )
+    if math.isfinite(max_jerk_m_s3):
+        ratio = max(ratio, (traj.max_norm_overall(3) / max_jerk_m_s3) ** (1.0 / 3.0))
+    return ratio
 
 
 def _retime(
@@ -359,15 +367,19 @@ def _retime(
     speed: FloatArray,
     max_speed_m_s: float,
     max_accel_m_s2: float,
+    max_jerk_m_s3: float,
 ) -> _Solved:
     """Stretch the legs that break a limit and shorten transits with slack, then re-solve.
 
-    Kept only while the flight, once uniformly scaled to the limits, gets shorter.
+    Kept only while the flight, once uniformly scaled to the limits, gets shorter. A leg
+    over the jerk limit (a short strip entered while braking) is stretched here, locally,
+    rather than the whole flight by the final scaling.
     """
     n_legs = int(parent.max()) + 1
+    limits = (max_speed_m_s, max_accel_m_s2, max_jerk_m_s3)
 
     def flight_time(s: _Solved) -> float:
-        return s.traj.duration_s * _limit_ratio(s.traj, max_speed_m_s, max_accel_m_s2)
+        return s.traj.duration_s * _limit_ratio(s.traj, *limits)
 
     best, best_time = solved, flight_time(solved)
     cruise_leg = speed < max_speed_m_s  # spray legs: never faster than their own speed
@@ -377,11 +389,16 @@ def _retime(
         a = np.zeros(n_legs)
         np.maximum.at(v, leg_of_piece, best.traj.max_norm(1))
         np.maximum.at(a, leg_of_piece, best.traj.max_norm(2))
+        j = np.zeros(n_legs)
+        if math.isfinite(max_jerk_m_s3):
+            np.maximum.at(j, leg_of_piece, best.traj.max_norm(3))
         # cruise legs (spray legs) are held near their own speed, the rest to the limit
         cap = np.where(
             cruise_leg, np.minimum(CRUISE_TOLERANCE * speed, max_speed_m_s), max_speed_m_s
         )
-        ratio = np.maximum(v / cap, np.sqrt(a / max_accel_m_s2))
+        ratio: FloatArray = np.maximum(
+            np.maximum(v / cap, np.sqrt(a / max_accel_m_s2)), np.cbrt(j / max_jerk_m_s3)
+        )
         factor = np.where(ratio > 1.0, ratio, np.maximum(np.sqrt(ratio), RETIME_SHORTEST))
         factor = np.where(cruise_leg, np.maximum(factor, 1.0), factor)
         if np.all(np.abs(factor - 1.0) < 0.01):
@@ -414,6 +431,7 @@ def min_snap(
     max_speed_m_s: float | None = None,
     max_accel_m_s2: float | None = None,
     leg_speed_m_s: npt.ArrayLike | None = None,
+    max_jerk_m_s3: float = math.inf,
 ) -> tuple[Trajectory, SolveReport]:
     """A minimum-snap trajectory through waypoints, inside corridors, within limits.
 
@@ -438,6 +456,9 @@ def min_snap(
         uniform time scaling).
     leg_speed_m_s
         (N,) cruise speed per leg (default the speed limit), e.g. the spray speed.
+    max_jerk_m_s3
+        Jerk limit (with the other two; default none): legs that break it are stretched,
+        then the final scaling makes it hold exactly too (jerk scales as 1/a^3).
 
     Returns
     -------
@@ -498,11 +519,19 @@ def min_snap(
         solved = _solve_continuous(dense_frames, dense, durations)
         if durations_s is None and max_speed_m_s is not None and max_accel_m_s2 is not None:
             solved = _retime(
-                solved, dense_frames, dense, durations, parent, speed, max_speed_m_s, max_accel_m_s2
+                solved,
+                dense_frames,
+                dense,
+                durations,
+                parent,
+                speed,
+                max_speed_m_s,
+                max_accel_m_s2,
+                max_jerk_m_s3,
             )
     scale = 1.0
     if max_speed_m_s is not None and max_accel_m_s2 is not None:
-        scale = _limit_ratio(solved.traj, max_speed_m_s, max_accel_m_s2)
+        scale = _limit_ratio(solved.traj, max_speed_m_s, max_accel_m_s2, max_jerk_m_s3)
         if scale > 1.0:
             # uniform scaling keeps the optimal shape: the same control points, longer times
             scale *= 1.0 + 1e-9
@@ -542,6 +571,7 @@ def _verify(
         worst_corridor_margin_m=worst,
         max_speed_m_s=traj.max_norm_overall(1),
         max_accel_m_s2=traj.max_norm_overall(2),
+        max_jerk_m_s3=traj.max_norm_overall(3),
         pieces=traj.piece_count,
         splits=solved.splits,
         time_scale=float(scale),

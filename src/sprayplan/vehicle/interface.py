@@ -66,6 +66,7 @@ class Odometry:
     vn_m_s: float
     ve_m_s: float
     vd_m_s: float
+    time_boot_s: float | None = None  # the autopilot's stamp, when it gives one
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,6 +74,7 @@ class GlobalPosition:
     lat_deg: float
     lon_deg: float
     relative_altitude_m: float
+    time_boot_s: float | None = None  # the autopilot's stamp, when it gives one
 
 
 @dataclass(frozen=True, slots=True)

@@ -15,13 +15,20 @@ from typing import Any
 
 import numpy as np
 
+from sprayplan.arrays import FloatArray
 from sprayplan.errors import MissionError
 from sprayplan.files import read_json, write_json_atomic
 from sprayplan.flight.resume import LogProgress
 from sprayplan.rounding import clean
-from sprayplan.vehicle.interface import Vehicle
+from sprayplan.vehicle.frame_offset import FrameTracker
+from sprayplan.vehicle.interface import GlobalPosition, Vehicle
 
-TELEMETRY_HEADER = "t_s,north_m,east_m,down_m,vn_m_s,ve_m_s,vd_m_s,armed,mode,battery"
+#: north/east/down: the vehicle's local frame; global_*: the global position in the mission
+#: frame; offset_*: the frame offset followed then (both empty when not known)
+TELEMETRY_HEADER = (
+    "t_s,north_m,east_m,down_m,vn_m_s,ve_m_s,vd_m_s,armed,mode,battery,"
+    "global_north_m,global_east_m,offset_north_m,offset_east_m"
+)
 
 
 @dataclass
@@ -114,13 +121,17 @@ async def record_telemetry(
     speedup: float,
     seen: dict[str, Any] | None = None,
     clock: Callable[[], float] | None = None,
+    frames: FrameTracker | None = None,
+    mission_ne: Callable[[GlobalPosition], FloatArray] | None = None,
 ) -> None:
     """Telemetry rows at the position rate, with the latest armed state, mode and battery;
     the autopilot's STATUSTEXTs as events.
 
     ``seen`` gets the latest position, armed state, mode, battery and GPS fix type, and when the
     position arrived (``clock``, vehicle seconds), and the STATUSTEXTs with their loop time (for
-    :func:`sprayplan.vehicle.acks.explained`).
+    :func:`sprayplan.vehicle.acks.explained`). With ``mission_ne`` (a global position to the
+    mission frame's north and east), also ``global_ne`` and ``global_at_s``; ``frames`` is fed
+    both positions (each on the autopilot's stamp when it gives one, else on ``clock``).
     """
     latest: dict[str, Any] = {"armed": "", "mode": "", "battery": ""}
     seen = {} if seen is None else seen
@@ -136,6 +147,13 @@ async def record_telemetry(
             seen.setdefault("texts", []).append((now_s(), status.text, status.severity))
             log.event("statustext", text=status.text, severity=status.severity)
 
+    async def globals_(to_mission: Callable[[GlobalPosition], FloatArray]) -> None:
+        async for p in vehicle.global_positions():
+            seen["global_at_s"], seen["global_ne"] = clock(), to_mission(p)
+            if frames is not None:
+                stamp = p.time_boot_s if p.time_boot_s is not None else seen["global_at_s"]
+                frames.global_fix(stamp, seen["global_ne"])
+
     side = [
         asyncio.create_task(follow("armed", vehicle.armed(), int)),
         asyncio.create_task(follow("mode", vehicle.flight_modes(), str)),
@@ -143,14 +161,22 @@ async def record_telemetry(
         asyncio.create_task(follow("gps_fix", vehicle.gps_info(), lambda g: g.fix_type)),
         asyncio.create_task(texts()),
     ]
+    if mission_ne is not None:
+        side.append(asyncio.create_task(globals_(mission_ne)))
     try:
         async for o in vehicle.odometry():
             seen["at_s"], seen["at_wall_s"] = clock(), now_s()
             seen["ne"] = np.array([o.north_m, o.east_m])
+            if frames is not None:
+                stamp = o.time_boot_s if o.time_boot_s is not None else seen["at_s"]
+                frames.local(stamp, seen["ne"], np.array([o.vn_m_s, o.ve_m_s]))
             values = (o.north_m, o.east_m, o.down_m, o.vn_m_s, o.ve_m_s, o.vd_m_s)
             t_s = round(log.elapsed_s() * speedup, 3)
             state = (latest["armed"], latest["mode"], latest["battery"])
-            log.row([t_s, *(round(v, 3) for v in values), *state])
+            where = seen.get("global_ne")
+            fixed = ["", ""] if where is None else [round(float(x), 3) for x in where]
+            offset = ["", ""] if frames is None else [round(float(x), 3) for x in frames.offset_m]
+            log.row([t_s, *(round(v, 3) for v in values), *state, *fixed, *offset])
     finally:
         await stopped(*side)
 

@@ -28,8 +28,9 @@ from sprayplan.vehicle.interface import (
 from sprayplan.vehicle.waits import bounded
 
 #: Telemetry rates (Hz) asked of an autopilot that streams nothing until asked (ArduPilot);
-#: the local position feeds the cross-track monitor.
-STREAM_RATES_HZ = {"health": 1.0, "position": 5.0, "gps_info": 1.0, "position_velocity_ned": 10.0}
+#: the global position feeds the cross-track monitor and, with the local one, the frame
+#: offset (:mod:`sprayplan.vehicle.frame_offset`).
+STREAM_RATES_HZ = {"health": 1.0, "position": 10.0, "gps_info": 1.0, "position_velocity_ned": 10.0}
 #: MAVSDK results that mean no acknowledgement came (rather than a refusal).
 UNACKNOWLEDGED = frozenset({"TIMEOUT", "NO_SYSTEM", "CONNECTION_ERROR"})
 
@@ -88,13 +89,25 @@ class MavsdkVehicle:
         self._params: dict[str, float] | None = None
 
     async def odometry(self) -> AsyncIterator[Odometry]:
-        async for pv in self._tel.subscribe_position_velocity_ned():
-            p, v = pv.position, pv.velocity
-            yield Odometry(p.north_m, p.east_m, p.down_m, v.north_m_s, v.east_m_s, v.down_m_s)
+        """LOCAL_POSITION_NED as sent, with its boot-time stamp (MAVSDK's telemetry drops
+        it, and pairing it with the global position needs it)."""
+        async for message in self._direct.subscribe_message("LOCAL_POSITION_NED"):
+            f = json.loads(message.fields_json or "{}")
+            with contextlib.suppress(KeyError, TypeError, ValueError):
+                n, e, d, vn, ve, vd = (float(f[k]) for k in ("x", "y", "z", "vx", "vy", "vz"))
+                yield Odometry(n, e, d, vn, ve, vd, float(f["time_boot_ms"]) / 1000.0)
 
     async def global_positions(self) -> AsyncIterator[GlobalPosition]:
-        async for p in self._tel.subscribe_position():
-            yield GlobalPosition(p.latitude_deg, p.longitude_deg, p.relative_altitude_m)
+        """GLOBAL_POSITION_INT as sent, with its boot-time stamp."""
+        async for message in self._direct.subscribe_message("GLOBAL_POSITION_INT"):
+            f = json.loads(message.fields_json or "{}")
+            with contextlib.suppress(KeyError, TypeError, ValueError):
+                yield GlobalPosition(
+                    float(f["lat"]) / 1e7,
+                    float(f["lon"]) / 1e7,
+                    float(f["relative_alt"]) / 1000.0,
+                    time_boot_s=float(f["time_boot_ms"]) / 1000.0,
+                )
 
     async def armed(self) -> AsyncIterator[bool]:
         async for a in self._tel.subscribe_armed():

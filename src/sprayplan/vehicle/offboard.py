@@ -37,7 +37,9 @@ switch) is theirs: the spray goes off and nothing else is commanded
 
 ``clock_speedup`` runs the same code against the simulator faster than real time: plan
 time = wall time x speed-up. The plan's NED frame is about the mission origin and the
-vehicle's about where it booted: the offset is measured once before arming.
+vehicle's about where it booted: the offset is measured before arming and followed through
+the flight (:mod:`sprayplan.vehicle.frame_offset`); the cross-track monitor measures the
+global position against the plan.
 """
 
 from __future__ import annotations
@@ -63,7 +65,8 @@ from sprayplan.vehicle.acks import (
     spray_off_until_acked,
     until_acked,
 )
-from sprayplan.vehicle.interface import FIX_3D, Setpoint, Vehicle, first
+from sprayplan.vehicle.frame_offset import FrameTracker
+from sprayplan.vehicle.interface import FIX_3D, GlobalPosition, Setpoint, Vehicle, first
 from sprayplan.vehicle.log import FlightLog, now_s, record_telemetry, stopped
 from sprayplan.vehicle.preflight import check_vehicle, prepare_vehicle
 from sprayplan.vehicle.refly import Refly, Warp, plan_refly, warped_setpoint
@@ -110,15 +113,20 @@ async def fly_offboard(
     """
     clock = vehicle_clock or (lambda: now_s() * clock_speedup)
     run = _Run(vehicle, spec, schedule, log, clock, clock_speedup, ardupilot, first_leg)
-    watchers = [asyncio.create_task(record_telemetry(vehicle, log, clock_speedup, run.seen, clock))]
+    telemetry = record_telemetry(
+        vehicle, log, clock_speedup, run.seen, clock, run.frames, _mission_ne(spec)
+    )
+    watchers = [asyncio.create_task(telemetry)]
     sender: asyncio.Task[None] | None = None
     flown = False
     try:
         await prepare_vehicle(vehicle, spec, log)
         # the vehicle's local frame is about where it booted, the plan's about the
-        # mission origin: measure the offset once, from where the vehicle is now
-        run.offset = await _frame_offset(vehicle, spec)
-        log.event("frame_offset", north_m=round(run.offset[0], 3), east_m=round(run.offset[1], 3))
+        # mission origin: the offset, measured from where the vehicle is now, is then
+        # followed through the flight (sprayplan.vehicle.frame_offset)
+        run.frames.offset_m = (await _frame_offset(vehicle, spec))[:2]
+        north, east = run.frames.offset_m
+        log.event("frame_offset", north_m=round(north, 3), east_m=round(east, 3))
         run.spray = SpraySender(
             vehicle, await check_vehicle(vehicle, spec, log), log, clock_speedup
         )
@@ -199,7 +207,7 @@ class _Run:
     ardupilot: bool
     first_leg: int
     seen: dict[str, Any] = field(default_factory=dict)  # latest telemetry (the recorder's)
-    offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    frames: FrameTracker = field(default_factory=lambda: FrameTracker(np.zeros(2)))
     offboard: bool = False
     last: Setpoint | None = None  # the last setpoint streamed (the wind-down holds there)
     spray_on: bool = False  # as commanded: the tracking monitor runs while it is
@@ -208,6 +216,11 @@ class _Run:
     spray: SpraySender | None = None
     mode: ModeWatch = field(default_factory=lambda: ModeWatch("OFFBOARD"))
     link_lost: bool = False
+
+    @property
+    def offset(self) -> np.ndarray:
+        """(3,) mission-frame NED minus the vehicle's, as followed now."""
+        return np.array([*self.frames.offset_m, 0.0])
 
     def setpoint(self, i: int) -> Setpoint:
         sch = self.schedule
@@ -234,7 +247,7 @@ class _Run:
             start=clock() - times[k],  # plan time of now is times[k]
             commands=sch.commands,
             reflown=[0] * len(sch.spray_intervals_s),
-            track=sch.position_ned_m[:, :2] - self.offset[:2],  # the plan in the vehicle's frame
+            track=sch.position_ned_m[:, :2],  # the plan in the mission frame
             yaw_unwrapped=np.unwrap(sch.yaw_deg, period=360.0),  # for the warp's interpolation
             monitor=TrackingMonitor(self.spec.vehicle.tracking_tolerance_m),
         )
@@ -252,11 +265,7 @@ class _Run:
             left_for = self.mode.saw(self.seen.get("mode"))
             if left_for is not None:
                 await self._taken_over(left_for, s, leg)
-            error = (
-                cross_track_m(stream.track, stream.k, self.seen.get("ne"))
-                if age_s <= FRESH_S
-                else 0.0
-            )
+            error = cross_track_m(stream.track, stream.k, self._mission_position(age_s))
             if stream.monitor.lost(s, error, self.spray_on):
                 since = stream.monitor.off_since_s
                 assert since is not None
@@ -274,6 +283,16 @@ class _Run:
                 break
             await asyncio.sleep(max(0.0, self._until_next_tick(stream) / self.speedup))
         self.log.event("stream_done", setpoints=stream.k + 1)
+
+    def _mission_position(self, local_age_s: float) -> np.ndarray | None:
+        """Where the vehicle is in the mission frame, if known now: its global position
+        (the truth to a few centimetres; the local frame drifts), else the local one
+        moved by the frame offset."""
+        if self.clock() - float(self.seen.get("global_at_s", -np.inf)) <= FRESH_S:
+            return np.asarray(self.seen["global_ne"])
+        if local_age_s <= FRESH_S and "ne" in self.seen:
+            return np.asarray(self.seen["ne"]) + self.frames.offset_m
+        return None
 
     def _tick_setpoint(self, stream: _Stream) -> tuple[float, str]:
         """The setpoint of now (into ``self.last``): the plan's, a late tick skipping ahead
@@ -540,6 +559,16 @@ async def _stream_hold(vehicle: Vehicle, last: Setpoint, spec: MissionSpec, spee
             await vehicle.set_setpoint(hold)
         tick = max(tick + period, now_s() - period)  # a late tick skips ahead
         await asyncio.sleep(max(0.0, tick - now_s()))
+
+
+def _mission_ne(spec: MissionSpec) -> Callable[[GlobalPosition], np.ndarray]:
+    """A global position's north and east in the mission frame."""
+
+    def convert(p: GlobalPosition) -> np.ndarray:
+        east, north = spec.frame.to_local([[p.lon_deg, p.lat_deg]])[0]
+        return np.array([north, east])
+
+    return convert
 
 
 async def _frame_offset(vehicle: Vehicle, spec: MissionSpec) -> np.ndarray:

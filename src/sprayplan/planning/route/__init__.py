@@ -12,6 +12,13 @@ the vehicle enters and leaves it. The tour from home through every piece and bac
 Every leg is tagged SPRAY (a strip's path) or TRANSIT (turns between strips and flights
 between pieces, home and back) and carries its corridor: the rectangle of half-width c
 around the leg, extended by c past each end (:mod:`sprayplan.geometry.corridor`).
+
+**Lead-ins.** Each strip is entered along its own line: a TRANSIT leg of ``lead_in_m``
+(shortened, down to none, where the transit space ends sooner) straight into the strip's
+start. A real position controller overshoots a turn taken at the corner where the spray
+starts (0.4-0.6 m with ArduCopter's default tuning, after braking from transit speed); the
+run lets that settle with the spray still off, and the vehicle is at spray speed on the
+line when it starts.
 """
 
 from __future__ import annotations
@@ -30,6 +37,8 @@ from sprayplan.planning.sweep import StripPath
 from sprayplan.planning.transit import Paths, TransitGraph
 
 LegKind = Literal["SPRAY", "TRANSIT"]
+#: Shares of ``lead_in_m`` tried, longest first, until one is free of obstacles.
+LEAD_IN_TRIES = (1.0, 0.5, 0.25)
 
 #: Variants of flying a piece: (strips in reverse order, first strip flown backwards).
 VARIANTS: tuple[tuple[bool, bool], ...] = (
@@ -125,8 +134,10 @@ def plan_route(
     graph: TransitGraph,
     corridor_half_width_m: float,
     names: list[str] | None = None,
+    lead_in_m: float = 0.0,
 ) -> Route:
-    """The tour from home through every piece with a flyable strip, and its legs."""
+    """The tour from home through every piece with a flyable strip, and its legs (with a
+    lead-in of up to ``lead_in_m`` before each strip)."""
     home = np.asarray(home_m, dtype=np.float64)
     if not graph.contains(home[None, :])[0]:
         raise PlanningError(
@@ -161,7 +172,7 @@ def plan_route(
     routes = [
         PieceRoute(flyable[k], pieces[flyable[k]], v) for k, v in zip(order, var, strict=True)
     ]
-    legs = _legs(home, routes, order, paths, graph, corridor_half_width_m)
+    legs = _legs(home, routes, order, paths, graph, corridor_half_width_m, lead_in_m)
     return Route(home, tuple(legs), tuple(routes))
 
 
@@ -172,8 +183,21 @@ def _legs(
     paths: Paths,
     graph: TransitGraph,
     c: float,
+    lead_in_m: float,
 ) -> list[Leg]:
     legs: list[Leg] = []
+
+    def lead_in(path: FloatArray) -> FloatArray | None:
+        """Where the run into a strip starts (the longest free of LEAD_IN_TRIES), if any."""
+        if lead_in_m <= 0.0 or len(path) < 2:
+            return None
+        d = path[1] - path[0]
+        u = d / max(float(np.hypot(*d)), 1e-12)
+        for share in LEAD_IN_TRIES:
+            p = path[0] - share * lead_in_m * u
+            if graph.contains(p[None, :])[0] and graph.sees(p, path[0])[0]:
+                return np.asarray(p)
+        return None
 
     def transit(a: FloatArray, b: FloatArray, piece: int, via: FloatArray | None = None) -> None:
         if np.array_equal(a, b):
@@ -193,10 +217,17 @@ def _legs(
     for route, k in zip(routes, order, strict=True):
         flown = route.flown()
         first = flown[0][1][0]
-        entry_id = 1 + 4 * k + _corner_of(paths.points[1 + 4 * k : 5 + 4 * k], first)
-        transit(at, first, -1, paths.path(at_id, entry_id))
+        run_in = lead_in(flown[0][1])
+        if run_in is None:
+            entry_id = 1 + 4 * k + _corner_of(paths.points[1 + 4 * k : 5 + 4 * k], first)
+            transit(at, first, -1, paths.path(at_id, entry_id))
         for n, (strip, path) in enumerate(flown):
             if n:
+                run_in = lead_in(path)
+            if run_in is not None:
+                transit(legs[-1].end_m if n else at, run_in, route.piece if n else -1)
+                transit(run_in, path[0], route.piece, np.vstack([run_in, path[0]]))
+            elif n:
                 transit(legs[-1].end_m, path[0], route.piece)
             pts = path if len(path) > 1 else np.vstack([path, path])
             for s, e in itertools.pairwise(pts):
