@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import multiprocessing
 import resource
 import statistics
@@ -324,6 +325,41 @@ def bench_lawnmower_10000(runs: int) -> Record:
     return _bench_lawnmower("trajectory_lawnmower_10000_pieces", _legs_for(10000), 2.0, runs)
 
 
+def bench_limits_lawnmower(runs: int) -> Record:
+    """Time allocation within speed, acceleration and jerk limits (the planner's own path:
+    profiles, QP, per-leg re-timing, exact maxima) against the same without the jerk
+    limit: what the jerk limit costs."""
+    w = lawnmower(60)
+    leg_speed = np.where(np.arange(60) % 2 == 0, 3.0, 8.0)  # strips at spray speed
+
+    def solve(jerk: float) -> tuple[Any, Any]:
+        return min_snap(
+            w,
+            corridor_half_width_m=0.3,
+            max_speed_m_s=8.0,
+            max_accel_m_s2=2.5,
+            leg_speed_m_s=leg_speed,
+            max_jerk_m_s3=jerk,
+        )
+
+    base = statistics.median(timed(lambda: solve(math.inf), max(runs, 3)))
+    traj, report = solve(4.0)
+    t = timed(lambda: solve(4.0), runs)
+    med = statistics.median(t)
+    return measured(
+        "trajectory_limits_lawnmower_60_legs",
+        t,
+        target_s=1.2 * base,
+        met=med <= 1.2 * base,
+        baseline="the same without the jerk limit",
+        ratio=med / base,
+        note=(
+            f"{traj.piece_count} pieces, max jerk {report.max_jerk_m_s3:.2f} m/s^3 "
+            f"(limit 4), flight {traj.duration_s:.1f} s"
+        ),
+    )
+
+
 def bench_plan_demo(runs: int) -> Record:
     spec = load_mission(ROOT / "missions" / "demo.yaml")
     out = Path(tempfile.mkdtemp(prefix="sprayplan-bench-"))
@@ -589,6 +625,7 @@ BENCHMARKS: dict[str, Callable[[int], Record]] = {
     "trajectory_unconstrained_1000_pieces": bench_unconstrained_1000,
     "trajectory_lawnmower_1000_pieces": bench_lawnmower_1000,
     "trajectory_lawnmower_10000_pieces": bench_lawnmower_10000,
+    "trajectory_limits_lawnmower_60_legs": bench_limits_lawnmower,
     "plan_demo_mission_with_trajectory": bench_plan_demo,
     "sim_60s_flight_speedup_10": bench_sim_speedup,
     "sim_realtime_rates_with_50hz_setpoints": bench_sim_realtime,

@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "src"))
 
-from tests.sitl.flights import fly, planned, scored, spray_cross_track  # noqa: E402
+from tests.sitl.flights import fly, planned, scored  # noqa: E402
 from tests.sitl.harness import Sitl, binary  # noqa: E402
 
 from sprayplan.files import write_json_atomic  # noqa: E402
@@ -48,7 +48,6 @@ def one_run(mission: Path, mode: str, speedup: float, instance: int) -> dict[str
         flight = fly(sitl, mission, mode, Path(tmp) / "fly")
         wall_s = time.monotonic() - started
         result = scored(sitl, plan)
-        xmax, xp95 = spray_cross_track(sitl, plan)
         kinds = flight.kinds()
     return {
         "speedup": speedup,
@@ -57,8 +56,8 @@ def one_run(mission: Path, mode: str, speedup: float, instance: int) -> dict[str
         "flight_time_s": round(result["flight_time_s"], 1),
         "planned_flight_time_s": round(result["planned_flight_time_s"], 1),
         "coverage": round(result["asflown_coverage_ratio"], 5),
-        "spray_xtrack_max_m": round(xmax, 3),
-        "spray_xtrack_p95_m": round(xp95, 3),
+        "spray_xtrack_max_m": round(result["spray_cross_track_max_m"], 3),
+        "spray_xtrack_p95_m": round(result["spray_cross_track_p95_m"], 3),
         "tracking_losses": kinds.count("tracking_lost"),
         "reflights": kinds.count("refly_done"),
         "no_spray_intrusion_m2": round(result["no_spray_intrusion_m2"], 3),

@@ -25,15 +25,16 @@ from dataclasses import dataclass
 from typing import Literal
 
 from sprayplan.errors import PlanningError
+from sprayplan.flight.followable import Prediction, followable_path
 from sprayplan.flight.footprint_report import (
     FootprintFigures,
     check_footprint,
     footprint_figures,
 )
 from sprayplan.flight.mavlink_items import MissionPlan, mission_items
-from sprayplan.flight.path import FlightPath, check_flight_path, plan_flight_path
+from sprayplan.flight.path import FlightPath, check_flight_path
 from sprayplan.flight.resume import LogProgress, first_unfinished, resume_from
-from sprayplan.flight.schedule import FlightSchedule, build_schedule, spray_intervals
+from sprayplan.flight.schedule import FlightSchedule, spray_intervals
 from sprayplan.mission.model import MissionSpec
 from sprayplan.planning.coverage import CoveragePlan, PlanChecks, check_plan, plan_coverage
 
@@ -63,6 +64,7 @@ class Plan:
     footprint: FootprintFigures
     mission: MissionPlan | None
     mission_problem: str | None
+    prediction: Prediction | None = None  # the controller model's, offboard
     first_leg: int = 1
 
 
@@ -115,7 +117,7 @@ def plan_mission(
     spec = with_overrides(spec, autopilot, mode)
     coverage = plan_coverage(spec, say)
     say("trajectory")
-    path = plan_flight_path(coverage)
+    path, schedule, prediction = followable_path(coverage)
     say("checks")
     checks = check_plan(coverage)
     if not checks.ok:
@@ -127,11 +129,10 @@ def plan_mission(
             stage="checks",
         )
     check_flight_path(coverage, path)
-    schedule = build_schedule(spec, path)
     figures = footprint_figures(spec, coverage.sprayable, path.trajectory, spray_intervals(path))
     check_footprint(figures)
     mission, problem = _mission_items(coverage)
-    return Plan(spec, coverage, checks, path, schedule, figures, mission, problem)
+    return Plan(spec, coverage, checks, path, schedule, figures, mission, problem, prediction)
 
 
 def _mission_items(coverage: CoveragePlan) -> tuple[MissionPlan | None, str | None]:

@@ -14,10 +14,7 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
-import shapely
-from shapely.geometry import LineString
 
 from sprayplan.flight.asflown import score
 from sprayplan.mission import load_mission
@@ -101,29 +98,15 @@ def scored(sitl: Sitl, plan: Plan) -> dict[str, Any]:
     return score(plan.coverage, plan.path, plan.schedule, truth)
 
 
-def spray_cross_track(sitl: Sitl, plan: Plan) -> tuple[float, float]:
-    """Max and p95 distance (m) of the true position from the planned trajectory while
-    the spray was on the ground: what ``tracking_tolerance_m`` bounds."""
-    servo = plan.spec.spray.output_for("ardupilot")
-    truth = sitl.recorder.truth(plan.spec, servo, plan.spec.spray.latency_s)
-    on = truth[:, 7] > 0
-    if not on.any():
-        return 0.0, 0.0
-    traj = plan.path.trajectory
-    line = LineString(traj.evaluate(np.linspace(0.0, traj.duration_s, int(traj.duration_s * 50))))
-    d = shapely.distance(shapely.points(truth[on][:, [2, 1]]), line)
-    return float(np.max(d)), float(np.percentile(d, 95))
-
-
-def assert_tracked_offboard(sitl: Sitl, plan: Plan, flight: Flight, result: dict[str, Any]) -> None:
+def assert_tracked_offboard(plan: Plan, flight: Flight, result: dict[str, Any]) -> None:
     """What an offboard flight must add: no tracking loss, no re-fly, on the track while
     spraying (the SITL's truth), on time."""
     kinds = flight.kinds()
     assert "tracking_lost" not in kinds and "refly" not in kinds, [
         e for e in flight.events() if e["event"] in ("tracking_lost", "refly")
     ]
-    worst, p95 = spray_cross_track(sitl, plan)
-    assert worst <= plan.spec.vehicle.tracking_tolerance_m, (worst, p95)
+    worst = result["spray_cross_track_max_m"]
+    assert worst <= plan.spec.vehicle.tracking_tolerance_m, result
     assert result["flight_time_s"] == pytest.approx(result["planned_flight_time_s"], rel=0.15)
 
 

@@ -38,6 +38,8 @@ from tests.sitl.flights import (
 from tests.sitl.harness import Sitl, cutter
 
 NOSPRAY = MISSIONS / "nospray.yaml"
+#: A wind that pushes the vehicle beyond the tolerance before its controller catches up.
+GUST_M_S = 12.0
 DEMO = MISSIONS / "demo.yaml"
 PUMP = 9  # SERVO9, as missions/ardupilot-sprayer.parm wires it
 PUMP_OFF = 1000
@@ -147,7 +149,7 @@ def test_the_nospray_mission_flies_as_planned(sitl_for: SitlFor, tmp_path: Path,
     flight = fly(sitl, NOSPRAY, mode, tmp_path / "out")
     result = assert_flown_as_planned(sitl, planned(NOSPRAY, mode), flight)
     if mode == "offboard":
-        assert_tracked_offboard(sitl, planned(NOSPRAY, mode), flight, result)
+        assert_tracked_offboard(planned(NOSPRAY, mode), flight, result)
 
 
 def test_the_demo_mission_flies_as_planned_in_mission_mode(
@@ -163,7 +165,7 @@ def test_the_demo_mission_flies_as_planned_offboard(sitl_for: SitlFor, tmp_path:
     sitl = sitl_for(DEMO, "offboard")
     flight = fly(sitl, DEMO, "offboard", tmp_path / "out")
     result = assert_flown_as_planned(sitl, planned(DEMO, "offboard"), flight)
-    assert_tracked_offboard(sitl, planned(DEMO, "offboard"), flight, result)
+    assert_tracked_offboard(planned(DEMO, "offboard"), flight, result)
 
 
 # --- interruptions and failures ----------------------------------------------------------
@@ -215,6 +217,31 @@ def test_a_link_outage_stops_the_pump_and_the_vehicle_by_themselves(
     assert "handed_over" in flight.kinds()
     result = scored(sitl, planned(NOSPRAY, "offboard"))
     assert result["no_spray_intrusion_m2"] == 0.0 and result["spray_on_over_transit_s"] <= 0.3
+
+
+def test_a_gust_off_the_strip_is_re_flown_once_and_the_flight_ends_as_planned(
+    sitl_for: SitlFor, tmp_path: Path
+) -> None:
+    """SITL's own wind (``SIM_WIND_SPD``) blows for 3 s while spraying: the vehicle leaves
+    the tolerance, the stretch is re-flown, slower, and holds on the first attempt; the
+    flight ends landed with the target covered."""
+    sitl = sitl_for(NOSPRAY, "offboard")
+    out = tmp_path / "out"
+    process = start(NOSPRAY, "offboard", sitl.url, out)
+    sitl.recorder.set_param("SIM_WIND_T", 1.0)  # full wind at any height (not 22 % at 3 m)
+    wait_spraying(sitl, 1.0)
+    sitl.recorder.set_param("SIM_WIND_DIR", 90.0)
+    sitl.recorder.set_param("SIM_WIND_SPD", GUST_M_S)
+    time.sleep(sitl.wall_s(3.0))
+    sitl.recorder.set_param("SIM_WIND_SPD", 0.0)
+    flight = finish(process, out, 240)
+    kinds = flight.kinds()
+    assert kinds.count("tracking_lost") == 1 and kinds.count("refly_done") == 1, [
+        e for e in flight.events() if e["event"] in ("tracking_lost", "refly", "refly_done")
+    ]
+    refly = next(e for e in flight.events() if e["event"] == "refly")
+    assert refly["attempt"] == 1
+    assert_flown_as_planned(sitl, planned(NOSPRAY, "offboard"), flight)
 
 
 def test_gps_loss_mid_flight_stops_the_pump_and_comes_down(

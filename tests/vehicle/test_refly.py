@@ -15,6 +15,7 @@ from sprayplan.flight.schedule import FlightSchedule
 from sprayplan.mission import MissionSpec, load_mission
 from sprayplan.pipeline import plan_mission
 from sprayplan.vehicle.refly import (
+    RESPRAY_RATE,
     RETRACE_RATE,
     Ramps,
     plan_refly,
@@ -92,7 +93,13 @@ def test_a_re_fly_is_monotonic_per_phase_with_bounded_acceleration(
     warp = refly.warp
     tau, s, _, _, phase = sampled(warp.duration_s, warp.at, 0.01)
     dt = tau[1] - tau[0]
-    for name, sign in (("brake", 1), ("retrace", -1), ("reenter", 1)):
+    for name, sign in (
+        ("brake", 1),
+        ("retrace", -1),
+        ("reenter", 1),
+        ("respray", 1),
+        ("resume", 1),
+    ):
         inside = phase == name
         assert np.all(sign * np.diff(s[inside]) >= -1e-9), name
     speed = np.hypot(*schedule.velocity_ned_m_s[:, :2].T)
@@ -123,3 +130,19 @@ def test_ramps_keep_the_added_acceleration_within_half_the_limit() -> None:
         dt = tau[1] - tau[0]
         measured = np.max(np.abs(np.gradient(np.gradient(s, dt), dt))[2:-2])
         assert measured * speed <= 0.5 * accel * 1.01
+
+
+def test_the_stretch_is_re_sprayed_slower_to_the_end_of_its_leg() -> None:
+    """Not the same again: from the re-entry to the leg's end the plan is flown at
+    RESPRAY_RATE of its speed (the warp's rate), then back up to full speed."""
+    spec, schedule = planned()
+    a, b = schedule.spray_intervals_s[2]
+    s_lost = float(a + 0.3 * (b - a))
+    refly = plan_refly(spec, schedule, s_lost, s_lost - 0.5)
+    _, s, rate, _, phase = sampled(refly.warp.duration_s, refly.warp.at, 0.01)
+    slow = phase == "respray"
+    assert slow.any()
+    assert np.allclose(rate[slow], RESPRAY_RATE)
+    assert s[slow][0] <= refly.respray_from_s <= s[slow][-1] + 1e-9
+    assert s[slow][-1] == pytest.approx(b, abs=0.02)
+    assert rate[-1] == pytest.approx(1.0) and np.all(rate[phase == "resume"] >= RESPRAY_RATE - 1e-9)

@@ -148,7 +148,7 @@ def test_offboard_needs_a_setpoint_stream_then_loss_triggers_the_failsafe() -> N
     run_for(sim, 0.1)
     assert acks(link, mav.MAV_CMD_DO_SET_MODE)[-1] == mav.MAV_RESULT_ACCEPTED
     assert sim.mode == PX4_OFFBOARD
-    for _ in range(60):
+    for _ in range(120):  # 6 s: a 3 m step settles under PX4's default gains
         link.inbox.append(setpoint(3.0, 1.0, -2.5))
         run_for(sim, 0.05)
     assert np.allclose(sim.body.position_m, [3.0, 1.0, -2.5], atol=0.1)

@@ -58,6 +58,17 @@ def summary_table(report: dict[str, Any], out: Path) -> Table:
         ("min clearance (vehicle)", f"{report['obstacle_min_clearance_m']:.2f} m"),
         ("planning time", f"{report['planning_time_s']:.2f} s"),
     ]
+    predicted = report.get("predicted_tracking")
+    if predicted is not None:
+        verdict = "within" if predicted["within_tolerance"] else "BEYOND"
+        rows.insert(
+            -2,
+            (
+                f"predicted cross-track ({predicted['autopilot']})",
+                f"{predicted['max_cross_track_m']:.2f} m max, {verdict} "
+                f"{predicted['tracking_tolerance_m']:g} m",
+            ),
+        )
     for reason, area in report["unsprayable_by_reason_m2"].items():
         rows.insert(2, (f"  {reason}", f"{area:.1f} m²"))
     for key, value in rows:

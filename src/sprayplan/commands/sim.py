@@ -11,6 +11,7 @@ m/s, over the interval).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -18,7 +19,7 @@ from sprayplan.commands.common import speedup
 from sprayplan.errors import MissionError, Problem
 from sprayplan.vehicle.sim import Faults, SimAutopilot, SimConfig, udp_link
 from sprayplan.vehicle.sim.config import FLAVOR_PARAMS, speedup_params
-from sprayplan.vehicle.sim.dynamics import DynamicsConfig
+from sprayplan.vehicle.sim.dynamics import flavour_dynamics
 
 HELP = "run the simulated autopilot (PX4 or ArduPilot flavour) on a MAVLink UDP link"
 
@@ -78,7 +79,12 @@ def run(args: argparse.Namespace) -> int:
         raise MissionError(
             [Problem(None, None, "--wind", f"{args.wind!r}: write north,east in m/s, e.g. 2,-1")]
         ) from exc
-    dynamics = DynamicsConfig(wind_m_s=(north, east), gust_m_s=args.gusts, noise_m=args.noise)
+    dynamics = dataclasses.replace(
+        flavour_dynamics(args.flavor),
+        wind_m_s=(north, east),
+        gust_m_s=args.gusts,
+        noise_m=args.noise,
+    )
     config = SimConfig(
         flavor=args.flavor,
         seed=args.seed,

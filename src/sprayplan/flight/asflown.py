@@ -46,6 +46,15 @@ def spray_leg_lines(plan: CoveragePlan) -> list[LineString | Point]:
     ]
 
 
+def distance_to(polyline: FloatArray, points: FloatArray) -> FloatArray:
+    """(K,) distance of each point from the polyline (M, 2), through a tree of its segments
+    (a whole flight against a whole trajectory in milliseconds)."""
+    segments = shapely.linestrings(np.stack([polyline[:-1], polyline[1:]], axis=1))
+    tree = shapely.STRtree(segments)
+    _, dist = tree.query_nearest(shapely.points(points), return_distance=True, all_matches=False)
+    return np.asarray(dist)
+
+
 def score(
     plan: CoveragePlan, path: FlightPath, schedule: FlightSchedule, truth: FloatArray
 ) -> dict[str, Any]:
@@ -62,15 +71,12 @@ def score(
         float(footprint.intersection(shapely.union_all(zones)).area) if zones and lines else 0.0
     )
     traj = path.trajectory
-    planned = LineString(
-        traj.evaluate(np.linspace(0.0, traj.duration_s, max(2, math.ceil(traj.duration_s * 20))))
+    planned = traj.evaluate(
+        np.linspace(0.0, traj.duration_s, max(2, math.ceil(traj.duration_s * 50)))
     )
     airborne = truth[:, 3] < -0.5 * v.spray_altitude_m
-    cross = (
-        float(np.max(shapely.distance(shapely.points(xy[airborne]), planned)))
-        if airborne.any()
-        else 0.0
-    )
+    cross = float(np.max(distance_to(planned, xy[airborne]))) if airborne.any() else 0.0
+    spraying = distance_to(planned, xy[on]) if on.any() else np.zeros(1)
     near = v.corridor_half_width_m * 2 + v.tracking_tolerance_m
     spray_legs = shapely.union_all([leg.buffer(near) for leg in spray_leg_lines(plan)])
     dt = np.diff(truth[:, 0], append=truth[-1, 0])
@@ -83,6 +89,10 @@ def score(
         "overspray_area_m2": float(footprint.difference(target).area),
         "no_spray_intrusion_m2": intrusion,
         "max_cross_track_m": cross,
+        # what tracking_tolerance_m bounds: the true position against the planned
+        # trajectory while the spray was on the ground
+        "spray_cross_track_max_m": float(np.max(spraying)),
+        "spray_cross_track_p95_m": float(np.percentile(spraying, 95)),
         "flight_time_s": flight,
         "planned_flight_time_s": schedule.duration_s,
         "spray_on_over_transit_s": float(np.sum(dt[away])),

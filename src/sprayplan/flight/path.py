@@ -41,14 +41,19 @@ class FlightPath:
         return 1.0 - self.trajectory.duration_s / self.stop_duration_s
 
 
-def plan_flight_path(plan: CoveragePlan) -> FlightPath:
+def plan_flight_path(plan: CoveragePlan, leg_slowdown: FloatArray | None = None) -> FlightPath:
+    """The trajectory through the route's legs (``leg_slowdown``: see
+    :func:`sprayplan.trajectory.min_snap`)."""
     spec = plan.spec
     v = spec.vehicle
     legs = plan.route.legs
     waypoints = plan.route.waypoints_m
     corridors = [leg.corridor_m for leg in legs]
     speed = np.array(
-        [v.spray_speed_m_s if leg.kind == "SPRAY" else v.max_speed_m_s for leg in legs]
+        [
+            v.spray_speed_m_s if leg.kind == "SPRAY" or leg.lead_in else v.max_speed_m_s
+            for leg in legs
+        ]
     )
     common = {
         "corridors_m": corridors,
@@ -59,7 +64,7 @@ def plan_flight_path(plan: CoveragePlan) -> FlightPath:
     }
     t0 = time.perf_counter()
     mode = spec.planning.trajectory
-    traj, report = min_snap(waypoints, mode=mode, **common)  # type: ignore[arg-type]
+    traj, report = min_snap(waypoints, mode=mode, leg_slowdown=leg_slowdown, **common)  # type: ignore[arg-type]
     if mode == "stop_at_waypoints":
         stop_s = traj.duration_s
     else:

@@ -140,4 +140,20 @@ def plan_report(plan: Plan) -> dict[str, Any]:
     """report.json of a checked plan: the plan's figures and its flown footprint's."""
     flight = flight_summary(plan.spec, plan.path, plan.schedule, plan.footprint)
     flight["mission_export"] = mission_export(plan)
+    flight["predicted_tracking"] = predicted_tracking(plan)
     return report_document(plan.coverage, plan.checks, plan.path, flight)
+
+
+def predicted_tracking(plan: Plan) -> dict[str, Any] | None:
+    """What the autopilot's controller model predicts while spraying (offboard plans)."""
+    p = plan.prediction
+    if p is None:
+        return None
+    return {
+        "autopilot": p.autopilot,
+        "max_cross_track_m": p.max_cross_track_m,
+        "p95_cross_track_m": p.p95_cross_track_m,
+        "tracking_tolerance_m": plan.spec.vehicle.tracking_tolerance_m,
+        "within_tolerance": p.max_cross_track_m <= plan.spec.vehicle.tracking_tolerance_m,
+        "slowed_legs": p.slowed_legs,
+    }

@@ -432,6 +432,7 @@ def min_snap(
     max_accel_m_s2: float | None = None,
     leg_speed_m_s: npt.ArrayLike | None = None,
     max_jerk_m_s3: float = math.inf,
+    leg_slowdown: npt.ArrayLike | None = None,
 ) -> tuple[Trajectory, SolveReport]:
     """A minimum-snap trajectory through waypoints, inside corridors, within limits.
 
@@ -459,6 +460,10 @@ def min_snap(
     max_jerk_m_s3
         Jerk limit (with the other two; default none): legs that break it are stretched,
         then the final scaling makes it hold exactly too (jerk scales as 1/a^3).
+    leg_slowdown
+        (N,) factors >= 1 per leg (default 1): those legs' planned times are stretched by
+        them, so they are flown slower and gentler (where a controller is predicted to
+        leave the tolerance).
 
     Returns
     -------
@@ -509,6 +514,10 @@ def min_snap(
         else:
             half = np.minimum(-frames.n_bounds[:, 0], frames.n_bounds[:, 1])
             dense, durations, parent = densify(waypoints, speed, max_accel_m_s2, half)
+            if leg_slowdown is not None:
+                slow = np.maximum(np.asarray(leg_slowdown, dtype=np.float64).reshape(-1), 1.0)
+                durations = durations * slow[legs][parent]
+                speed = speed / slow[legs]  # and their cruise is held at the slower speed
             durations = np.maximum(durations, MIN_DURATION_S)
     if mode == "stop_at_waypoints":
         solved = _stop_trajectory(dense, durations)

@@ -53,7 +53,7 @@ from typing import Any
 import numpy as np
 
 from sprayplan.errors import VehicleError
-from sprayplan.flight.schedule import FlightSchedule, SprayCommand
+from sprayplan.flight.schedule import FLOW_STEP, FlightSchedule, SprayCommand
 from sprayplan.mission.model import MissionSpec
 from sprayplan.vehicle.acks import (
     COMMAND_RETRY_WINDOW_S,
@@ -83,6 +83,8 @@ LINK_LOSS_S = 2.0
 LINK_LOSS_WALL_S = 0.5
 #: Telemetry older than this (vehicle seconds) is not used for the cross-track check.
 FRESH_S = 0.5
+#: Phases in which spray commands are issued (not while braking or backing up).
+SPRAYING_PHASES = ("plan", "reenter", "respray", "resume")
 #: Clock rounding (s) below which a tick counts as due.
 TICK_EPSILON_S = 1e-6
 #: Vehicle seconds to wait for a fresh flight mode once a lost link is back (autopilots
@@ -192,6 +194,7 @@ class _Stream:
     warp: Warp | None = None
     warp_start: float = 0.0
     warp_tick: float = 0.0
+    rate: float = 1.0  # plan seconds per flight second now
 
 
 @dataclass
@@ -304,9 +307,11 @@ class _Run:
             while stream.k + 1 < len(times) and times[stream.k + 1] <= s + TICK_EPSILON_S:
                 stream.k += 1
             self.last = self.setpoint(stream.k)
+            stream.rate = 1.0
             return s, "plan"
         tau = clock() - stream.warp_start
         s, rate, rate_dot, phase = stream.warp.at(tau)
+        stream.rate = rate
         stream.k = min(int(np.searchsorted(times, s)), len(times) - 1)
         self.last = warped_setpoint(
             self.schedule, stream.yaw_unwrapped, self.offset, s, rate, rate_dot
@@ -373,12 +378,16 @@ class _Run:
 
     def _issue_spray(self, stream: _Stream, s: float, phase: str) -> None:
         """The spray commands due by plan time ``s`` (keyed to plan time; not while braking
-        or backing up), handed to the spray sender."""
-        while phase in ("plan", "reenter") and stream.next_cmd < len(stream.commands):
+        or backing up), handed to the spray sender; in a slower re-spray, with the flow
+        following ground speed, at that share of their flow (the dose stays the plan's)."""
+        while phase in SPRAYING_PHASES and stream.next_cmd < len(stream.commands):
             command = stream.commands[stream.next_cmd]
             if command.t_s > s:
                 break
-            self.sender.want(command.fraction)
+            fraction = command.fraction
+            if phase != "plan" and fraction > 0 and self.spec.spray.flow_mode == "speed":
+                fraction = round(max(fraction * stream.rate, FLOW_STEP), 3)  # on stays on
+            self.sender.want(fraction)
             self.spray_on = command.fraction > 0
             stream.next_cmd += 1
         failed = self.sender.failed

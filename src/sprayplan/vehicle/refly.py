@@ -14,7 +14,14 @@ The manoeuvre, with the spray off:
 1. brake along the track (``ds/dtau`` 1 -> 0) and hold there for :data:`HOLD_S`;
 2. back up along the track at :data:`RETRACE_RATE` of the planned speed to a point before
    the stretch to re-spray, and hold there briefly;
-3. accelerate along the track (``ds/dtau`` 0 -> 1) and carry on with the plan.
+3. accelerate along the track (``ds/dtau`` 0 -> :data:`RESPRAY_RATE`), re-spray the
+   stretch to the end of its leg at that share of the planned speed, then speed up to the
+   plan (``ds/dtau`` -> 1) and carry on with it.
+
+Slower, not the same again: what went wrong once (a gust, a turn the controller took
+wide) is flown with its accelerations at RESPRAY_RATE^2 of the plan's. With
+``flow_mode: speed`` the flow follows the slower ground speed, so the dose is the plan's;
+with constant flow the re-sprayed stretch gets 1 / RESPRAY_RATE of it.
 
 What is re-sprayed: from :data:`OVERLAP_S` of plan time before the vehicle left the
 tolerance, not the whole leg, so the part sprayed on track gets no second dose. The spray
@@ -47,6 +54,8 @@ RETRACE_RATE = 0.5
 OVERLAP_S = 1.0
 #: Plan time at full speed before the spray goes on again.
 RUN_IN_S = 1.0
+#: Share of the planned speed the stretch is re-sprayed at (to the end of its leg).
+RESPRAY_RATE = 0.6
 #: At most this many rounds of sizing the ramps for the speeds they cover.
 SIZING_ROUNDS = 20
 
@@ -108,9 +117,10 @@ class Warp:
         return s, rate, rate_dot, phase.name
 
 
-def warp_of(s_lost: float, s_back: float, ramps: Ramps) -> Warp:
+def warp_of(s_lost: float, s_back: float, ramps: Ramps, slow_until_s: float | None = None) -> Warp:
     """The manoeuvre's warp: brake past ``s_lost``, hold, back up to ``s_back``, settle,
-    re-enter at full speed (plan seconds; ramp durations in flight seconds)."""
+    re-enter; at full speed, or with ``slow_until_s`` at :data:`RESPRAY_RATE` until that
+    plan time, then up to full speed (plan seconds; ramp durations in flight seconds)."""
     out: list[Phase] = []
 
     def add(name: str, duration_s: float, rate0: float, rate1: float) -> None:
@@ -132,7 +142,15 @@ def warp_of(s_lost: float, s_back: float, ramps: Ramps) -> Warp:
         add("retrace", cruise, -rate, -rate)
     add("retrace", ramp, -rate, 0.0)
     add("settle", SETTLE_S, 0.0, 0.0)
-    add("reenter", ramps.reenter_s, 0.0, 1.0)
+    if slow_until_s is None:
+        add("reenter", ramps.reenter_s, 0.0, 1.0)
+        return Warp(tuple(out))
+    add("reenter", ramps.reenter_s, 0.0, RESPRAY_RATE)
+    last = out[-1]
+    at_s = last.s0 + last.duration_s * 0.5 * RESPRAY_RATE
+    if slow_until_s > at_s:
+        add("respray", (slow_until_s - at_s) / RESPRAY_RATE, RESPRAY_RATE, RESPRAY_RATE)
+    add("resume", ramps.reenter_s, RESPRAY_RATE, 1.0)
     return Warp(tuple(out))
 
 
@@ -192,7 +210,8 @@ def plan_refly(
     fraction = before[-1].fraction if before else 0.0
     later = tuple(c for c in commands if c.t_s > respray)
     again = (SprayCommand(respray, fraction),) if fraction > 0 else ()
-    return Refly(i, warp_of(s_lost, s_back, ramps), respray, again + later)
+    warp = warp_of(s_lost, s_back, ramps, slow_until_s=float(legs[i, 1]))
+    return Refly(i, warp, respray, again + later)
 
 
 def warped_setpoint(

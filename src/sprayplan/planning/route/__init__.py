@@ -15,10 +15,10 @@ around the leg, extended by c past each end (:mod:`sprayplan.geometry.corridor`)
 
 **Lead-ins.** Each strip is entered along its own line: a TRANSIT leg of ``lead_in_m``
 (shortened, down to none, where the transit space ends sooner) straight into the strip's
-start. A real position controller overshoots a turn taken at the corner where the spray
-starts (0.4-0.6 m with ArduCopter's default tuning, after braking from transit speed); the
-run lets that settle with the spray still off, and the vehicle is at spray speed on the
-line when it starts.
+start, flown at the spray speed. A real position controller overshoots a turn taken at the
+corner where the spray starts (0.4-0.6 m with ArduCopter's default tuning, after braking
+from transit speed); the run lets that settle with the spray still off, and the vehicle is
+at spray speed on the line when it starts.
 """
 
 from __future__ import annotations
@@ -59,6 +59,7 @@ class Leg:
     corridor_m: FloatArray  # (4, 2), counter-clockwise
     piece: int  # the piece it sprays or turns in; -1 between pieces
     strip: int  # the strip it sprays; -1 for transits
+    lead_in: bool = False  # a TRANSIT straight into a strip (flown at spray speed)
 
     @property
     def length_m(self) -> float:
@@ -199,7 +200,9 @@ def _legs(
                 return np.asarray(p)
         return None
 
-    def transit(a: FloatArray, b: FloatArray, piece: int, via: FloatArray | None = None) -> None:
+    def transit(
+        a: FloatArray, b: FloatArray, piece: int, via: FloatArray | None = None, lead: bool = False
+    ) -> None:
         if np.array_equal(a, b):
             return
         pts = via if via is not None else graph.path(a, b)
@@ -211,7 +214,7 @@ def _legs(
                 where_m=(float(a[0]), float(a[1])),
             )
         for s, e in itertools.pairwise(pts):
-            legs.append(Leg("TRANSIT", s, e, corridor(s, e, c), piece, -1))
+            legs.append(Leg("TRANSIT", s, e, corridor(s, e, c), piece, -1, lead))
 
     at, at_id = home, 0
     for route, k in zip(routes, order, strict=True):
@@ -226,7 +229,7 @@ def _legs(
                 run_in = lead_in(path)
             if run_in is not None:
                 transit(legs[-1].end_m if n else at, run_in, route.piece if n else -1)
-                transit(run_in, path[0], route.piece, np.vstack([run_in, path[0]]))
+                transit(run_in, path[0], route.piece, np.vstack([run_in, path[0]]), lead=True)
             elif n:
                 transit(legs[-1].end_m, path[0], route.piece)
             pts = path if len(path) > 1 else np.vstack([path, path])

@@ -7,7 +7,7 @@ from typing import Literal
 
 from sprayplan.mission.model import MissionSpec
 from sprayplan.mission.schema import ARDUPILOT_PUMP_SERVO, PX4_PUMP_ACTUATOR
-from sprayplan.vehicle.sim.dynamics import DynamicsConfig
+from sprayplan.vehicle.sim.dynamics import DynamicsConfig, flavour_dynamics
 
 Flavor = Literal["px4", "ardupilot"]
 
@@ -106,9 +106,14 @@ class SimConfig:
     physics_hz: float = 100.0
     battery_capacity_s: float = 1800.0  # hover time on a full battery
     seed: int = 0
-    dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
+    dynamics: DynamicsConfig | None = None  # None: the flavour's own (flavour_dynamics)
     faults: Faults = field(default_factory=Faults)
     params: dict[str, float] = field(default_factory=dict)  # over the flavour's own
+
+    @property
+    def body(self) -> DynamicsConfig:
+        """The point mass's dynamics: as given, or the flavour's own controller."""
+        return self.dynamics if self.dynamics is not None else flavour_dynamics(self.flavor)
 
     @property
     def pump_output(self) -> int:

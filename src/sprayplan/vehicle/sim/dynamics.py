@@ -3,8 +3,10 @@
 The controller follows a target position, velocity feed-forward and acceleration
 feed-forward (what an offboard setpoint or an autopilot mode provides) with a PD law,
 limits the commanded acceleration and speed, and the vehicle's acceleration follows the
-command with a first-order lag and a jerk limit: close enough to a tuned PX4 or ArduPilot position
-controller for tracking and timing tests, simple enough to run at 100 Hz in Python.
+command with a first-order lag and a jerk limit. Each flavour's gains and lag are its
+autopilot's (:func:`flavour_dynamics`, from :mod:`sprayplan.flight.follow_model`, where the
+ArduCopter lag is fitted to ArduCopter SITL's flights), so a dry run shows the cross-track
+error the real controller leaves rather than a perfect track.
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
+
+from sprayplan.flight.follow_model import CONTROLLERS
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -30,6 +34,19 @@ class DynamicsConfig:
     wind_m_s: tuple[float, float] = (0.0, 0.0)  # steady wind (north, east)
     gust_m_s: float = 0.0  # gust strength (random walk)
     noise_m: float = 0.0  # position-estimate noise (1 sigma)
+
+
+def flavour_dynamics(flavor: str) -> DynamicsConfig:
+    """The point mass under that autopilot's default position controller: PD gains
+    Kv Kp and Kv, the lag of its acceleration, and its lean-angle limit (30 degrees:
+    about 5.7 m/s^2)."""
+    model = CONTROLLERS[flavor]
+    return DynamicsConfig(
+        max_accel_m_s2=5.5,
+        kp=model.kv_1_s * model.kp_1_s,
+        kd=model.kv_1_s,
+        lag_s=model.lag_s,
+    )
 
 
 @dataclass(slots=True)

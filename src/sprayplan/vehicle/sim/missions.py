@@ -26,6 +26,8 @@ from sprayplan.vehicle.sim.dynamics import PointMass, Target
 
 REQUEST_TIMEOUT_S = 0.5
 REQUEST_RETRIES = 5
+#: Within this distance (m) of a waypoint the vehicle is steered onto it by position.
+CAPTURE_M = 1.0
 ACCEPTANCE_M = 1.0
 
 
@@ -247,9 +249,10 @@ def fly(sim: MissionHost, store: MissionStore) -> None:
     if dist <= max(float(it.param2), ACCEPTANCE_M) * 0.5 + 0.05:
         _reached(sim, store)
         return
-    speed = min(
-        store.speed_m_s, math.sqrt(2.0 * sim.config.dynamics.max_accel_m_s2 * 0.5 * dist) + 0.3
-    )
+    if dist <= CAPTURE_M:  # the last metre on the position loop: it converges, never orbits
+        sim.target = Target(position_m=goal)
+        return
+    speed = min(store.speed_m_s, math.sqrt(2.0 * sim.body.config.max_accel_m_s2 * 0.5 * dist) + 0.3)
     sim.target = Target(position_m=None, velocity_m_s=d / dist * speed)
 
 

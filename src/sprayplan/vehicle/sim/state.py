@@ -49,7 +49,7 @@ class SimState:
         # a pymavlink connection (udpout:...), or any with .mav.send and .recv_msg
         self.link = FaultyLink(link, config.faults, self.rng, lambda: self.t_s)
         self.frame = LocalFrame(config.home_lat_deg, config.home_lon_deg, config.home_alt_amsl_m)
-        self.body = PointMass(config.dynamics, self.rng)
+        self.body = PointMass(config.body, self.rng)
         self.armed = False
         self.mode: Mode = PX4_HOLD
         self.landed = True

@@ -1,0 +1,119 @@
+"""What an autopilot's position controller makes of the setpoints: the predicted track.
+
+A multicopter told position, velocity and acceleration does not fly them exactly: its
+cascaded controller (position P, velocity P, acceleration feed-forward) turns the errors
+into an acceleration command, which the attitude loops and motors realise only after a
+lag. Per horizontal axis::
+
+    a_cmd = a_d + Kv (v_d + Kp (p_d - p) - v),    lag_s * da/dt = a_cmd - a
+
+so the position follows ``p_d`` through the linear system
+``lag_s p''' + p'' + Kv p' + Kv Kp p = Kv Kp p_d + Kv v_d + a_d``. The error it leaves
+grows with how fast the commanded acceleration changes (turns onto and off the strips),
+which is what the plan's lead-ins, yaw policy and jerk limit keep small.
+
+The gains are the autopilots' defaults; the lag is fitted:
+
+- **ArduCopter** (4.7 defaults, ``PSC_POSXY_P`` 1.0, ``PSC_VELXY_P`` 2.0): a lag of 0.30 s
+  reproduces ArduCopter SITL's own flights (``tests/data/sitl_tracking.json``: the nospray
+  and demo missions offboard, true cross-track while spraying, max and p95 within 10 %).
+- **PX4** (v1.14+ defaults, ``MPC_XY_P`` 0.95, ``MPC_XY_VEL_P_ACC`` 1.8, from PX4's
+  parameter reference, docs.px4.io "Parameter Reference", Multicopter Position Control):
+  the acceleration is realised through the attitude loop, ``MC_ROLL_P``/``MC_PITCH_P``
+  6.5 (a time constant of 0.15 s) behind the rate loop; 0.20 s in all. Not fitted: no PX4
+  SITL could be run here.
+
+:func:`predicted_cross_track` is what the plan's report states, and the built-in
+simulator flies the same model (:mod:`sprayplan.vehicle.sim.dynamics`), so a dry run
+predicts the real vehicle rather than flying the plan perfectly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal
+
+from sprayplan.arrays import FloatArray
+from sprayplan.flight.schedule import FlightSchedule
+
+#: Step of the prediction (s).
+STEP_S = 0.01
+#: The planned track within this much time (s) of a moment is what it is measured against.
+WINDOW_S = 2.0
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerModel:
+    """A position controller: its two gains and the lag of its acceleration."""
+
+    kp_1_s: float  # position error -> velocity
+    kv_1_s: float  # velocity error -> acceleration
+    lag_s: float  # first-order lag of the realised acceleration
+
+
+#: The defaults of each autopilot (see the module docstring for the sources).
+CONTROLLERS: dict[str, ControllerModel] = {
+    "ardupilot": ControllerModel(kp_1_s=1.0, kv_1_s=2.0, lag_s=0.30),
+    "px4": ControllerModel(kp_1_s=0.95, kv_1_s=1.8, lag_s=0.20),
+}
+
+
+def predict_track(
+    schedule: FlightSchedule, model: ControllerModel
+) -> tuple[FloatArray, FloatArray]:
+    """(times, (K, 2) north and east): where the controller takes the vehicle, from the
+    end of the climb (on the plan, at rest) to the end of the schedule."""
+    t = np.arange(schedule.takeoff_s, schedule.t_s[-1], STEP_S)
+    kp, kv, lag = model.kp_1_s, model.kv_1_s, model.lag_s
+    # the continuous system 1 / (lag s^3 + s^2 + kv s + kv kp), discretised once
+    num, den, _ = signal.cont2discrete(([1.0], [lag, 1.0, kv, kv * kp]), STEP_S, "bilinear")
+    num = np.ravel(num)
+    out = np.empty((len(t), 2))
+    for axis in range(2):
+        p = np.interp(t, schedule.t_s, schedule.position_ned_m[:, axis])
+        v = np.interp(t, schedule.t_s, schedule.velocity_ned_m_s[:, axis])
+        a = np.interp(t, schedule.t_s, schedule.accel_ned_m_s2[:, axis])
+        drive = kv * kp * p + kv * v + a
+        start = signal.lfilter_zi(num, den) * drive[0]  # at rest where it starts
+        out[:, axis], _ = signal.lfilter(num, den, drive, zi=start)
+    return t, out
+
+
+def predicted_errors(
+    schedule: FlightSchedule, model: ControllerModel
+) -> tuple[FloatArray, FloatArray]:
+    """(times, distances): how far (m) the predicted track is from the planned one at each
+    setpoint time while the spray is on the ground, against the planned track within
+    :data:`WINDOW_S` of that moment (the setpoints' polyline, within micrometres of the
+    trajectory)."""
+    t, ne = predict_track(schedule, model)
+    times = schedule.t_s
+    on = np.zeros(len(times), dtype=bool)
+    for a, b in schedule.spray_intervals_s:
+        on |= (times >= a) & (times <= b) & (times >= t[0]) & (times <= t[-1])
+    k = np.flatnonzero(on)
+    if len(k) == 0:
+        return np.zeros(0), np.zeros(0)
+    at = np.column_stack([np.interp(times[k], t, ne[:, axis]) for axis in range(2)])
+    track = schedule.position_ned_m[:, :2]
+    rate = 1.0 / float(np.median(np.diff(times)))
+    reach = max(1, int(WINDOW_S * rate))
+    offsets = np.arange(-reach, reach)
+    i0 = np.clip(k[:, None] + offsets[None, :], 0, len(track) - 2)  # (n, w) segment starts
+    a, b = track[i0], track[i0 + 1]
+    d = b - a
+    rel = at[:, None, :] - a
+    length2 = np.maximum(np.einsum("nwk,nwk->nw", d, d), 1e-12)
+    u = np.clip(np.einsum("nwk,nwk->nw", rel, d) / length2, 0.0, 1.0)
+    dist = np.hypot(*(rel - u[..., None] * d).transpose(2, 0, 1)).min(axis=1)
+    return times[k], np.asarray(dist)
+
+
+def predicted_cross_track(schedule: FlightSchedule, model: ControllerModel) -> tuple[float, float]:
+    """Max and p95 of :func:`predicted_errors` (m): what ``tracking_tolerance_m`` bounds."""
+    _, dist = predicted_errors(schedule, model)
+    if len(dist) == 0:
+        return 0.0, 0.0
+    return float(np.max(dist)), float(np.percentile(dist, 95))
