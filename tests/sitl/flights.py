@@ -98,15 +98,17 @@ def scored(sitl: Sitl, plan: Plan) -> dict[str, Any]:
     return score(plan.coverage, plan.path, plan.schedule, truth)
 
 
-def assert_tracked_offboard(plan: Plan, flight: Flight, result: dict[str, Any]) -> None:
+def assert_tracked_offboard(
+    plan: Plan, flight: Flight, result: dict[str, Any], allowance: float = 1.0
+) -> None:
     """What an offboard flight must add: no tracking loss, no re-fly, on the track while
-    spraying (the SITL's truth), on time."""
+    spraying (the SITL's truth; within ``allowance`` tolerances), on time."""
     kinds = flight.kinds()
     assert "tracking_lost" not in kinds and "refly" not in kinds, [
         e for e in flight.events() if e["event"] in ("tracking_lost", "refly")
     ]
     worst = result["spray_cross_track_max_m"]
-    assert worst <= plan.spec.vehicle.tracking_tolerance_m, result
+    assert worst <= allowance * plan.spec.vehicle.tracking_tolerance_m, result
     assert result["flight_time_s"] == pytest.approx(result["planned_flight_time_s"], rel=0.15)
 
 

@@ -23,8 +23,9 @@ from pathlib import Path
 import numpy as np
 
 from sprayplan.errors import MissionError, PlanningError
-from sprayplan.flight.path import FlightPath, check_flight_path, plan_flight_path
-from sprayplan.flight.schedule import FlightSchedule, build_schedule
+from sprayplan.flight.followable import followable_path
+from sprayplan.flight.path import FlightPath, check_flight_path
+from sprayplan.flight.schedule import FlightSchedule
 from sprayplan.geometry.corridor import corridor
 from sprayplan.planning.coverage import CoveragePlan
 from sprayplan.planning.route import Leg, Route
@@ -73,6 +74,8 @@ def resume_from(
     """The plan re-routed to start at spray leg ``first_leg`` (see the module docstring)."""
     legs = plan.route.legs
     r = _route_leg_of(plan, path, schedule, first_leg)
+    if r > 0 and legs[r - 1].lead_in:  # the strip is entered along its line, as planned
+        r -= 1
     home = plan.route.home_m
     start = legs[r].start_m
     graph = TransitGraph(plan.targets.transit_space)
@@ -89,9 +92,8 @@ def resume_from(
     ]
     route = Route(home, (*transit, *legs[r:]), plan.route.pieces)
     resumed = replace(plan, route=route)
-    new_path = plan_flight_path(resumed)
+    new_path, new_schedule, _ = followable_path(resumed)
     check_flight_path(resumed, new_path)
-    new_schedule = build_schedule(plan.spec, new_path)
     expected = len(schedule.spray_intervals_s) - (first_leg - 1)
     if len(new_schedule.spray_intervals_s) != expected:
         raise PlanningError(

@@ -66,16 +66,33 @@ ARDUPILOT_GCS_SYSID = 255
 
 #: A ground station's heartbeat interval in wall seconds (MAVSDK sends one a second).
 GCS_HEARTBEAT_S = 1.0
+#: Wall seconds a sped-up simulator allows the setpoint stream to pause (see speedup_params).
+STREAM_HICCUP_WALL_S = 0.5
+#: Wall seconds MAVSDK re-sends a lost command for (about three tries, 0.5 s apart).
+COMMAND_RETRY_WALL_S = 2.0
 
 
 def speedup_params(speedup: float, params: dict[str, float]) -> dict[str, float]:
     """Timeouts an autopilot counts in its own (simulated) seconds, stretched for a run at
     ``speedup``: the ground station's heartbeats come once a wall second, so at 10x they
     arrive every 10 simulated seconds and ArduPilot's ``FS_GCS_TIMEOUT`` of 5 s would fire
-    between two of them. The stretched timeout still spans three heartbeats."""
-    if "FS_GCS_TIMEOUT" not in params:
-        return {}
-    return {"FS_GCS_TIMEOUT": max(params["FS_GCS_TIMEOUT"], 3.0 * GCS_HEARTBEAT_S * speedup)}
+    between two of them (the stretched timeout still spans three heartbeats). Likewise the
+    setpoint-stream timeouts (PX4's ``COM_OF_LOSS_T`` 1 s, ArduPilot's ``GUID_TIMEOUT``)
+    span at least :data:`STREAM_HICCUP_WALL_S` of wall time: at 8x, 1 s is 0.125 s of wall
+    time, a hiccup of a loaded laptop (or test machine) rather than a lost stream; and the
+    disarm of an armed vehicle that has not taken off (PX4's ``COM_DISARM_PRFLT``, 10 s)
+    outlasts :data:`COMMAND_RETRY_WALL_S` of MAVSDK re-sending a lost take-off."""
+    out: dict[str, float] = {}
+    if "FS_GCS_TIMEOUT" in params:
+        out["FS_GCS_TIMEOUT"] = max(params["FS_GCS_TIMEOUT"], 3.0 * GCS_HEARTBEAT_S * speedup)
+    for name, wall_s in (
+        ("COM_OF_LOSS_T", STREAM_HICCUP_WALL_S),
+        ("GUID_TIMEOUT", STREAM_HICCUP_WALL_S),
+        ("COM_DISARM_PRFLT", COMMAND_RETRY_WALL_S),
+    ):
+        if name in params:
+            out[name] = max(params[name], wall_s * speedup)
+    return out
 
 
 @dataclass(slots=True)
@@ -139,5 +156,5 @@ def config_for(
         spray_off_value=spec.spray.off_value,
         nozzle_latency_s=spec.spray.latency_s,
         faults=faults or Faults(),
-        params=speedup_params(speedup, FLAVOR_PARAMS[flavor]),
+        params=speedup_params(speedup, {**DEFAULT_PARAMS, **FLAVOR_PARAMS[flavor]}),
     )
