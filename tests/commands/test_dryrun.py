@@ -64,7 +64,7 @@ def test_dry_run_offboard_covers_the_target_and_keeps_out_of_no_spray(
     assert result["asflown_coverage_ratio"] >= 0.999
     assert result["no_spray_intrusion_m2"] == 0.0
     assert result["spray_on_over_transit_s"] <= 0.2  # measured 0.0; a few truth samples
-    assert result["max_cross_track_m"] <= 0.3  # the tracking tolerance
+    assert result["spray_cross_track_max_m"] <= 0.3  # the tracking tolerance, while spraying
     assert result["flight_time_s"] == pytest.approx(result["planned_flight_time_s"], rel=0.1)
     for name in ("plan.json", "setpoints.csv", "truth.csv", "flight/telemetry.csv"):
         assert (out / name).stat().st_size > 0
@@ -123,7 +123,7 @@ def test_twenty_percent_packet_loss_each_way_flies_to_the_end_and_logs_late_spra
     faults = ("--faults", "loss_rx=0.2,loss_tx=0.2")
     result = dry_run(out, "--mode", "offboard", *faults, "--speedup", "4")
     assert result["flight_time_s"] == pytest.approx(result["planned_flight_time_s"], rel=0.1)
-    assert result["max_cross_track_m"] <= 0.3
+    assert result["spray_cross_track_max_m"] <= 0.3
     events = json.loads((out / "flight" / "events.json").read_text())
     kinds = [e["event"] for e in events]
     assert "stream_done" in kinds and "disarmed" in kinds

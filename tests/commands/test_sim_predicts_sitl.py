@@ -35,7 +35,7 @@ def test_a_dry_run_on_the_ardupilot_flavour_flies_as_the_sitl_did(
     real = recorded(name)
     out = tmp_path / "run"
     args = ["dry-run", str(MISSIONS / f"{mission}.yaml"), "--flavor", "ardupilot"]
-    args += ["--mode", "offboard", "--out", str(out), "--speedup", "20", "--no-plot"]
+    args += ["--mode", "offboard", "--out", str(out), "--speedup", "8", "--no-plot"]
     assert main(args) == 0
     dry = json.loads((out / "asflown.json").read_text())
     assert dry["asflown_coverage_ratio"] == pytest.approx(real["coverage"], abs=0.005)
@@ -67,7 +67,7 @@ def test_a_gust_in_the_dry_run_is_re_flown_once_as_on_the_sitl(tmp_path: Path) -
     (``tests/sitl/test_arducopter.py``)."""
     out = tmp_path / "run"
     args = ["dry-run", str(MISSIONS / "nospray.yaml"), "--flavor", "ardupilot"]
-    args += ["--mode", "offboard", "--out", str(out), "--speedup", "20", "--no-plot"]
+    args += ["--mode", "offboard", "--out", str(out), "--speedup", "8", "--no-plot"]
     assert main([*args, "--faults", "gust=24:26:20:20"]) == 0
     events = json.loads((out / "flight" / "events.json").read_text())
     kinds = [e["event"] for e in events]

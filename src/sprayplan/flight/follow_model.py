@@ -12,6 +12,11 @@ so the position follows ``p_d`` through the linear system
 grows with how fast the commanded acceleration changes (turns onto and off the strips),
 which is what the plan's lead-ins, yaw policy and jerk limit keep small.
 
+On top, the position estimate the controller steers by is itself off by a few centimetres,
+slowly varying (GPS and EKF): wherever the plan is smooth that error is most of what is
+left, so the prediction adds it (``estimate_noise_m``, 2.2 cm fitted to SITL: its worst
+moments were 3-11 cm beyond the lag's alone over six flights).
+
 The gains are the autopilots' defaults; the lag is fitted:
 
 - **ArduCopter** (4.7 defaults, ``PSC_POSXY_P`` 1.0, ``PSC_VELXY_P`` 2.0): a lag of 0.30 s
@@ -46,11 +51,15 @@ WINDOW_S = 2.0
 
 @dataclass(frozen=True, slots=True)
 class ControllerModel:
-    """A position controller: its two gains and the lag of its acceleration."""
+    """A position controller: its two gains, the lag of its acceleration, and the error of
+    the position estimate it steers by."""
 
     kp_1_s: float  # position error -> velocity
     kv_1_s: float  # velocity error -> acceleration
     lag_s: float  # first-order lag of the realised acceleration
+    #: 1-sigma error of the position estimate (slowly varying): the vehicle is steered off
+    #: the track by it wherever the plan is smooth
+    estimate_noise_m: float = 0.022
 
 
 #: The defaults of each autopilot (see the module docstring for the sources).
@@ -58,6 +67,10 @@ CONTROLLERS: dict[str, ControllerModel] = {
     "ardupilot": ControllerModel(kp_1_s=1.0, kv_1_s=2.0, lag_s=0.30),
     "px4": ControllerModel(kp_1_s=0.95, kv_1_s=1.8, lag_s=0.20),
 }
+#: The estimate's error adds this many sigmas to the worst moment of a flight, and this
+#: many (in quadrature) to its 95th percentile.
+NOISE_MAX_SIGMAS = 3.5
+NOISE_P95_SIGMAS = 2.0
 
 
 def predict_track(
@@ -112,8 +125,15 @@ def predicted_errors(
 
 
 def predicted_cross_track(schedule: FlightSchedule, model: ControllerModel) -> tuple[float, float]:
-    """Max and p95 of :func:`predicted_errors` (m): what ``tracking_tolerance_m`` bounds."""
+    """Max and p95 (m) of the true cross-track while spraying: :func:`predicted_errors` with
+    the estimate's error on top (:data:`NOISE_MAX_SIGMAS`, :data:`NOISE_P95_SIGMAS`)."""
     _, dist = predicted_errors(schedule, model)
-    if len(dist) == 0:
-        return 0.0, 0.0
-    return float(np.max(dist)), float(np.percentile(dist, 95))
+    return with_noise(dist, model)
+
+
+def with_noise(dist: FloatArray, model: ControllerModel) -> tuple[float, float]:
+    """Max and p95 of the controller's own errors ``dist``, the estimate's error added."""
+    sigma = model.estimate_noise_m
+    worst = float(np.max(dist)) if len(dist) else 0.0
+    p95 = float(np.percentile(dist, 95)) if len(dist) else 0.0
+    return worst + NOISE_MAX_SIGMAS * sigma, float(np.hypot(p95, NOISE_P95_SIGMAS * sigma))

@@ -3,12 +3,13 @@
 The trajectory keeps the speed, acceleration and jerk limits exactly, but a real
 controller still lags where the commanded acceleration changes quickly while spraying (a
 bend in a strip, a strip too short to reach spray speed). :mod:`.follow_model` predicts the
-true track for the autopilot flown; where it leaves :data:`TARGET_SHARE` of
-``tracking_tolerance_m`` while spraying, the legs flown within :data:`AROUND_S` of those
-moments are stretched by :data:`SLOWDOWN` and the trajectory is planned again, for at most
-:data:`ROUNDS` rounds. Slower rather than hope: the report states the prediction that
-remains. Mission flights are flown by the autopilot's own navigation and are left as they
-are.
+true track for the autopilot flown; where it (with the estimate's error on top) leaves
+:data:`TARGET_SHARE` of ``tracking_tolerance_m`` while spraying, the legs flown within
+:data:`AROUND_S` of those moments are stretched (by the square root of the excess, times
+:data:`SLOWDOWN`: the error grows about as the accelerations, the square of the speed) and
+the trajectory is planned again, for at most :data:`ROUNDS` rounds. Slower rather than
+hope: the report states the prediction that remains. Mission flights are flown by the
+autopilot's own navigation and are left as they are.
 """
 
 from __future__ import annotations
@@ -17,14 +18,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sprayplan.flight.follow_model import CONTROLLERS, predicted_errors
+from sprayplan.flight.follow_model import (
+    CONTROLLERS,
+    NOISE_MAX_SIGMAS,
+    predicted_errors,
+    with_noise,
+)
 from sprayplan.flight.path import FlightPath, plan_flight_path
 from sprayplan.flight.schedule import FlightSchedule, build_schedule
 from sprayplan.planning.coverage import CoveragePlan
 
 ROUNDS = 3
-SLOWDOWN = 1.3
-TARGET_SHARE = 0.7
+SLOWDOWN = 1.1
+TARGET_SHARE = 0.85
 AROUND_S = 1.5
 
 
@@ -51,7 +57,10 @@ def followable_path(
         return path, schedule, None
     autopilot = spec.flight.autopilot
     model = CONTROLLERS[autopilot]
-    limit = TARGET_SHARE * spec.vehicle.tracking_tolerance_m
+    # the controller's own share: what the estimate's error leaves of the target
+    limit = (
+        TARGET_SHARE * spec.vehicle.tracking_tolerance_m - NOISE_MAX_SIGMAS * model.estimate_noise_m
+    )
     slow = np.ones(len(plan.route.legs))
     rounds = 0
     times, dist = predicted_errors(schedule, model)
@@ -59,17 +68,20 @@ def followable_path(
         traj = path.trajectory
         start = traj.start_s + schedule.takeoff_s
         end = start + traj.durations_s
-        bad = times[dist > limit]
-        near = np.any(
-            (start[:, None] <= bad[None, :] + AROUND_S) & (end[:, None] >= bad[None, :] - AROUND_S),
-            axis=1,
+        over = dist > limit
+        bad, excess = times[over], dist[over] / limit
+        near = (start[:, None] <= bad[None, :] + AROUND_S) & (
+            end[:, None] >= bad[None, :] - AROUND_S
         )
-        legs = np.unique(traj.leg[near])
-        slow[legs] *= SLOWDOWN
+        # the error grows about as the square of the speed (the accelerations): stretch by
+        # the square root of the excess, with a margin, so one round mostly suffices
+        need = np.sqrt(np.max(np.where(near, excess[None, :], 1.0), axis=1)) * SLOWDOWN
+        factor = np.ones(len(slow))
+        np.maximum.at(factor, traj.leg[near.any(axis=1)], need[near.any(axis=1)])
+        slow *= factor
         rounds += 1
         path = plan_flight_path(plan, slow)
         schedule = build_schedule(spec, path)
         times, dist = predicted_errors(schedule, model)
-    worst = float(dist.max()) if len(dist) else 0.0
-    p95 = float(np.percentile(dist, 95)) if len(dist) else 0.0
+    worst, p95 = with_noise(dist, model)
     return path, schedule, Prediction(autopilot, worst, p95, int((slow > 1).sum()), rounds)

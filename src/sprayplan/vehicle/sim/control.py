@@ -35,13 +35,24 @@ def _mission(sim: SimState) -> None:
 def _offboard(sim: SimState) -> None:
     last = sim.setpoint_times[-1] if sim.setpoint_times else -math.inf
     if sim.ardupilot:
-        # GUIDED follows the last target; GUID_TIMEOUT after the last one it drops the
+        # GUIDED follows the last target, advancing its position by its velocity and its
+        # velocity by its acceleration until the next one (as ArduCopter's
+        # posvelaccel_control_run does); GUID_TIMEOUT after the last one it drops the
         # velocity and acceleration and holds the last position
         target = sim.offboard_target
-        if target is not None and sim.t_s - last > sim.params["GUID_TIMEOUT"]:
+        age = sim.t_s - last
+        if target is not None and age > sim.params["GUID_TIMEOUT"]:
             position = sim.body.position_m if target.position_m is None else target.position_m
             target = Target(position_m=position.copy())
             sim.offboard_target = target
+        elif target is not None and target.position_m is not None:
+            velocity = np.zeros(3) if target.velocity_m_s is None else target.velocity_m_s
+            accel = np.zeros(3) if target.accel_m_s2 is None else target.accel_m_s2
+            target = Target(
+                position_m=target.position_m + velocity * age + 0.5 * accel * age**2,
+                velocity_m_s=velocity + accel * age,
+                accel_m_s2=target.accel_m_s2,
+            )
         sim.target = target
         return
     if sim.t_s - last > sim.params["COM_OF_LOSS_T"]:  # PX4's offboard-loss failsafe

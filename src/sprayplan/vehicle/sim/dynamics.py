@@ -34,6 +34,16 @@ class DynamicsConfig:
     wind_m_s: tuple[float, float] = (0.0, 0.0)  # steady wind (north, east)
     gust_m_s: float = 0.0  # gust strength (random walk)
     noise_m: float = 0.0  # position-estimate noise (1 sigma)
+    #: a slowly varying error of the estimate the controller steers by (1 sigma, m; its
+    #: correlation time, s): the vehicle is steered off the track by it, as a real one is
+    drift_m: float = 0.0
+    drift_s: float = 2.0
+
+
+#: The estimate's drift in the simulator, in sigmas of the model's estimate noise: the
+#: closed loop passes only its slow part to the true track, and 1.5 sigma put the dry runs'
+#: worst cross-track within 20 % of SITL's on the nospray and demo missions.
+DRIFT_SHARE = 1.5
 
 
 def flavour_dynamics(flavor: str) -> DynamicsConfig:
@@ -46,6 +56,7 @@ def flavour_dynamics(flavor: str) -> DynamicsConfig:
         kp=model.kv_1_s * model.kp_1_s,
         kd=model.kv_1_s,
         lag_s=model.lag_s,
+        drift_m=DRIFT_SHARE * model.estimate_noise_m,
     )
 
 
@@ -64,6 +75,7 @@ class PointMass:
     velocity_m_s: FloatArray = field(default_factory=lambda: np.zeros(3))
     accel_m_s2: FloatArray = field(default_factory=lambda: np.zeros(3))
     gust: FloatArray = field(default_factory=lambda: np.zeros(3))
+    drift: FloatArray = field(default_factory=lambda: np.zeros(3))  # the estimate's error
     extra_wind_m_s: tuple[float, float] | None = None  # a gust fault (north, east)
 
     def step(self, dt: float, target: Target | None, on_ground: bool) -> None:
@@ -76,8 +88,13 @@ class PointMass:
             return
         cmd = np.zeros(3) if target.accel_m_s2 is None else target.accel_m_s2.copy()
         v_ref = np.zeros(3) if target.velocity_m_s is None else target.velocity_m_s
+        if c.drift_m > 0:  # Ornstein-Uhlenbeck, horizontal
+            k = dt / c.drift_s
+            kick = self.rng.normal(0.0, c.drift_m * math.sqrt(2.0 * k), 3)
+            self.drift += -k * self.drift + kick
+            self.drift[2] = 0.0
         if target.position_m is not None:
-            cmd += c.kp * (target.position_m - self.position_m)
+            cmd += c.kp * (target.position_m - self.position_m - self.drift)
         cmd += c.kd * (v_ref - self.velocity_m_s)
         horizontal = math.hypot(cmd[0], cmd[1])
         if horizontal > c.max_accel_m_s2:
@@ -110,4 +127,4 @@ class PointMass:
     def estimate(self) -> tuple[FloatArray, FloatArray]:
         """Position and velocity as the autopilot reports them (with estimate noise)."""
         noise = self.rng.normal(0.0, self.config.noise_m, 3) if self.config.noise_m > 0 else 0.0
-        return self.position_m + noise, self.velocity_m_s.copy()
+        return self.position_m + self.drift + noise, self.velocity_m_s.copy()
