@@ -123,7 +123,11 @@ def _table(name: str, out: Path, r: dict[str, Any]) -> Table:
     table.add_row("as-flown coverage", f"{r['asflown_coverage_ratio']:.4f}")
     table.add_row("no-spray intrusion", f"{r['no_spray_intrusion_m2']:.2f} m²")
     table.add_row("overspray", f"{r['overspray_area_m2']:.1f} m²")
-    table.add_row("max cross-track", f"{r['max_cross_track_m']:.2f} m")
+    table.add_row(
+        "cross-track while spraying",
+        f"{r['spray_cross_track_max_m']:.2f} m max, {r['spray_cross_track_p95_m']:.2f} m p95",
+    )
+    table.add_row("max cross-track (anywhere)", f"{r['max_cross_track_m']:.2f} m")
     table.add_row("spray on over transits", f"{r['spray_on_over_transit_s']:.1f} s")
     table.add_row(
         "flight time", f"{r['flight_time_s']:.0f} s (planned {r['planned_flight_time_s']:.0f} s)"
