@@ -514,11 +514,11 @@ def min_snap(
         else:
             half = np.minimum(-frames.n_bounds[:, 0], frames.n_bounds[:, 1])
             dense, durations, parent = densify(waypoints, speed, max_accel_m_s2, half)
-            if leg_slowdown is not None:
-                slow = np.maximum(np.asarray(leg_slowdown, dtype=np.float64).reshape(-1), 1.0)
-                durations = durations * slow[legs][parent]
-                speed = speed / slow[legs]  # and their cruise is held at the slower speed
-            durations = np.maximum(durations, MIN_DURATION_S)
+        if leg_slowdown is not None:  # either mode: those legs' times, and their cruise
+            slow = np.maximum(np.asarray(leg_slowdown, dtype=np.float64).reshape(-1), 1.0)
+            durations = durations * slow[legs][parent]
+            speed = speed / slow[legs]
+        durations = np.maximum(durations, MIN_DURATION_S)
     if mode == "stop_at_waypoints":
         solved = _stop_trajectory(dense, durations)
         dense_frames = frames
