@@ -695,16 +695,16 @@ def test_ardupilot_gcs_failsafe_watches_only_its_ground_station_and_lands() -> N
 def test_a_sped_up_run_stretches_the_link_failsafe_past_the_heartbeats() -> None:
     """MAVSDK beats once a wall second: at 10x that is every 10 simulated seconds; the
     stream timeouts span half a wall second, the pre-take-off disarm MAVSDK's re-sends."""
-    from sprayplan.vehicle.sim.config import DEFAULT_PARAMS, FLAVOR_PARAMS, speedup_params
+    from sprayplan.vehicle.sim.config import FLAVOR_PARAMS, flavour_params, speedup_params
 
     ardupilot = FLAVOR_PARAMS["ardupilot"]
     stretched = speedup_params(10.0, ardupilot)
     assert stretched["FS_GCS_TIMEOUT"] >= 2 * 10.0 and stretched["GUID_TIMEOUT"] == 5.0
     at_1x = speedup_params(1.0, ardupilot)
     assert at_1x == {"FS_GCS_TIMEOUT": 5.0, "GUID_TIMEOUT": ardupilot["GUID_TIMEOUT"]}
-    px4 = speedup_params(8.0, {**DEFAULT_PARAMS, **FLAVOR_PARAMS["px4"]})
+    px4 = speedup_params(8.0, flavour_params("px4"))
     assert px4 == {"COM_OF_LOSS_T": 4.0, "COM_DISARM_PRFLT": 16.0}
-    assert speedup_params(1.0, {**DEFAULT_PARAMS, **FLAVOR_PARAMS["px4"]}) == {
+    assert speedup_params(1.0, flavour_params("px4")) == {
         "COM_OF_LOSS_T": 1.0,
         "COM_DISARM_PRFLT": 10.0,
     }

@@ -18,7 +18,7 @@ from pathlib import Path
 from sprayplan.commands.common import speedup
 from sprayplan.errors import MissionError, Problem
 from sprayplan.vehicle.sim import Faults, SimAutopilot, SimConfig, udp_link
-from sprayplan.vehicle.sim.config import DEFAULT_PARAMS, FLAVOR_PARAMS, speedup_params
+from sprayplan.vehicle.sim.config import flavour_params, speedup_params
 from sprayplan.vehicle.sim.dynamics import flavour_dynamics
 
 HELP = "run the simulated autopilot (PX4 or ArduPilot flavour) on a MAVLink UDP link"
@@ -90,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         faults=parse_faults(args.faults),
         dynamics=dynamics,
-        params=speedup_params(args.speedup, {**DEFAULT_PARAMS, **FLAVOR_PARAMS[args.flavor]}),
+        params=speedup_params(args.speedup, flavour_params(args.flavor)),
     )
     sim = SimAutopilot(config, udp_link(args.mavlink))
     print(f"sprayplan sim: {args.flavor} autopilot sending to {args.mavlink}", file=sys.stderr)

@@ -42,6 +42,7 @@ from scipy import signal
 
 from sprayplan.arrays import FloatArray
 from sprayplan.flight.schedule import FlightSchedule
+from sprayplan.geometry.segments import distance_near
 
 #: Step of the prediction (s).
 STEP_S = 0.01
@@ -110,17 +111,8 @@ def predicted_errors(
     if len(k) == 0:
         return np.zeros(0), np.zeros(0)
     at = np.column_stack([np.interp(times[k], t, ne[:, axis]) for axis in range(2)])
-    track = schedule.position_ned_m[:, :2]
-    rate = 1.0 / float(np.median(np.diff(times)))
-    reach = max(1, int(WINDOW_S * rate))
-    offsets = np.arange(-reach, reach)
-    i0 = np.clip(k[:, None] + offsets[None, :], 0, len(track) - 2)  # (n, w) segment starts
-    a, b = track[i0], track[i0 + 1]
-    d = b - a
-    rel = at[:, None, :] - a
-    length2 = np.maximum(np.einsum("nwk,nwk->nw", d, d), 1e-12)
-    u = np.clip(np.einsum("nwk,nwk->nw", rel, d) / length2, 0.0, 1.0)
-    dist = np.hypot(*(rel - u[..., None] * d).transpose(2, 0, 1)).min(axis=1)
+    reach = max(1, int(WINDOW_S / float(np.median(np.diff(times)))))
+    dist = distance_near(schedule.position_ned_m[:, :2], k, at, reach)
     return times[k], np.asarray(dist)
 
 

@@ -77,10 +77,11 @@ def followable_path(
         # the square root of the excess, with a margin, so one round mostly suffices
         need = np.sqrt(np.max(np.where(near, excess[None, :], 1.0), axis=1)) * SLOWDOWN
         factor = np.ones(len(slow))
-        np.maximum.at(factor, traj.leg[near.any(axis=1)], need[near.any(axis=1)])
+        hit = near.any(axis=1)
+        np.maximum.at(factor, traj.leg[hit], need[hit])
         slow *= factor
         rounds += 1
-        path = plan_flight_path(plan, slow)
+        path = plan_flight_path(plan, slow, path.stop_duration_s)
         schedule = build_schedule(spec, path)
         times, dist = predicted_errors(schedule, model)
     worst, p95 = with_noise(dist, model)

@@ -41,9 +41,14 @@ class FlightPath:
         return 1.0 - self.trajectory.duration_s / self.stop_duration_s
 
 
-def plan_flight_path(plan: CoveragePlan, leg_slowdown: FloatArray | None = None) -> FlightPath:
+def plan_flight_path(
+    plan: CoveragePlan,
+    leg_slowdown: FloatArray | None = None,
+    stop_duration_s: float | None = None,
+) -> FlightPath:
     """The trajectory through the route's legs (``leg_slowdown``: see
-    :func:`sprayplan.trajectory.min_snap`)."""
+    :func:`sprayplan.trajectory.min_snap`). ``stop_duration_s``: the rest-to-rest flight
+    time it is compared with, when already known (it does not depend on the slowdown)."""
     spec = plan.spec
     v = spec.vehicle
     legs = plan.route.legs
@@ -67,6 +72,8 @@ def plan_flight_path(plan: CoveragePlan, leg_slowdown: FloatArray | None = None)
     traj, report = min_snap(waypoints, mode=mode, leg_slowdown=leg_slowdown, **common)  # type: ignore[arg-type]
     if mode == "stop_at_waypoints":
         stop_s = traj.duration_s
+    elif stop_duration_s is not None:
+        stop_s = stop_duration_s
     else:
         stop, _ = min_snap(waypoints, mode="stop_at_waypoints", **common)  # type: ignore[arg-type]
         stop_s = stop.duration_s

@@ -40,3 +40,19 @@ def segments_cross(p: FloatArray, q: FloatArray, r: FloatArray, s: FloatArray) -
     d1, d2 = cross(r, s, p), cross(r, s, q)
     d3, d4 = cross(p, q, r), cross(p, q, s)
     return np.asarray((d1 * d2 < 0) & (d3 * d4 < 0))
+
+
+def distance_near(
+    track: FloatArray, centres: np.ndarray, points: FloatArray, reach: int
+) -> FloatArray:
+    """(n,) distance of each point from the polyline ``track`` (K >= 2, 2) within ``reach``
+    segments either side of its vertex ``centres[i]`` (a track that comes back near itself,
+    a lawnmower's next strip, is not mistaken for the part being flown)."""
+    offsets = np.arange(-reach, reach)
+    start = np.clip(np.asarray(centres)[:, None] + offsets[None, :], 0, len(track) - 2)
+    a, b = track[start], track[start + 1]
+    d = b - a
+    rel = np.asarray(points)[:, None, :] - a
+    length2 = np.maximum(np.einsum("nwk,nwk->nw", d, d), 1e-12)
+    u = np.clip(np.einsum("nwk,nwk->nw", rel, d) / length2, 0.0, 1.0)
+    return np.asarray(np.hypot(*(rel - u[..., None] * d).transpose(2, 0, 1)).min(axis=1))

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sprayplan.arrays import FloatArray
+from sprayplan.geometry.segments import distance_near
 
 TRACKING_GRACE_S = 1.0
 HARD_FACTOR = 2.0
@@ -56,12 +57,6 @@ def cross_track_m(track: FloatArray, k: int, ne: FloatArray | None) -> float:
     near setpoint ``k`` (within :data:`TRACK_WINDOW` setpoints); 0 if unknown."""
     if ne is None:
         return 0.0
-    seg = track[max(0, k - TRACK_WINDOW) : k + TRACK_WINDOW + 1]
-    if len(seg) < 2:
-        return float(np.hypot(*(ne - seg[0])))
-    a, b = seg[:-1], seg[1:]
-    d = b - a
-    length2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)
-    t = np.clip(np.einsum("ij,ij->i", ne - a, d) / length2, 0.0, 1.0)
-    closest = a + t[:, None] * d
-    return float(np.min(np.hypot(*(closest - ne).T)))
+    if len(track) < 2:
+        return float(np.hypot(*(ne - track[0])))
+    return float(distance_near(track, np.array([k]), np.asarray(ne)[None, :], TRACK_WINDOW)[0])

@@ -61,6 +61,11 @@ FLAVOR_PARAMS: dict[str, dict[str, float]] = {
 }
 
 
+def flavour_params(flavor: Flavor) -> dict[str, float]:
+    """The parameters a flavour boots with: the common ones, then its own."""
+    return {**DEFAULT_PARAMS, **FLAVOR_PARAMS[flavor]}
+
+
 #: ArduPilot's default ground-station system id: the GCS failsafe watches only its heartbeats.
 ARDUPILOT_GCS_SYSID = 255
 
@@ -156,5 +161,5 @@ def config_for(
         spray_off_value=spec.spray.off_value,
         nozzle_latency_s=spec.spray.latency_s,
         faults=faults or Faults(),
-        params=speedup_params(speedup, {**DEFAULT_PARAMS, **FLAVOR_PARAMS[flavor]}),
+        params=speedup_params(speedup, flavour_params(flavor)),
     )

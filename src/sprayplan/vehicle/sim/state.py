@@ -25,7 +25,7 @@ from sprayplan.flight.mavlink_ids import (
     SPRAY_COMMANDS,
 )
 from sprayplan.geometry.frame import LocalFrame
-from sprayplan.vehicle.sim.config import DEFAULT_PARAMS, FLAVOR_PARAMS, RATES_HZ, SimConfig
+from sprayplan.vehicle.sim.config import RATES_HZ, SimConfig, flavour_params
 from sprayplan.vehicle.sim.dynamics import PointMass, Target
 from sprayplan.vehicle.sim.link import FaultyLink
 from sprayplan.vehicle.sim.missions import MissionStore
@@ -53,7 +53,7 @@ class SimState:
         self.armed = False
         self.mode: Mode = PX4_HOLD
         self.landed = True
-        self.params = {**DEFAULT_PARAMS, **FLAVOR_PARAMS[config.flavor], **config.params}
+        self.params = {**flavour_params(config.flavor), **config.params}
         self.pump = Pump(self.params, config.pump_output)
         self.gcs_heartbeat_s: float | None = None  # when the ground station was last heard
         self.gcs_failsafe = False
