@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import json
 import statistics
 import sys
 import tempfile
@@ -63,7 +64,10 @@ def main() -> int:
     if exe is None:
         print("sitl_record: set SPRAYPLAN_ARDUCOPTER to an ArduCopter SITL binary", file=sys.stderr)
         return 2
-    flights: dict[str, Any] = {}
+    # the flights not re-recorded keep their figures
+    flights: dict[str, Any] = (
+        json.loads(args.out.read_text())["flights"] if args.out.exists() else {}
+    )
     for name in args.flights.split(","):
         mission, mode = name.split("/")
         runs = [one_flight(ROOT / "missions" / f"{mission}.yaml", mode) for _ in range(args.runs)]
@@ -77,7 +81,7 @@ def main() -> int:
             "recorded": datetime.date.today().isoformat(),
             "autopilot": "ArduCopter SITL V4.7.0-dev (copter.parm defaults, quad)",
             "speedup": SPEEDUP,
-            "flights": flights,
+            "flights": dict(sorted(flights.items())),
         },
     )
     return 0

@@ -32,6 +32,7 @@ from sprayplan.flight.footprint_report import (
     footprint_figures,
 )
 from sprayplan.flight.mavlink_items import MissionPlan, mission_items
+from sprayplan.flight.mission_flight import MissionPrediction, predict_mission
 from sprayplan.flight.path import FlightPath, check_flight_path
 from sprayplan.flight.resume import LogProgress, first_unfinished, resume_from
 from sprayplan.flight.schedule import FlightSchedule, spray_intervals
@@ -66,6 +67,16 @@ class Plan:
     mission_problem: str | None
     prediction: Prediction | None = None  # the controller model's, offboard
     first_leg: int = 1
+    #: the autopilot's own navigation through the items, for a mission flight
+    mission_flight: MissionPrediction | None = None
+
+    @property
+    def planned_flight_time_s(self) -> float:
+        """What the flight should take: the trajectory's time, or in mission mode the
+        autopilot's navigation through the items where it is modelled."""
+        if self.spec.flight.mode == "mission" and self.mission_flight is not None:
+            return self.mission_flight.flight_time_s
+        return self.schedule.duration_s
 
 
 def with_overrides(
@@ -132,7 +143,26 @@ def plan_mission(
     figures = footprint_figures(spec, coverage.sprayable, path.trajectory, spray_intervals(path))
     check_footprint(figures)
     mission, problem = _mission_items(coverage)
-    return Plan(spec, coverage, checks, path, schedule, figures, mission, problem, prediction)
+    return Plan(
+        spec,
+        coverage,
+        checks,
+        path,
+        schedule,
+        figures,
+        mission,
+        problem,
+        prediction,
+        mission_flight=_mission_flight(spec, mission),
+    )
+
+
+def _mission_flight(spec: MissionSpec, mission: MissionPlan | None) -> MissionPrediction | None:
+    """The autopilot's navigation through the items, for a mission flight."""
+    if mission is None or spec.flight.mode != "mission":
+        return None
+    home = (float(spec.home_m[0]), float(spec.home_m[1]))
+    return predict_mission(mission, spec.frame, spec.vehicle.spray_altitude_m, home)
 
 
 def _mission_items(coverage: CoveragePlan) -> tuple[MissionPlan | None, str | None]:
@@ -168,4 +198,5 @@ def resume_plan(plan: Plan, progress: LogProgress, plan_sha256: str) -> Plan:
         mission=mission,
         mission_problem=problem,
         first_leg=first_leg,
+        mission_flight=_mission_flight(plan.spec, mission),
     )

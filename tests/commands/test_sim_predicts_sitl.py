@@ -1,7 +1,8 @@
 """The built-in ArduPilot flavour predicts ArduCopter SITL: a dry run of the same mission
 agrees with what SITL flew (``tests/data/sitl_tracking.json``, recorded by
 ``scripts/sitl_record.py``) in coverage, flight time and the true cross-track while
-spraying; so does the plan's own prediction (the report's ``predicted_tracking``)."""
+spraying, offboard and in mission mode; so does the plan's own prediction (the report's
+``predicted_tracking`` offboard, its ``mission_flight`` time in mission mode)."""
 
 from __future__ import annotations
 
@@ -17,7 +18,9 @@ from sprayplan.pipeline import plan_mission
 from tests.conftest import MISSIONS
 
 RECORDED = json.loads((Path(__file__).parent.parent / "data" / "sitl_tracking.json").read_text())
-OFFBOARD = [name for name in RECORDED["flights"] if name.endswith("/offboard")]
+FLIGHTS = sorted(RECORDED["flights"])
+OFFBOARD = [name for name in FLIGHTS if name.endswith("/offboard")]
+MISSION = [name for name in FLIGHTS if name.endswith("/mission")]
 
 
 def recorded(name: str) -> dict[str, Any]:
@@ -27,15 +30,15 @@ def recorded(name: str) -> dict[str, Any]:
 
 
 @pytest.mark.timeout(240)
-@pytest.mark.parametrize("name", OFFBOARD)
+@pytest.mark.parametrize("name", FLIGHTS)
 def test_a_dry_run_on_the_ardupilot_flavour_flies_as_the_sitl_did(
     tmp_path: Path, name: str
 ) -> None:
-    mission = name.split("/")[0]
+    mission, mode = name.split("/")
     real = recorded(name)
     out = tmp_path / "run"
     args = ["dry-run", str(MISSIONS / f"{mission}.yaml"), "--flavor", "ardupilot"]
-    args += ["--mode", "offboard", "--out", str(out), "--speedup", "8", "--no-plot"]
+    args += ["--mode", mode, "--out", str(out), "--speedup", "8", "--no-plot"]
     assert main(args) == 0
     dry = json.loads((out / "asflown.json").read_text())
     assert dry["asflown_coverage_ratio"] == pytest.approx(real["coverage"], abs=0.005)
@@ -57,6 +60,19 @@ def test_the_plans_prediction_is_what_the_sitl_flew(name: str) -> None:
         real["spray_cross_track_p95_m"], rel=0.3
     )
     assert plan.schedule.duration_s == pytest.approx(real["planned_flight_time_s"], rel=0.01)
+
+
+@pytest.mark.parametrize("name", MISSION)
+def test_the_plans_mission_time_is_what_the_sitl_flew(name: str) -> None:
+    """ArduCopter's own waypoint navigation, modelled, gives the mission flight's time
+    (the trajectory's would be a third short)."""
+    real = recorded(name)
+    spec = load_mission(MISSIONS / f"{name.split('/')[0]}.yaml")
+    plan = plan_mission(spec, autopilot="ardupilot", mode="mission")
+    assert plan.mission_flight is not None
+    assert plan.planned_flight_time_s == plan.mission_flight.flight_time_s
+    assert plan.planned_flight_time_s == pytest.approx(real["flight_time_s"], rel=0.05)
+    assert plan.planned_flight_time_s == pytest.approx(real["planned_flight_time_s"], rel=0.01)
 
 
 @pytest.mark.timeout(240)

@@ -95,21 +95,25 @@ def scored(sitl: Sitl, plan: Plan) -> dict[str, Any]:
     time.sleep(0.5)  # the last messages in
     servo = plan.spec.spray.output_for("ardupilot")
     truth = sitl.recorder.truth(plan.spec, servo, plan.spec.spray.latency_s)
-    return score(plan.coverage, plan.path, plan.schedule, truth)
+    return score(plan.coverage, plan.path, plan.schedule, truth, plan.planned_flight_time_s)
 
 
-def assert_tracked_offboard(
-    plan: Plan, flight: Flight, result: dict[str, Any], allowance: float = 1.0
-) -> None:
-    """What an offboard flight must add: no tracking loss, no re-fly, on the track while
-    spraying (the SITL's truth; within ``allowance`` tolerances), on time."""
+def assert_tracked_offboard(plan: Plan, flight: Flight, result: dict[str, Any]) -> None:
+    """What an offboard flight must add: no tracking loss, no re-fly, within the tracking
+    tolerance while spraying (the SITL's truth), on time."""
     kinds = flight.kinds()
     assert "tracking_lost" not in kinds and "refly" not in kinds, [
         e for e in flight.events() if e["event"] in ("tracking_lost", "refly")
     ]
     worst = result["spray_cross_track_max_m"]
-    assert worst <= allowance * plan.spec.vehicle.tracking_tolerance_m, result
+    assert worst <= plan.spec.vehicle.tracking_tolerance_m, result
     assert result["flight_time_s"] == pytest.approx(result["planned_flight_time_s"], rel=0.15)
+
+
+def assert_mission_on_time(result: dict[str, Any]) -> None:
+    """A mission flight takes the time the plan states: ArduCopter's own navigation through
+    the items, modelled (``sprayplan.flight.wpnav``), within 8 %."""
+    assert result["flight_time_s"] == pytest.approx(result["planned_flight_time_s"], rel=0.08)
 
 
 def assert_flown_as_planned(sitl: Sitl, plan: Plan, flight: Flight) -> dict[str, Any]:

@@ -28,6 +28,7 @@ from tests.sitl.flights import (
     MISSIONS,
     SPEEDUP,
     assert_flown_as_planned,
+    assert_mission_on_time,
     assert_tracked_offboard,
     finish,
     fly,
@@ -150,6 +151,8 @@ def test_the_nospray_mission_flies_as_planned(sitl_for: SitlFor, tmp_path: Path,
     result = assert_flown_as_planned(sitl, planned(NOSPRAY, mode), flight)
     if mode == "offboard":
         assert_tracked_offboard(planned(NOSPRAY, mode), flight, result)
+    else:
+        assert_mission_on_time(result)
 
 
 def test_the_demo_mission_flies_as_planned_in_mission_mode(
@@ -157,17 +160,16 @@ def test_the_demo_mission_flies_as_planned_in_mission_mode(
 ) -> None:
     sitl = sitl_for(DEMO, "mission")
     flight = fly(sitl, DEMO, "mission", tmp_path / "out")
-    assert_flown_as_planned(sitl, planned(DEMO, "mission"), flight)
+    result = assert_flown_as_planned(sitl, planned(DEMO, "mission"), flight)
     assert "leg_done" in flight.kinds()
+    assert_mission_on_time(result)
 
 
 def test_the_demo_mission_flies_as_planned_offboard(sitl_for: SitlFor, tmp_path: Path) -> None:
     sitl = sitl_for(DEMO, "offboard")
     flight = fly(sitl, DEMO, "offboard", tmp_path / "out")
     result = assert_flown_as_planned(sitl, planned(DEMO, "offboard"), flight)
-    # the demo's worst moments while spraying reach 0.28-0.35 m of the 0.3 m tolerance
-    # run to run (a 0.3 m stub at a strip's end, SITL's estimate noise): open in issue 14
-    assert_tracked_offboard(planned(DEMO, "offboard"), flight, result, allowance=1.25)
+    assert_tracked_offboard(planned(DEMO, "offboard"), flight, result)
 
 
 # --- interruptions and failures ----------------------------------------------------------

@@ -369,7 +369,8 @@ def test_mavsdk_uploads_downloads_and_flies_a_mission_with_spray(flavor: str) ->
         (mav.MAV_CMD_DO_CHANGE_SPEED, (1, 4.0, -1, 0), 0, 0, 3.0),
         (mav.MAV_CMD_NAV_WAYPOINT, (0, 1, 0, nan), 10, 0, 3.0),
         (spray, on, 0, 0, 3.0),
-        (mav.MAV_CMD_NAV_WAYPOINT, (0, 1, 0, nan), 10, 10, 3.0),
+        # long enough for ArduCopter's jerk-limited legs to reach the speed
+        (mav.MAV_CMD_NAV_WAYPOINT, (0, 1, 0, nan), 10, 30, 3.0),
         (spray, off, 0, 0, 3.0),
         (mav.MAV_CMD_NAV_LAND, (0, 0, 0, nan), 0, 0, 0.0),
     ]

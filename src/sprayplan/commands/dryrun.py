@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
     )
     console.print(
         f"dry run: {spec.name} on the simulated {flavor} autopilot at {args.speedup:g}x "
-        f"(planned flight {plan.schedule.duration_s:.0f} s"
+        f"(planned flight {plan.planned_flight_time_s:.0f} s"
         + (f", from spray leg {plan.first_leg})" if plan.first_leg > 1 else ")"),
         highlight=False,
     )
@@ -106,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
     finally:
         sim.write_truth(out / "truth.csv")
     truth = truth_in_mission_frame(sim.truth_array(), spec.home_m)
-    result = score(plan.coverage, plan.path, plan.schedule, truth)
+    result = score(plan.coverage, plan.path, plan.schedule, truth, plan.planned_flight_time_s)
     write_json_atomic(out / "asflown.json", clean(result))
     if not args.no_plot:
         from sprayplan.output.plot import asflown_figure_png

@@ -73,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
         total = plan.first_leg - 1 + len(schedule.spray_intervals_s)
         console.print(
             f"resuming from spray leg {plan.first_leg} of {total} "
-            f"({schedule.duration_s:.0f} s left to fly)",
+            f"({plan.planned_flight_time_s:.0f} s left to fly)",
             highlight=False,
         )
     mode = spec.flight.mode
@@ -105,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
                 battery_percent = await within(10, "battery state from the vehicle", battery)
                 say(
                     f"{spec.name}: {report['target_area_m2']:.0f} m² to spray, flight "
-                    f"{schedule.duration_s:.0f} s ({mode}), liquid "
+                    f"{plan.planned_flight_time_s:.0f} s ({mode}), liquid "
                     f"{report['liquid_l'] or 0:.1f} L, battery {battery_percent:.0f} %"
                 )
                 if not args.yes:

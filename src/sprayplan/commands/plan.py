@@ -69,6 +69,15 @@ def summary_table(report: dict[str, Any], out: Path) -> Table:
                 f"{predicted['tracking_tolerance_m']:g} m",
             ),
         )
+    mission = report.get("mission_flight")
+    if mission is not None:
+        rows.insert(
+            -4,
+            (
+                f"mission flight time ({mission['autopilot']})",
+                f"{mission['flight_time_s']:.0f} s (its own waypoint navigation)",
+            ),
+        )
     for reason, area in report["unsprayable_by_reason_m2"].items():
         rows.insert(2, (f"  {reason}", f"{area:.1f} m²"))
     for key, value in rows:

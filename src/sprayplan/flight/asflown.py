@@ -56,8 +56,15 @@ def distance_to(polyline: FloatArray, points: FloatArray) -> FloatArray:
 
 
 def score(
-    plan: CoveragePlan, path: FlightPath, schedule: FlightSchedule, truth: FloatArray
+    plan: CoveragePlan,
+    path: FlightPath,
+    schedule: FlightSchedule,
+    truth: FloatArray,
+    planned_flight_time_s: float | None = None,
 ) -> dict[str, Any]:
+    """The flight's truth scored against the plan: coverage, overspray, no-spray
+    intrusion, cross-track, time (against ``planned_flight_time_s``, by default the
+    schedule's: a mission flight passes its autopilot's predicted time)."""
     spec = plan.spec
     v = spec.vehicle
     xy = truth[:, [2, 1]]  # east, north = local ENU x, y
@@ -94,7 +101,9 @@ def score(
         "spray_cross_track_max_m": float(np.max(spraying)),
         "spray_cross_track_p95_m": float(np.percentile(spraying, 95)),
         "flight_time_s": flight,
-        "planned_flight_time_s": schedule.duration_s,
+        "planned_flight_time_s": (
+            schedule.duration_s if planned_flight_time_s is None else planned_flight_time_s
+        ),
         "spray_on_over_transit_s": float(np.sum(dt[away])),
         "spray_time_s": float(np.sum(dt[on])),
     }

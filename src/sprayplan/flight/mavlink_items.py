@@ -39,8 +39,11 @@ from sprayplan.flight.mavlink_ids import (
     NAV_WAYPOINT,
 )
 from sprayplan.planning.coverage import CoveragePlan
+from sprayplan.planning.route import Leg
 
 NAN = math.nan
+#: Legs meeting within this angle (degrees) are one line: no waypoint where they meet.
+STRAIGHT_ON_DEG = 0.5
 
 
 @dataclass(frozen=True, slots=True)
@@ -71,6 +74,16 @@ class MissionPlan:
     def stored_items(self) -> int:
         """Items the vehicle stores (ArduPilot also stores home as item 0)."""
         return len(self.items) + (1 if self.autopilot == "ardupilot" else 0)
+
+
+def _straight_on(a: Leg, b: Leg) -> bool:
+    """Leg ``b`` carries on along ``a``'s line (a waypoint between them changes nothing
+    of the path, and costs a mission vehicle a near stop)."""
+    if a.length_m == 0 or b.length_m == 0:
+        return False
+    da = (a.end_m - a.start_m) / a.length_m
+    db = (b.end_m - b.start_m) / b.length_m
+    return bool(np.dot(da, db) > math.cos(math.radians(STRAIGHT_ON_DEG)))
 
 
 def mission_items(plan: CoveragePlan) -> MissionPlan:
@@ -119,10 +132,13 @@ def mission_items(plan: CoveragePlan) -> MissionPlan:
         if is_spray and not spraying:
             # the previous leg's end was held back: lead-in point on it, speed, spray on
             prev = legs[k - 1] if k > 0 else None
-            if prev is not None and prev.length_m > lead_m:
+            lead_in = prev is not None and prev.length_m > lead_m
+            if prev is not None and lead_in:
                 d = (prev.end_m - prev.start_m) / prev.length_m
                 items.append(waypoint(leg.start_m - d * lead_m))
-            items += [speed(v.spray_speed_m_s), nozzle(True), waypoint(leg.start_m)]
+            items += [speed(v.spray_speed_m_s), nozzle(True)]
+            if not (lead_in and prev is not None and _straight_on(prev, leg)):
+                items.append(waypoint(leg.start_m))
             spraying = True
         if spraying and (nxt is None or nxt.kind != "SPRAY"):
             if is_spray and leg.length_m > lead_m:

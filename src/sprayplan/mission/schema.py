@@ -187,11 +187,13 @@ class PlanningConfig:
         default=20.0, ge=1.0, le=100.0, description="Rate of offboard setpoints."
     )
     lead_in_m: Number = Field(
-        default=5.0,
+        default=8.0,
         ge=0.0,
         le=50.0,
         description="Straight run along each strip's line before its spray starts (where "
-        "free of obstacles), so the turn onto it is settled before spraying.",
+        "free of obstacles), so the turn onto it is settled before spraying (ArduCopter "
+        "SITL: a sharp turn after a fast transit left 0.36 m at the strip start after 5 m, "
+        "0.26 m after 8 m).",
     )
 
     @field_validator("sweep_angle_deg", mode="before")

@@ -141,7 +141,22 @@ def plan_report(plan: Plan) -> dict[str, Any]:
     flight = flight_summary(plan.spec, plan.path, plan.schedule, plan.footprint)
     flight["mission_export"] = mission_export(plan)
     flight["predicted_tracking"] = predicted_tracking(plan)
+    flight["mission_flight"] = mission_flight(plan)
     return report_document(plan.coverage, plan.checks, plan.path, flight)
+
+
+def mission_flight(plan: Plan) -> dict[str, Any] | None:
+    """The autopilot's own navigation through the mission items (mission flights of an
+    autopilot whose navigation is modelled)."""
+    m = plan.mission_flight
+    if m is None:
+        return None
+    return {
+        "autopilot": m.autopilot,
+        "flight_time_s": m.flight_time_s,
+        "waypoints": m.waypoints,
+        "navigation": "ArduCopter waypoint navigation, default WPNAV_* parameters",
+    }
 
 
 def predicted_tracking(plan: Plan) -> dict[str, Any] | None:

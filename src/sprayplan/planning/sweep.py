@@ -25,6 +25,15 @@ towards the farthest uncovered point, stopping once it is within reach (the pape
 Q, which bend to the extreme vertices of a slanted strip end). A strip whose centre line
 has no room at all starts from the allowed point nearest to it. Whatever no straight bend
 can reach is returned as the strip's residual, reported as unsprayable, never dropped.
+
+**Soft ends.** A bend is what covers a slanted strip end, but a short one at a sharp
+angle is a turn within a few decimetres at spray speed, which no position controller
+follows (ArduCopter SITL left the track by 0.3 m on a 0.3 m bend of 50 degrees) and which
+in mission mode is a waypoint of its own where the vehicle nearly stops. So each end bend
+shorter than R is made gentler where the allowed space and the coverage let it: its
+corner moves back along the strip (:data:`SOFTEN_BACK_M`), so the bend is longer and turns less; the
+strip's own segment stays on the strip's line and the longest of its path. A change is kept only
+if the strip stays as covered as before.
 """
 
 from __future__ import annotations
@@ -53,6 +62,10 @@ MAX_BENDS = 6
 #: Uncovered areas below this (m^2) are numerical dust (set operations on geometry that
 #: touches exactly leave ~1e-12); anything larger is a real gap and gets a bend.
 DUST_AREA_M2 = 1e-9
+#: A bend at a strip end turning by more than this (degrees) is softened if it can be.
+SOFTEN_ANGLE_DEG = 10.0
+#: How far back along the strip (m) a bend's corner may move to make it gentler.
+SOFTEN_BACK_M = (4.0, 2.0, 1.0)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -305,7 +318,41 @@ def strip_path(
             continue
         path = np.vstack([bend[::-1], path]) if at_start else np.vstack([path, bend])
     final = polygon.difference(leg_footprint(path, r_m))
+    for g in given_up:
+        final = final.difference(g)
+    path = _soften_ends(path, polygon, r_m, allowed, _drop_dust(final).area)
+    final = polygon.difference(leg_footprint(path, r_m))
     return StripPath(polygon, angle_rad, path, _drop_dust(final))
+
+
+def _soften_ends(
+    path: FloatArray, polygon: Polygon, r_m: float, allowed: AllowedSpace, uncovered_m2: float
+) -> FloatArray:
+    """The path with its short, sharp end bends made gentler (module docstring), each
+    change kept only if no more of the strip is left uncovered."""
+    for at_start in (False, True):
+        p = path[::-1] if at_start else path
+        if len(p) < 3:
+            continue
+        a, e, t = p[-3], p[-2], p[-1]
+        out, back = t - e, e - a
+        length, run = float(np.hypot(*out)), float(np.hypot(*back))
+        if not 0.0 < length < r_m or run == 0.0:
+            continue
+        cos_turn = float(np.dot(out, back)) / (length * run)
+        if cos_turn >= math.cos(math.radians(SOFTEN_ANGLE_DEG)):
+            continue
+        for m in SOFTEN_BACK_M:
+            corner = e - back * (m / run)
+            if float(np.hypot(*(t - corner))) > run - m:  # the strip's segment stays longest
+                continue
+            candidate = np.vstack([p[:-2], corner, t])
+            forward = candidate[::-1] if at_start else candidate
+            left = _drop_dust(polygon.difference(leg_footprint(forward, r_m))).area
+            if allowed.holds(candidate[-2], t) and left <= uncovered_m2 + DUST_AREA_M2:
+                path = forward
+                break
+    return path
 
 
 def _as_line(path: FloatArray) -> BaseGeometry:

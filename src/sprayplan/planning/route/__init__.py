@@ -18,7 +18,9 @@ around the leg, extended by c past each end (:mod:`sprayplan.geometry.corridor`)
 start, flown at the spray speed. A real position controller overshoots a turn taken at the
 corner where the spray starts (0.4-0.6 m with ArduCopter's default tuning, after braking
 from transit speed); the run lets that settle with the spray still off, and the vehicle is
-at spray speed on the line when it starts.
+at spray speed on the line when it starts. The overshoot decays slowly (ArduCopter SITL,
+nospray mission: 0.69 m at the turn, 0.36 m left after 5 m at 3 m/s, 0.26 m after 8 m),
+hence the default of 8 m.
 """
 
 from __future__ import annotations

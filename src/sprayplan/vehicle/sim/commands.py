@@ -137,7 +137,7 @@ def _message_interval(sim: SimState, msg: Any) -> int:
 
 def _change_speed(sim: SimState, msg: Any) -> int:
     if msg.param2 > 0:
-        sim.mission.speed_m_s = float(msg.param2)
+        sim.mission.set_speed(float(msg.param2))
     return ACCEPTED
 
 

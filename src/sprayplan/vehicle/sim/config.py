@@ -52,6 +52,13 @@ FLAVOR_PARAMS: dict[str, dict[str, float]] = {
         "FS_GCS_ENABLE": 5.0,
         "FS_GCS_TIMEOUT": 5.0,
         "MAV_GCS_SYSID": 245.0,  # MAVSDK's own system id (ArduPilot's default is 255)
+        # waypoint navigation (ArduCopter's defaults, read back from the SITL)
+        "WPNAV_SPEED": 1000.0,
+        "WPNAV_ACCEL": 250.0,
+        "WPNAV_ACCEL_C": 0.0,
+        "WPNAV_JERK": 1.0,
+        "WPNAV_RADIUS": 200.0,
+        "ATC_INPUT_TC": 0.15,
     },
     "px4": {
         **{f"PWM_MAIN_FUNC{n}": 100.0 + n for n in range(1, 5)},

@@ -4,10 +4,12 @@ Upload: MISSION_COUNT -> the vehicle asks MISSION_REQUEST_INT for each seq, re-a
 :data:`REQUEST_TIMEOUT_S` (up to :data:`REQUEST_RETRIES` times) -> MISSION_ITEM_INT ->
 MISSION_ACK; more items than the limit: MISSION_ACK NO_SPACE. Download: MISSION_REQUEST_LIST
 -> MISSION_COUNT -> the GCS asks for each item. Flying (mode AUTO.MISSION): take-off, pass
-through waypoints (within the acceptance radius, pass-through), speed changes and spray
-commands in order, land or return; MISSION_CURRENT on every change and at 1 Hz,
-MISSION_ITEM_REACHED for every navigation item reached. The ArduPilot flavour keeps home
-at seq 0 and starts at 1.
+through waypoints, speed changes and spray commands in order, land or return;
+MISSION_CURRENT on every change and at 1 Hz, MISSION_ITEM_REACHED for every navigation
+item reached. The ArduPilot flavour keeps home at seq 0 and starts at 1, and flies its
+waypoints as ArduCopter's waypoint navigation does (:mod:`sprayplan.flight.wpnav`:
+jerk-limited legs, corners rounded by blending the next leg in); the PX4 flavour steers
+towards each waypoint and passes it within the acceptance radius.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from sprayplan.flight.mavlink_ids import DO_SET_ACTUATOR, NAV_COMMANDS
+from sprayplan.flight.wpnav import Navigator, WpnavLimits
 from sprayplan.geometry.frame import LocalFrame
 from sprayplan.vehicle.sim.config import SimConfig
 from sprayplan.vehicle.sim.dynamics import PointMass, Target
@@ -65,6 +68,16 @@ class MissionStore:
     drop_items: set[int] = field(default_factory=set)  # fault: seqs lost once on upload
     speed_m_s: float = 5.0
     last_current_s: float = -math.inf
+    # ArduPilot's waypoint navigation: the navigator, the seq it flies to, its last step
+    nav: Navigator | None = None
+    nav_seq: int = -1
+    nav_t_s: float = -math.inf
+
+    def set_speed(self, speed_m_s: float) -> None:
+        """DO_CHANGE_SPEED, as a command or a mission item."""
+        self.speed_m_s = speed_m_s
+        if self.nav is not None:
+            self.nav.set_speed(speed_m_s)
 
 
 def item_int_message(it: Any, target: tuple[int, int], current: int) -> Any:
@@ -241,6 +254,9 @@ def fly(sim: MissionHost, store: MissionStore) -> None:
         _reached(sim, store)
         return
     goal = _local(sim, it)
+    if it.command == mav.MAV_CMD_NAV_WAYPOINT and sim.config.flavor == "ardupilot":
+        _wpnav(sim, store, goal)
+        return
     if it.command == mav.MAV_CMD_NAV_LOITER_UNLIM:
         sim.target = Target(position_m=goal)
         return
@@ -254,6 +270,44 @@ def fly(sim: MissionHost, store: MissionStore) -> None:
         return
     speed = min(store.speed_m_s, math.sqrt(2.0 * sim.body.config.max_accel_m_s2 * 0.5 * dist) + 0.3)
     sim.target = Target(position_m=None, velocity_m_s=d / dist * speed)
+
+
+def _wpnav(sim: MissionHost, store: MissionStore, goal: np.ndarray) -> None:
+    """ArduCopter's waypoint navigation: the navigator moves the target, the position
+    controller follows it (as in GUIDED); a leg started in the turn carries on."""
+    dt = 1.0 / sim.config.physics_hz
+    nav = store.nav
+    resumed = sim.t_s - store.nav_t_s > 1.5 * dt  # AUTO (re-)entered: from where it is
+    if nav is None or resumed or store.nav_seq != store.current:
+        then = _next_waypoint(sim, store)
+        ahead = None if nav is None or resumed else nav.next_destination_m
+        if ahead is not None and nav is not None and np.allclose(ahead, goal, atol=1e-6):
+            nav.advance(then)
+        else:
+            here = sim.target.position_m if sim.target is not None else None
+            start = sim.body.position_m if here is None or resumed else here
+            nav = Navigator(WpnavLimits.from_params(sim.params), start.copy(), store.speed_m_s)
+            nav.go(goal, then)
+            store.nav = nav
+        store.nav_seq = store.current
+    store.nav_t_s = sim.t_s
+    reached = nav.step(dt)
+    sim.target = Target(
+        position_m=nav.position_m.copy(),
+        velocity_m_s=nav.velocity_m_s.copy(),
+        accel_m_s2=nav.accel_m_s2.copy(),
+    )
+    if reached:
+        _reached(sim, store)
+
+
+def _next_waypoint(sim: MissionHost, store: MissionStore) -> np.ndarray | None:
+    """The waypoint after the current one if the vehicle passes through towards it (the
+    next navigation item is a waypoint), else None: it stops at the current one."""
+    for it in store.items[store.current + 1 :]:
+        if it.command in NAV_COMMANDS:
+            return _local(sim, it) if it.command == mav.MAV_CMD_NAV_WAYPOINT else None
+    return None
 
 
 def _reached(sim: MissionHost, store: MissionStore) -> None:

@@ -154,7 +154,7 @@ class SimState:
     def mission_do(self, item: Any) -> None:
         """A DO item: speed or spray, as if commanded."""
         if item.command == DO_CHANGE_SPEED and item.param2 > 0:
-            self.mission.speed_m_s = float(item.param2)
+            self.mission.set_speed(float(item.param2))
         elif item.command in SPRAY_COMMANDS:
             reason = self.spray(_ItemCommand(item))
             if reason is not None:
