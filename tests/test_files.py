@@ -1,4 +1,4 @@
-"""Atomic writes: a failed write leaves the old file whole and no temporary behind."""
+"""Atomic writes: a failed write leaves the old file (or folder) whole and no temporary behind."""
 
 from __future__ import annotations
 
@@ -7,7 +7,12 @@ from pathlib import Path
 
 import pytest
 
-from sprayplan.files import atomic_open, write_json_atomic, write_text_atomic
+from sprayplan.files import (
+    atomic_open,
+    folder_swapped_in,
+    write_json_atomic,
+    write_text_atomic,
+)
 
 
 def test_failed_write_keeps_old_file(tmp_path: Path) -> None:
@@ -30,3 +35,21 @@ def test_json_is_stable_and_lf(tmp_path: Path) -> None:
     with pytest.raises(ValueError):
         write_json_atomic(target, {"x": float("nan")})
     assert json.loads(target.read_bytes()) == {"a": [1.5, 2], "b": 1}
+
+
+def test_a_folder_is_replaced_whole_or_not_at_all(tmp_path: Path) -> None:
+    target = tmp_path / "plan"
+    with folder_swapped_in(target) as fresh:
+        write_text_atomic(fresh / "plan.json", "one\n")
+        write_text_atomic(fresh / "mission.plan", "one\n")
+    (target / "notes.txt").write_text("the operator's\n")
+    with pytest.raises(RuntimeError), folder_swapped_in(target) as fresh:
+        write_text_atomic(fresh / "plan.json", "two\n")
+        raise RuntimeError("killed between two files")
+    assert (target / "plan.json").read_text() == (target / "mission.plan").read_text() == "one\n"
+    with folder_swapped_in(target) as fresh:
+        write_text_atomic(fresh / "plan.json", "three\n")
+        write_text_atomic(fresh / "mission.plan", "three\n")
+    assert (target / "plan.json").read_text() == (target / "mission.plan").read_text() == "three\n"
+    assert (target / "notes.txt").read_text() == "the operator's\n"  # not ours: kept
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plan"]  # nothing left behind

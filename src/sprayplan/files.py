@@ -15,6 +15,8 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shutil
+import stat
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -49,6 +51,33 @@ def atomic_open(path: Path, mode: str = "w", newline: str | None = "\n") -> Iter
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+@contextmanager
+def folder_swapped_in(target: Path) -> Iterator[Path]:
+    """A new folder to fill, which replaces ``target`` whole when the block ends without
+    an error (removed if it fails): a reader, or a kill at any moment, sees the old set of
+    files or the new one, never a mix. Entries of ``target`` that the block did not write
+    (an operator's notes, a flight log) are carried over."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fresh = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.new-"))
+    try:
+        yield fresh
+    except BaseException:
+        shutil.rmtree(fresh, ignore_errors=True)
+        raise
+    fresh.chmod(0o777 & ~_umask())
+    if not target.exists():
+        fresh.rename(target)
+        return
+    written = {entry.name for entry in fresh.iterdir()}
+    for entry in target.iterdir():
+        if entry.name not in written:
+            entry.rename(fresh / entry.name)
+    old = Path(tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.old-"))
+    target.rename(old / target.name)
+    fresh.rename(target)
+    shutil.rmtree(old, ignore_errors=True)
 
 
 def _umask() -> int:
@@ -87,16 +116,50 @@ class InputFileError(Exception):
     """An input file cannot be read; the message says why in an operator's words."""
 
 
+#: The most an input file may hold (bytes): a field of 100 ha with 100 000 infected points
+#: is under 5 MB of CSV; anything past this is not a mission's data.
+MAX_INPUT_BYTES = 64 * 1024 * 1024
+
+
 def read_text(path: Path, kind: str = "text") -> str:
-    """The UTF-8 text of an input file; :class:`InputFileError` saying why not."""
+    """The UTF-8 text of an input file; :class:`InputFileError` saying why not.
+
+    Only regular files are read (a device such as ``/dev/zero`` never ends, a pipe may
+    never answer), and at most :data:`MAX_INPUT_BYTES`; nothing of the contents goes into
+    the reason."""
     try:
-        return Path(path).read_text(encoding="utf-8")
+        info = Path(path).stat()
+    except ValueError as exc:  # a NUL character
+        raise InputFileError("the path has a NUL character; give a plain file name") from exc
     except FileNotFoundError as exc:
         raise InputFileError("file not found") from exc
-    except IsADirectoryError as exc:
-        raise InputFileError(f"is a folder; give the {kind} file") from exc
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise InputFileError(f"cannot be read ({exc}); save it as UTF-8 {kind}") from exc
+    except OSError as exc:
+        raise InputFileError(f"cannot be read ({exc.strerror}); check the path") from exc
+    if stat.S_ISDIR(info.st_mode):
+        raise InputFileError(f"is a folder; give the {kind} file")
+    if not stat.S_ISREG(info.st_mode):
+        raise InputFileError(
+            f"is not a regular file (a device, pipe or socket); give the {kind} file"
+        )
+    too_big = InputFileError(
+        f"holds more than {MAX_INPUT_BYTES // (1024 * 1024)} MB, more than any {kind} input "
+        "sprayplan reads; give the right file, or split the field"
+    )
+    if info.st_size > MAX_INPUT_BYTES:
+        raise too_big
+    try:
+        with Path(path).open("rb") as handle:
+            data = handle.read(MAX_INPUT_BYTES + 1)
+    except OSError as exc:
+        raise InputFileError(f"cannot be read ({exc.strerror}); check the path") from exc
+    if len(data) > MAX_INPUT_BYTES:
+        raise too_big
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputFileError(
+            f"is not UTF-8 text (byte {exc.start + 1}); save it as UTF-8 {kind}"
+        ) from exc
 
 
 def parse_json(text: str, path: Path, key_path: str, what_to_do: str) -> Any:
@@ -107,6 +170,10 @@ def parse_json(text: str, path: Path, key_path: str, what_to_do: str) -> Any:
     except json.JSONDecodeError as exc:
         raise MissionError(
             [Problem(path, exc.lineno, key_path, f"not valid JSON ({exc.msg}); {what_to_do}")]
+        ) from exc
+    except RecursionError as exc:
+        raise MissionError(
+            [Problem(path, None, key_path, f"nested too deep to be data; {what_to_do}")]
         ) from exc
 
 

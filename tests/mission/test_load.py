@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from pathlib import Path
 
@@ -468,10 +469,50 @@ def test_csv_errors_name_the_row(
     assert fragment in problem.message
 
 
-def test_csv_missing_file(write_file: Writer) -> None:
+def test_csv_missing_file_is_reported_where_the_mission_names_it(write_file: Writer) -> None:
     problem = only_error(problems_of(write_file, GEODETIC))
-    assert problem.file is not None and problem.file.name == "pests.csv"
-    assert "file not found" in problem.message
+    assert problem.file is not None and problem.file.name == "m.yaml"
+    assert problem.key_path == "infected_points_csv" and problem.line is not None
+    assert "pests.csv: file not found" in problem.message and "check the path" in problem.message
+
+
+@pytest.mark.parametrize("special", ["/dev/zero", "/dev/urandom"])
+def test_a_device_named_as_an_input_is_refused_without_reading_it(
+    write_file: Writer, special: str
+) -> None:
+    text = GEODETIC.replace("infected_points_csv: pests.csv", f"infected_points_csv: {special}")
+    assert text != GEODETIC
+    problem = only_error(problems_of(write_file, text))
+    assert "not a regular file" in problem.message and problem.key_path == "infected_points_csv"
+
+
+def test_a_fifo_is_refused_rather_than_waited_on(write_file: Writer, tmp_path: Path) -> None:
+    fifo = tmp_path / "pests.csv"
+    os.mkfifo(fifo)
+    problem = only_error(problems_of(write_file, GEODETIC))
+    assert "not a regular file" in problem.message
+
+
+def test_an_alias_bomb_is_refused_at_once(write_file: Writer) -> None:
+    bomb = 'a: &a ["x","x","x","x","x","x","x","x","x"]\n'
+    for i in range(1, 9):
+        bomb += f"{chr(97 + i)}: &{chr(97 + i)} [" + ",".join(["*" + chr(96 + i)] * 9) + "]\n"
+    problem = only_error(problems_of(write_file, bomb + "name: *i\n"))
+    assert "aliases" in problem.message and problem.line is not None
+
+
+def test_nesting_too_deep_and_huge_csv_fields_are_one_line_each(write_file: Writer) -> None:
+    deep = only_error(problems_of(write_file, "name: " + "[" * 5000 + "]" * 5000 + "\n"))
+    assert deep.line is not None
+    write_file("pests.csv", "x,y\n" + "a" * 200_000 + ",1\n")
+    wide = only_error(problems_of(write_file, GEODETIC))
+    assert wide.file is not None and wide.file.name == "pests.csv" and "CSV" in wide.message
+
+
+def test_a_header_that_names_no_columns_is_not_echoed(write_file: Writer) -> None:
+    write_file("pests.csv", "root:secret-hash:20228:0:99999:7:::\n")
+    problem = only_error(problems_of(write_file, GEODETIC))
+    assert "secret" not in problem.format() and "names no coordinate columns" in problem.message
 
 
 def test_csv_without_header_uses_mission_order(write_file: Writer) -> None:
@@ -502,3 +543,23 @@ def test_yaml_tags_that_build_objects_are_refused(write_file: Writer) -> None:
     text = "!!python/object/apply:os.system ['true']\n"
     problem = only_error(problems_of(write_file, text))
     assert "not valid YAML" in problem.message
+
+
+def test_sizes_no_flight_can_cover_are_refused_with_the_number(write_file: Writer) -> None:
+    nospray = (MISSIONS / "nospray.yaml").read_text()
+    typo = nospray.replace("vehicle: {spray_radius_m: 3.0}", "vehicle: {spray_radius_m: 0.61}")
+    narrow = only_error(problems_of(write_file, typo))
+    assert narrow.key_path == "vehicle.spray_radius_m" and "0.01 m" in narrow.message
+    far = nospray.replace("[200, 0], [200, 150]", "[1000000, 0], [1000000, 150]")
+    wide = only_error(problems_of(write_file, far))
+    assert wide.key_path == "field" and "1000 km across" in wide.message
+    # 10 km square, points in its corners, R = 0.3 m: 1.7e5 km of spray lines
+    huge = nospray.replace(
+        "[200, 0], [200, 150], [0, 150]", "[10000, 0], [10000, 10000], [0, 10000]"
+    )
+    huge = huge.replace("vehicle: {spray_radius_m: 3.0}", "vehicle: {spray_radius_m: 0.9}")
+    huge = huge.replace(
+        "infected_points: [", "infected_points: [[9990, 9990], [10, 9990], [9990, 10],"
+    )
+    lines = only_error(problems_of(write_file, huge))
+    assert "km of spray lines" in lines.message and lines.key_path == "vehicle.spray_radius_m"

@@ -35,7 +35,7 @@ from shapely.geometry.polygon import orient
 
 from sprayplan.arrays import FloatArray
 from sprayplan.geometry.frame import LocalFrame
-from sprayplan.mission.diagnostics import Diagnostics
+from sprayplan.mission.diagnostics import Diagnostics, NamedBy
 from sprayplan.mission.inputs import RawPolygon, read_geojson, read_points_csv
 from sprayplan.mission.model import Area, MissionSpec
 from sprayplan.mission.polygons import check_polygon, merge_obstacles, to_local
@@ -95,6 +95,8 @@ def build_spec(d: Document, diag: Diagnostics) -> MissionSpec | None:
     home = build_home(d, diag, areas)
     if areas.field is not None and points is not None:
         warn_unsprayable_points(d, diag, areas.field, areas.obstacles, points)
+    if areas.field is not None and points is not None and not diag.errors:
+        check_size(d, diag, areas.field, points)
     if diag.errors or areas.field is None or points is None:
         return None
     return MissionSpec(
@@ -147,7 +149,7 @@ def build_areas(d: Document, diag: Diagnostics) -> Areas:
         fields.append(_raw(d, ("field",), doc.field))
     if doc.field_geojson is not None:
         gpath = d.base / doc.field_geojson
-        features = read_geojson(gpath, diag)
+        features = read_geojson(gpath, diag, NamedBy(d.path, d.source, ("field_geojson",)))
         if features is not None:
             fields += features.fields
             obstacles += features.obstacles
@@ -208,7 +210,8 @@ def build_points(d: Document, diag: Diagnostics) -> Points | None:
     if doc.infected_points_csv is None:
         return None
     csv_path = d.base / doc.infected_points_csv
-    table = read_points_csv(csv_path, d.geodetic, diag)
+    named_by = NamedBy(d.path, d.source, ("infected_points_csv",))
+    table = read_points_csv(csv_path, d.geodetic, diag, named_by)
     if table is None:
         return None
     if len(table.points) == 0:
@@ -218,6 +221,47 @@ def build_points(d: Document, diag: Diagnostics) -> Points | None:
         return None
     local = to_local(diag, d.frame, csv_path, None, (), table.points, table.geodetic, table.rows)
     return Points(local, table.geodetic) if np.isfinite(local).all() else None
+
+
+#: A field this far across (m) is not flown by one multicopter mission.
+MAX_FIELD_EXTENT_M = 20_000.0
+#: Spray lines (m) beyond which a plan is refused: 1000 km is 90 hours at 3 m/s.
+MAX_SPRAY_LINES_M = 1_000_000.0
+#: The narrowest sweep half-width R (m) of any spray boom.
+MIN_SWEEP_HALF_WIDTH_M = 0.25
+
+
+def check_size(d: Document, diag: Diagnostics, field: Polygon, points: Points) -> None:
+    """Refuse, with the number, what no flight can cover: a field too far across, or more
+    spray lines than :data:`MAX_SPRAY_LINES_M` (the area the infected points can span,
+    within the field, over the strip width 2R). ``plan`` would otherwise run out of memory
+    or time before saying so."""
+    x0, y0, x1, y1 = field.bounds
+    extent = max(x1 - x0, y1 - y0)
+    if extent > MAX_FIELD_EXTENT_M:
+        diag.add(
+            d.path,
+            d.source,
+            ("field",),
+            f"the field is {extent / 1000:.0f} km across, more than one mission flies "
+            f"({MAX_FIELD_EXTENT_M / 1000:.0f} km); check the coordinates and their units",
+        )
+        return
+    r_m = d.doc.vehicle.sweep_half_width_m
+    if r_m <= 0:
+        return
+    reach = d.doc.planning.region_margin_m + d.doc.vehicle.spray_radius_m
+    hull = shapely.MultiPoint(points.local_m).convex_hull.buffer(reach)
+    lines_m = float(hull.intersection(field).area) / (2.0 * r_m)
+    if lines_m > MAX_SPRAY_LINES_M:
+        diag.add(
+            d.path,
+            d.source,
+            ("vehicle", "spray_radius_m"),
+            f"the infected area would need up to {lines_m / 1000:.0f} km of spray lines at "
+            f"R = {r_m:g} m (more than {MAX_SPRAY_LINES_M / 1000:.0f} km); check "
+            "spray_radius_m, or split the field into several missions",
+        )
 
 
 def check_vehicle(d: Document, diag: Diagnostics) -> None:
@@ -233,6 +277,15 @@ def check_vehicle(d: Document, diag: Diagnostics) -> None:
             f"{vehicle.spray_radius_m:g} - {vehicle.tracking_tolerance_m:g} - "
             f"{vehicle.corridor_half_width_m:g} = {r_m:g} m must be positive; raise "
             "spray_radius_m or lower the tolerances",
+        )
+    elif r_m < MIN_SWEEP_HALF_WIDTH_M:
+        diag.add(
+            d.path,
+            d.source,
+            ("vehicle", "spray_radius_m"),
+            f"R = spray_radius_m - tracking_tolerance_m - corridor_half_width_m = {r_m:g} m "
+            f"is narrower than any spray boom ({MIN_SWEEP_HALF_WIDTH_M:g} m at least); check "
+            "spray_radius_m (a missing digit?)",
         )
     if vehicle.spray_speed_m_s > vehicle.max_speed_m_s:
         diag.add(

@@ -52,14 +52,28 @@ class Diagnostics:
         return [p for p in self.problems if p.severity == "warning"]
 
 
-def read_input(diag: Diagnostics, path: Path, named_by: str, kind: str) -> str | None:
-    """The UTF-8 text of an input file, or None with the reason recorded (a missing file
-    says which key named it)."""
+@dataclasses.dataclass(frozen=True, slots=True)
+class NamedBy:
+    """Where a mission names another input file: its own file, line map and key."""
+
+    mission: Path
+    source: SourceMap | None
+    key: KeyPath
+
+
+def read_input(diag: Diagnostics, path: Path, named_by: NamedBy | None, kind: str) -> str | None:
+    """The UTF-8 text of an input file, or None with the reason recorded; for a file the
+    mission names, at the mission's key that names it (what an operator edits)."""
     try:
         return read_text(path, kind)
     except InputFileError as exc:
         why = str(exc)
-        diag.add(path, None, (), f"{why}; check {named_by}" if why == "file not found" else why)
+        if named_by is None:
+            diag.add(path, None, (), f"{why}; check the path" if why == "file not found" else why)
+        else:
+            if why == "file not found":
+                why = "file not found; check the path (relative to the mission file)"
+            diag.add(named_by.mission, named_by.source, named_by.key, f"{path}: {why}")
     return None
 
 

@@ -16,7 +16,7 @@ import numpy as np
 from sprayplan.arrays import FloatArray, IntArray
 from sprayplan.errors import MissionError
 from sprayplan.files import parse_json
-from sprayplan.mission.diagnostics import Diagnostics, read_input
+from sprayplan.mission.diagnostics import Diagnostics, NamedBy, read_input
 from sprayplan.mission.source import KeyPath, SourceMap, json_source_map
 
 _EAST = {"x", "east", "east_m", "e"}
@@ -34,16 +34,25 @@ class PointsTable:
     rows: IntArray  # 1-based line number of each point, for messages
 
 
-def read_points_csv(path: Path, geodetic_default: bool, diag: Diagnostics) -> PointsTable | None:
+def read_points_csv(
+    path: Path, geodetic_default: bool, diag: Diagnostics, named_by: NamedBy
+) -> PointsTable | None:
     """Read ``x,y`` / ``east_m,north_m`` / ``lon_deg,lat_deg`` rows (header optional).
 
     Without a header the two columns are in the mission's ``coordinates`` order. Extra
     columns (an id, a severity) are allowed when there is a header.
     """
-    text = read_input(diag, path, "infected_points_csv in the mission", "CSV")
+    text = read_input(diag, path, named_by, "CSV")
     if text is None:
         return None
-    rows = list(csv.reader(text.splitlines()))
+    reader = csv.reader(text.splitlines())
+    try:
+        rows = list(reader)
+    except csv.Error as exc:  # e.g. a field past the csv module's 128 KiB limit
+        diag.add(
+            path, None, (), f"not a CSV table ({exc}); one point per row, x,y", line=reader.line_num
+        )
+        return None
     first = next((i for i, r in enumerate(rows) if any(c.strip() for c in r)), None)
     if first is None:
         diag.add(path, None, (), "the file is empty; add one point per row", line=1)
@@ -67,8 +76,8 @@ def read_points_csv(path: Path, geodetic_default: bool, diag: Diagnostics) -> Po
                 path,
                 None,
                 ("header",),
-                f"header {','.join(header)!r} names no coordinate columns; "
-                "use x,y or east_m,north_m or lon_deg,lat_deg",
+                f"the first row ({len(header)} columns) names no coordinate columns and is "
+                "not a point; start with a header x,y or east_m,north_m or lon_deg,lat_deg",
                 line=first + 1,
             )
             return None
@@ -143,13 +152,13 @@ class GeoFeatures:
 KINDS = ("field", "obstacle", "no_spray")
 
 
-def read_geojson(path: Path, diag: Diagnostics) -> GeoFeatures | None:
+def read_geojson(path: Path, diag: Diagnostics, named_by: NamedBy) -> GeoFeatures | None:
     """Read a FeatureCollection whose features carry ``kind`` (field, obstacle, no_spray).
 
     Coordinates are WGS84 [lon, lat] (RFC 7946). Polygon holes are kept; MultiPolygons
     give one polygon per part.
     """
-    text = read_input(diag, path, "field_geojson in the mission", "GeoJSON")
+    text = read_input(diag, path, named_by, "GeoJSON")
     if text is None:
         return None
     try:

@@ -66,13 +66,13 @@ def check_mission(path: Path | str) -> tuple[MissionSpec | None, list[Problem]]:
 
 
 def _check(path: Path, diag: Diagnostics) -> MissionSpec | None:
-    text = read_input(diag, path, "the path", "mission YAML")
+    text = read_input(diag, path, None, "mission YAML")
     if text is None:
         return None
     try:
         data, source = load_yaml(text)
     except SourceError as exc:
-        diag.add(path, None, (), f"not valid YAML: {exc}; fix the syntax", line=exc.line)
+        diag.add(path, None, (), f"not valid YAML: {exc}; {exc.what_to_do}", line=exc.line)
         return None
     for key_path, first, again in source.duplicates:
         diag.add(

@@ -98,16 +98,28 @@ def _find_duplicates(node: yaml.Node, path: KeyPath, out: list[tuple[KeyPath, in
 class SourceError(Exception):
     """The text is not well-formed YAML/JSON; ``line`` is where the parser stopped."""
 
-    def __init__(self, message: str, line: int | None) -> None:
+    def __init__(self, message: str, line: int | None, what_to_do: str = "fix the syntax") -> None:
         super().__init__(message)
         self.line = line
+        self.what_to_do = what_to_do
+
+
+#: Mapping and sequence nodes a document may hold (the largest shipped mission has a few
+#: thousand; 100 000 infected points inline are 100 000 small sequences).
+MAX_NODES = 2_000_000
 
 
 def load_yaml(text: str) -> tuple[Any, SourceMap]:
-    """Parse one YAML document safely (no tags that build objects); keep its line map."""
+    """Parse one YAML document safely (no tags that build objects); keep its line map.
+
+    Anchors and aliases are refused before anything is built: nine nested aliases of nine
+    make a kilobyte stand for 10^9 values (a "billion laughs"), and a mission has nothing
+    to repeat that a value written out does not say as well."""
     loader = _Loader(text)
     try:
         root = loader.get_single_node()
+        if root is not None:
+            _refuse_aliases(root)
         data = loader.construct_document(root) if root is not None else None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
@@ -115,12 +127,39 @@ def load_yaml(text: str) -> tuple[Any, SourceMap]:
         raise SourceError(f"{exc.problem or exc.context or 'invalid YAML'}", line) from exc
     except yaml.YAMLError as exc:
         raise SourceError(str(exc).splitlines()[0], None) from exc
+    except RecursionError as exc:
+        raise SourceError("nested too deep to be a mission", None, "flatten it") from exc
     finally:
         loader.dispose()
     source = SourceMap(root)
     if root is not None:
         _find_duplicates(root, (), source.duplicates)
     return data, source
+
+
+def _refuse_aliases(root: yaml.Node) -> None:
+    """A SourceError at the first node reached twice (an alias to an anchor), or when the
+    document holds more than :data:`MAX_NODES` collections."""
+    seen: set[int] = set()
+    stack = [root]
+    while stack:
+        node = stack.pop()
+        if not isinstance(node, yaml.MappingNode | yaml.SequenceNode):
+            continue
+        if id(node) in seen:
+            raise SourceError(
+                "YAML anchors and aliases (&name, *name) are not read in mission files",
+                int(node.start_mark.line) + 1,
+                "write the value out where it is used",
+            )
+        seen.add(id(node))
+        if len(seen) > MAX_NODES:
+            raise SourceError(f"more than {MAX_NODES} lists and mappings", None, "split the field")
+        if isinstance(node, yaml.MappingNode):
+            for key, value in node.value:
+                stack += [key, value]
+        else:
+            stack += node.value
 
 
 def json_source_map(text: str) -> SourceMap:
@@ -131,5 +170,5 @@ def json_source_map(text: str) -> SourceMap:
             return SourceMap(loader.get_single_node())
         finally:
             loader.dispose()
-    except yaml.YAMLError:
+    except (yaml.YAMLError, RecursionError):
         return SourceMap(None)

@@ -15,6 +15,7 @@ from typing import Any
 
 from sprayplan.errors import MissionError
 from sprayplan.files import (
+    folder_swapped_in,
     json_bytes,
     read_json,
     sha256_hex,
@@ -57,7 +58,9 @@ def write_plan(plan: Plan, out_dir: Path, *, plot: bool = True) -> WrittenPlan:
     plan
         A checked plan from :func:`sprayplan.plan_mission`.
     out_dir
-        The folder (created if needed); files already there are replaced.
+        The folder (created if needed). The files are written into a new folder that then
+        replaces it whole, so the folder always holds one plan's files (a kill mid-write
+        leaves the previous plan); other files in it are kept.
     plot
         Also draw plan.png and profile.png (matplotlib; the slowest file).
 
@@ -66,6 +69,12 @@ def write_plan(plan: Plan, out_dir: Path, *, plot: bool = True) -> WrittenPlan:
     WrittenPlan
         The folder, the SHA-256 of plan.json, and the report (as in report.json).
     """
+    with folder_swapped_in(out_dir) as fresh:
+        written = _write_files(plan, fresh, plot)
+    return WrittenPlan(out_dir, written.sha256, written.report)
+
+
+def _write_files(plan: Plan, out_dir: Path, plot: bool) -> WrittenPlan:
     spec = plan.spec
     data = plan_json_bytes(plan)
     sha = sha256_hex(data)
