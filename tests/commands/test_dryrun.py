@@ -18,6 +18,7 @@ import pytest
 
 from sprayplan.cli import main
 from sprayplan.files import write_json_atomic
+from sprayplan.flight.asflown import MAX_SPRAY_OFF_TARGET_S
 from sprayplan.mission import MissionSpec, load_mission
 from sprayplan.pipeline import plan_mission
 from sprayplan.vehicle.sim import SimAutopilot, free_udp_port, running, udp_link
@@ -120,8 +121,12 @@ def test_twenty_percent_packet_loss_each_way_flies_to_the_end_and_logs_late_spra
     4 s of the vehicle's, and three lost take-off commands in a row outlast the autopilot's
     10 s disarm-before-take-off (a dry-run artefact no vehicle flying at 1x has)."""
     out = tmp_path / "run"
-    faults = ("--faults", "loss_rx=0.2,loss_tx=0.2")
-    result = dry_run(out, "--mode", "offboard", *faults, "--speedup", "4")
+    args = ["dry-run", str(SMALL), "--out", str(out), "--no-plot", "--mode", "offboard"]
+    code = main([*args, "--faults", "loss_rx=0.2,loss_tx=0.2", "--speedup", "4"])
+    result = json.loads((out / "asflown.json").read_text())
+    # a flight that sprayed over transits (late spray-off) or missed target never exits 0
+    late = result["spray_on_over_transit_s"] > MAX_SPRAY_OFF_TARGET_S
+    assert (code != 0) == bool(result["shortfalls"]) and bool(result["shortfalls"]) >= late
     assert result["flight_time_s"] == pytest.approx(result["planned_flight_time_s"], rel=0.1)
     assert result["spray_cross_track_max_m"] <= 0.3
     events = json.loads((out / "flight" / "events.json").read_text())
@@ -290,3 +295,65 @@ def test_sigterm_or_an_ignored_sigint_stops_a_dry_run_as_ctrl_c_does(tmp_path: P
         assert sprays[-1]["fraction"] == 0.0
         assert kinds.index("aborted") < kinds.index("end_land")
         assert (out / "truth.csv").exists() and not journal.exists()
+
+
+def test_a_flight_short_of_its_plan_is_named_shortfall_by_shortfall() -> None:
+    from sprayplan.flight.asflown import shortfalls
+
+    good = {"asflown_coverage_ratio": 0.9999, "no_spray_intrusion_m2": 0.0}
+    assert shortfalls({**good, "spray_on_over_transit_s": 0.9}) == []
+    bad = shortfalls(
+        {
+            "asflown_coverage_ratio": 0.9045,
+            "no_spray_intrusion_m2": 2.5,
+            "spray_on_over_transit_s": 70.0,
+        }
+    )
+    assert len(bad) == 3 and "90.45 %" in bad[0] and "2.50 m²" in bad[1] and "70.0 s" in bad[2]
+    # a resumed flight covers only the rest of the target: its coverage is not held to it
+    assert (
+        shortfalls({**good, "asflown_coverage_ratio": 0.4, "spray_on_over_transit_s": 0.0}, False)
+        == []
+    )
+
+
+@pytest.mark.timeout(120)
+def test_a_low_battery_return_ends_the_flight_naming_the_autopilots_reason(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The autopilot says why just before it switches (its text leads the mode change):
+    the take-over is named with it, and the flight exits non-zero with the spray off."""
+    out = tmp_path / "run"
+    args = ["dry-run", str(SMALL), "--out", str(out), "--speedup", "8", "--no-plot"]
+    assert main([*args, "--faults", "low_battery_at=20"]) == 1
+    assert "RETURN_TO_LAUNCH (Low battery: returning)" in capsys.readouterr().err
+    kinds = events_of(out / "flight")
+    assert "taken_over" in kinds and "refly" not in kinds
+    truth = (out / "truth.csv").read_text().splitlines()
+    assert float(truth[-1].split(",")[-1]) == 0.0
+
+
+@pytest.mark.timeout(180)
+def test_a_resumed_dry_run_keeps_the_interrupted_runs_log_and_score(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    args = ["dry-run", str(SMALL), "--out", str(out), "--speedup", "8", "--no-plot"]
+    assert main([*args, "--faults", "gps_loss_at=30"]) == 1  # aborted mid-flight
+    first_truth = (out / "truth.csv").read_bytes()
+    first_score = (out / "asflown.json").read_bytes()
+    assert main([*args, "--resume", str(out / "flight")]) == 0
+    assert (out / "truth.csv").read_bytes() == first_truth
+    assert (out / "asflown.json").read_bytes() == first_score
+    resumed = json.loads((out / "asflown-2.json").read_text())
+    assert resumed["shortfalls"] == [] and (out / "truth-2.csv").exists()
+    resumed_log = json.loads((out / "flight-2" / "events.json").read_text())
+    assert next(e for e in resumed_log if e["event"] == "plan")["first_leg"] > 1
+
+
+def test_a_killed_flights_journal_is_never_flown_over(tmp_path: Path) -> None:
+    from sprayplan.vehicle.log import log_folder
+
+    (tmp_path / "flight").mkdir()
+    (tmp_path / "flight" / "events.jsonl.part").write_text('{"event": "plan"}\n')  # SIGKILL
+    assert log_folder(tmp_path) == tmp_path / "flight-2"
+    (tmp_path / "empty").mkdir()
+    assert log_folder(tmp_path / "empty") == tmp_path / "empty" / "flight"

@@ -563,3 +563,11 @@ def test_sizes_no_flight_can_cover_are_refused_with_the_number(write_file: Write
     )
     lines = only_error(problems_of(write_file, huge))
     assert "km of spray lines" in lines.message and lines.key_path == "vehicle.spray_radius_m"
+
+
+def test_a_number_as_a_key_is_named_as_a_key_at_its_line(write_file: Writer) -> None:
+    nospray = (MISSIONS / "nospray.yaml").read_text()
+    text = nospray.replace("vehicle: {spray_radius_m: 3.0}", "vehicle: {spray_radius_m: 3.0, 7: 1}")
+    problem = only_error(problems_of(write_file, text))
+    assert problem.key_path == "vehicle.7" and problem.line == line_of(text, "vehicle:")
+    assert "a key is a name" in problem.message and "spray_speed_m_s" in problem.message

@@ -111,6 +111,7 @@ class FakeVehicle:
     #: missions: ArduPilot never reports the item after the last; a disarm at this item
     stops_at_last_item: bool = False
     disarm_at_item: int | None = None
+    disarm_at_s: float | None = None  # loop time of a forced disarm in the air
     battery: float = 90.0  # percent
     #: loop time until which a held servo stays at its value (a dead man's switch)
     held_until: float | None = None
@@ -184,6 +185,8 @@ class FakeVehicle:
 
     async def armed(self) -> AsyncIterator[bool]:
         async for _ in self._every(5.0):
+            if self.disarm_at_s is not None and self.now() >= self.disarm_at_s:
+                self.armed_now, self.disarm_at_s = False, None  # forced: another system, RC
             yield self.armed_now
 
     async def flight_modes(self) -> AsyncIterator[str]:

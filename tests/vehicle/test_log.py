@@ -73,3 +73,29 @@ def test_bounded_keeps_a_cancellation_that_arrives_as_its_call_completes() -> No
         assert task.cancelled()
 
     asyncio.run(scene())
+
+
+def test_late_spray_off_counts_only_what_came_later_than_on_time() -> None:
+    from sprayplan.vehicle.acks import ON_TIME_ACK_S, late_spray_off_s
+
+    events = [
+        {"event": "spray", "fraction": 1.0, "value": 1.0, "ack_s": 4.0},  # a late on: no overspray
+        {"event": "spray", "fraction": 0, "value": -1.0, "ack_s": 0.05},  # on time
+        {"event": "spray", "fraction": 0, "value": -1.0, "ack_s": 2.25},  # two re-sends
+        {"event": "spray", "fraction": 0, "value": -1.0, "was_on": True},  # the wind-down's
+        {"event": "leg_done", "leg": 1},
+    ]
+    assert late_spray_off_s(events) == 2.25 - ON_TIME_ACK_S
+    assert late_spray_off_s([]) == 0.0
+
+
+def test_events_of_a_sped_up_flight_carry_the_vehicles_time_too(tmp_path: Path) -> None:
+    from sprayplan.vehicle.log import FlightLog
+
+    now = [100.0]
+    log = FlightLog(tmp_path / "flight", clock=lambda: now[0], speedup=8.0)
+    now[0] = 102.5
+    log.event("leg_done", leg=1)
+    log.finish()
+    event = json.loads((tmp_path / "flight" / "events.json").read_text())[0]
+    assert event["t_s"] == 2.5 and event["vehicle_t_s"] == 20.0  # telemetry.csv's time base

@@ -583,3 +583,23 @@ def test_after_a_lost_link_a_failsafe_landing_is_left_alone_and_a_hold_is_ended_
     else:
         assert "handed_over" in kinds(events) and "end_land" not in kinds(events)
         assert not any(name in ("land", "stop_offboard") for _, name, _ in vehicle.calls)
+
+
+def test_a_disarm_in_the_air_is_seen_within_a_second_and_nothing_more_is_commanded(
+    tmp_path: Path,
+) -> None:
+    """Another ground station, a pilot's kill switch: the flight stops at once, says so,
+    the spray goes off, and no land or hold is sent to a vehicle that is falling."""
+    spec, _, _ = _planned()
+    at = _mid_leg(3)
+    vehicle = FakeVehicle(spec, disarm_at_s=at)
+    events, error = fly(tmp_path, vehicle)
+    assert isinstance(error, VehicleError) and error.result == "DISARMED"
+    assert "disarmed in the air" in str(error)
+    seen = next(e for e in events if e["event"] == "disarmed_in_air")
+    assert at <= seen["t_s"] <= at + 1.0
+    after = [name for t, name, _ in vehicle.calls if t >= seen["t_s"]]
+    assert "set_actuator" in after  # spray off first
+    assert not {"stop_offboard", "land", "hold", "return_to_launch"} & set(after)
+    later = [sp for t, sp in vehicle.setpoints if t > seen["t_s"] + 0.1]
+    assert all(sp == later[0] for sp in later)  # the plan stopped: at most a hold

@@ -78,7 +78,11 @@ class FakeLink:
         self.sent.append(msg)
 
     def recv_msg(self) -> Any:
-        return self.inbox.pop(0) if self.inbox else None
+        """The next message, from MAVSDK's system id (245) unless the test gave another."""
+        msg = self.inbox.pop(0) if self.inbox else None
+        if msg is not None and msg.get_srcSystem() == 0:
+            msg._header = mav.MAVLink_header(msg.id, srcSystem=245, srcComponent=190)
+        return msg
 
     def of(self, kind: str) -> list[Any]:
         return [m for m in self.sent if m.get_type() == kind]
@@ -709,3 +713,31 @@ def test_a_sped_up_run_stretches_the_link_failsafe_past_the_heartbeats() -> None
         "COM_OF_LOSS_T": 1.0,
         "COM_DISARM_PRFLT": 10.0,
     }
+
+
+def test_only_the_ground_station_it_talks_to_commands_the_vehicle() -> None:
+    """A third system on the link (another program, a second ground station) cannot arm,
+    disarm or steer it; the vehicle says so once."""
+    sim, link = sim_with()
+    link.inbox.append(command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1))
+    link.inbox.append(command(mav.MAV_CMD_NAV_TAKEOFF))
+    run_for(sim, 6.0)
+    assert sim.armed and not sim.landed
+    intruder = command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196)  # a forced disarm
+    intruder._header = mav.MAVLink_header(intruder.id, srcSystem=77, srcComponent=1)
+    link.inbox += [intruder, intruder]
+    run_for(sim, 1.0)
+    assert sim.armed and not sim.landed
+    texts = [m.text for m in link.of("STATUSTEXT") if "Ignoring system 77" in m.text]
+    assert len(texts) == 1
+    link.inbox.append(command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196))  # its own GCS
+    run_for(sim, 1.0)
+    assert not sim.armed
+
+
+def test_a_simulator_sending_to_this_machine_listens_on_this_machine_only() -> None:
+    link = udp_link(f"udpout:127.0.0.1:{free_udp_port()}")
+    try:
+        assert link.port.getsockname()[0] == "127.0.0.1"
+    finally:
+        link.close()

@@ -5,20 +5,24 @@ process on a free loopback UDP port, flies the plan through the same MAVSDK code
 vehicle (:mod:`sprayplan.vehicle.offboard`), and writes into the output folder the plan,
 the flight log (``flight/telemetry.csv``, ``flight/events.json``), the simulator's
 ``truth.csv`` and ``asflown.json`` (coverage by the true track while the spray was really
-on, overspray, no-spray intrusion, cross-track error, flight time against the plan). The
-simulator is stopped and the files are written on every exit path, Ctrl-C included.
+on, overspray, no-spray intrusion, cross-track error, flight time against the plan; a
+resumed run writes ``truth-N.csv`` and ``asflown-N.json`` beside its ``flight-N`` log,
+keeping the interrupted run's). The simulator is stopped and the files are written on
+every exit path, Ctrl-C included.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 from pathlib import Path
 from typing import Any
 
 from rich.console import Console
 from rich.table import Table
 
+from sprayplan.arrays import FloatArray
 from sprayplan.commands.common import (
     add_resume_argument,
     live_status,
@@ -29,8 +33,9 @@ from sprayplan.commands.common import (
     to_fly,
 )
 from sprayplan.commands.sim import parse_faults
+from sprayplan.errors import VehicleError
 from sprayplan.files import write_bytes_atomic, write_json_atomic
-from sprayplan.flight.asflown import score, truth_in_mission_frame
+from sprayplan.flight.asflown import score, shortfalls, truth_in_mission_frame
 from sprayplan.pipeline import Plan
 from sprayplan.rounding import clean
 from sprayplan.vehicle.log import FlightLog, log_folder
@@ -60,7 +65,7 @@ async def fly_against(
 ) -> None:
     """Fly ``plan`` through MAVSDK against ``sim`` (sending to ``port``); the log goes to
     ``folder``, whatever happens."""
-    log = FlightLog(folder)
+    log = FlightLog(folder, speedup=speedup)
     try:
         async with connected(f"udpin://127.0.0.1:{port}", timeout_s=15) as vehicle:
             with live_status() as status:
@@ -99,21 +104,46 @@ def run(args: argparse.Namespace) -> int:
         highlight=False,
     )
     folder = log_folder(out)
+    # a resumed run keeps the interrupted run's score: flight-2 writes truth-2.csv and
+    # asflown-2.json (a fresh run replaces them, as the quick start expects)
+    suffix = folder.name.removeprefix("flight") if args.resume is not None else ""
     try:
         with saying_where("flight log", folder), running(sim, args.speedup):
             flight = fly_against(sim, port, plan, folder, args.speedup, ready.written.sha256)
             asyncio.run(stoppable(flight))
+    except VehicleError:
+        with contextlib.suppress(Exception):  # never in the way of the abort's own message
+            _score(plan, sim, out, suffix)  # what the aborted flight did
+        raise
     finally:
-        sim.write_truth(out / "truth.csv")
-    truth = truth_in_mission_frame(sim.truth_array(), spec.home_m)
-    result = score(plan.coverage, plan.path, plan.schedule, truth, plan.planned_flight_time_s)
-    write_json_atomic(out / "asflown.json", clean(result))
+        sim.write_truth(out / f"truth{suffix}.csv")
+    truth, result, short = _score(plan, sim, out, suffix)
     if not args.no_plot:
         from sprayplan.output.plot import asflown_figure_png
 
-        write_bytes_atomic(out / "asflown.png", asflown_figure_png(plan.coverage, plan.path, truth))
+        figure = asflown_figure_png(plan.coverage, plan.path, truth)
+        write_bytes_atomic(out / f"asflown{suffix}.png", figure)
     Console().print(_table(spec.name, out, result))
+    if short:
+        console.print(
+            "sprayplan: error: the dry run flew to the end but not as planned: "
+            + "; ".join(short)
+            + f" (see {out / f'asflown{suffix}.json'} and truth{suffix}.csv)",
+            highlight=False,
+        )
+        return 1
     return 0
+
+
+def _score(
+    plan: Plan, sim: SimAutopilot, out: Path, suffix: str
+) -> tuple[FloatArray, dict[str, Any], list[str]]:
+    """The truth in the mission frame, its score and shortfalls (written to asflown.json)."""
+    truth = truth_in_mission_frame(sim.truth_array(), plan.spec.home_m)
+    result = score(plan.coverage, plan.path, plan.schedule, truth, plan.planned_flight_time_s)
+    short = shortfalls(result, whole_target=plan.first_leg == 1)
+    write_json_atomic(out / f"asflown{suffix}.json", clean({**result, "shortfalls": short}))
+    return truth, result, short
 
 
 def _table(name: str, out: Path, r: dict[str, Any]) -> Table:

@@ -27,7 +27,8 @@ from sprayplan.commands.common import (
     to_fly,
 )
 from sprayplan.errors import VehicleError
-from sprayplan.vehicle.acks import until_acked
+from sprayplan.flight.asflown import MAX_SPRAY_OFF_TARGET_S
+from sprayplan.vehicle.acks import late_spray_off_s, until_acked
 from sprayplan.vehicle.clock import VehicleClock, follow_clock
 from sprayplan.vehicle.interface import CommandTimeoutError, Vehicle, first
 from sprayplan.vehicle.log import FlightLog, log_folder, stopped
@@ -83,8 +84,11 @@ def run(args: argparse.Namespace) -> int:
     def say(text: str) -> None:
         console.print(text, highlight=False)
 
+    flown: list[FlightLog] = []
+
     async def go() -> None:
-        log = FlightLog(folder)
+        log = FlightLog(folder, speedup=args.speedup)
+        flown.append(log)
         stack = contextlib.AsyncExitStack()
         try:
             say(f"connecting to {url} ...")
@@ -137,6 +141,15 @@ def run(args: argparse.Namespace) -> int:
     folder = log_folder(out)
     with saying_where("flight log", folder):
         asyncio.run(stoppable(go()))
+    late_s = late_spray_off_s(flown[0].events) if flown else 0.0
+    if late_s > MAX_SPRAY_OFF_TARGET_S:
+        console.print(
+            f"sprayplan: error: the flight ended, but spray-off commands were acknowledged up "
+            f"to {late_s:.1f} s late in all (more than {MAX_SPRAY_OFF_TARGET_S:g} s): the "
+            "spray may have run over transits; check the radio link before the next flight",
+            highlight=False,
+        )
+        return 1
     return 0
 
 

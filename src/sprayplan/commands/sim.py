@@ -40,6 +40,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--noise", type=float, default=0.0, help="position-estimate noise, 1 sigma (m)"
     )
+    parser.add_argument(
+        "--allow-sysid",
+        type=int,
+        action="append",
+        default=[],
+        metavar="N",
+        help="a MAVLink system that may command the vehicle (repeatable; default: the "
+        "first one heard, and no other)",
+    )
 
 
 def parse_faults(text: str) -> Faults:
@@ -91,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
         faults=parse_faults(args.faults),
         dynamics=dynamics,
         params=speedup_params(args.speedup, flavour_params(args.flavor)),
+        allowed_sysids=tuple(args.allow_sysid),
     )
     sim = SimAutopilot(config, udp_link(args.mavlink))
     print(f"sprayplan sim: {args.flavor} autopilot sending to {args.mavlink}", file=sys.stderr)

@@ -55,6 +55,30 @@ def distance_to(polyline: FloatArray, points: FloatArray) -> FloatArray:
     return np.asarray(dist)
 
 
+#: A complete flight counts as flown as planned only with at least this as-flown coverage...
+MIN_ASFLOWN_COVERAGE = 0.995
+#: ...and at most this much spray (s) reaching the ground away from the spray legs.
+MAX_SPRAY_OFF_TARGET_S = 1.0
+
+
+def shortfalls(result: dict[str, Any], whole_target: bool = True) -> list[str]:
+    """How a flight scored by :func:`score` fell short of its plan (empty: it did what
+    was planned). ``whole_target`` False for a resumed flight, which covers only the
+    rest of the target."""
+    out = []
+    coverage = result["asflown_coverage_ratio"]
+    if whole_target and coverage < MIN_ASFLOWN_COVERAGE:
+        out.append(
+            f"as-flown coverage {100 * coverage:.2f} % (under {100 * MIN_ASFLOWN_COVERAGE:g} %)"
+        )
+    if result["no_spray_intrusion_m2"] > 0.01:
+        out.append(f"{result['no_spray_intrusion_m2']:.2f} m² sprayed inside no-spray zones")
+    late = result["spray_on_over_transit_s"]
+    if late > MAX_SPRAY_OFF_TARGET_S:
+        out.append(f"{late:.1f} s of spray over transits (more than {MAX_SPRAY_OFF_TARGET_S:g} s)")
+    return out
+
+
 def score(
     plan: CoveragePlan,
     path: FlightPath,

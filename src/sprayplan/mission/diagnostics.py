@@ -132,6 +132,9 @@ def _message(err: Any, model: type[BaseModel], loc: KeyPath) -> str:
     got = _show(err.get("input"))
     if kind == "missing":
         return "required key is missing; add it (see the mission file reference in README.md)"
+    if kind == "invalid_key":
+        allowed = allowed_keys(model, loc[:-1])
+        return f"a key is a name, not {got}; use one of: {', '.join(allowed)}"
     if kind in ("extra_forbidden", "unexpected_keyword_argument"):
         allowed = allowed_keys(model, loc[:-1])
         close = difflib.get_close_matches(str(loc[-1]), allowed, n=1, cutoff=0.6)
@@ -193,5 +196,7 @@ def report_validation_error(
         if loc in seen:
             continue
         seen.add(loc)
-        unknown = err["type"] in ("extra_forbidden", "unexpected_keyword_argument")
+        unknown = err["type"] in ("extra_forbidden", "unexpected_keyword_argument", "invalid_key")
+        if err["type"] == "invalid_key":  # the key itself: a name in the path, not an index
+            loc = (*loc[:-1], str(loc[-1]))
         diagnostics.add(file, source, loc, _message(err, model, loc), at_key=unknown)

@@ -97,6 +97,21 @@ async def spray_off_until_acked(
                 await asyncio.sleep(REFUSED_PAUSE_S)
 
 
+#: An acknowledgement this fast (vehicle seconds) means the command took effect on time.
+ON_TIME_ACK_S = 0.25
+
+
+def late_spray_off_s(events: list[dict[str, Any]]) -> float:
+    """How long (s, at most) the spray may have stayed on past the plan: each spray-off
+    acknowledged later than :data:`ON_TIME_ACK_S`, by how much (a lossy link's re-sends).
+    An upper bound: the command may have arrived before its acknowledgement came back."""
+    return sum(
+        max(0.0, float(e["ack_s"]) - ON_TIME_ACK_S)
+        for e in events
+        if e.get("event") == "spray" and e.get("fraction") == 0 and "ack_s" in e
+    )
+
+
 class SpraySender:
     """Sends spray commands from its own task, so the setpoint stream never waits for them.
 

@@ -36,10 +36,14 @@ class FlightLog:
     """Events (commands, acks, failsafes, spray changes) and telemetry rows of a flight.
 
     ``clock`` (seconds) times both; the monotonic clock unless a test runs on virtual time.
+    An event's ``t_s`` is wall seconds since the start; flown at a ``speedup`` (a sped-up
+    simulator) it also has ``vehicle_t_s``, the vehicle's seconds, the time base of
+    telemetry.csv's ``t_s``.
     """
 
     folder: Path
     clock: Callable[[], float] = time.monotonic
+    speedup: float = 1.0
     events: list[dict[str, Any]] = field(default_factory=list)
     started: float = field(init=False)
 
@@ -58,7 +62,9 @@ class FlightLog:
         return self.clock() - self.started
 
     def event(self, kind: str, **data: Any) -> None:
-        entry = {"t_s": round(self.elapsed_s(), 3), "event": kind, **data}
+        entry: dict[str, Any] = {"t_s": round(self.elapsed_s(), 3), "event": kind, **data}
+        if self.speedup != 1.0:
+            entry["vehicle_t_s"] = round(self.elapsed_s() * self.speedup, 3)
         self.events.append(entry)
         if not self._journal.closed:
             self._journal.write(json.dumps(clean(entry), default=str) + "\n")
@@ -82,9 +88,9 @@ class FlightLog:
 def log_folder(out: Path) -> Path:
     """``out/flight``, or ``out/flight-2``, ``-3`` ... if earlier flights logged there: a
     flight never overwrites another's log (a resumed flight often flies into the same
-    folder)."""
+    folder, and a killed one left only its journal)."""
     folder, n = out / "flight", 1
-    while (folder / "events.json").exists():
+    while folder.exists() and any(folder.iterdir()):
         n += 1
         folder = out / f"flight-{n}"
     return folder

@@ -34,9 +34,7 @@ from sprayplan.flight.mavlink_ids import (
 from sprayplan.flight.mavlink_items import Item, MissionPlan
 from sprayplan.mission.model import MissionSpec
 from sprayplan.vehicle.acks import (
-    REASON_WAIT_S,
     explained,
-    refusal_reason,
     spray_off_until_acked,
     until_acked,
 )
@@ -45,7 +43,13 @@ from sprayplan.vehicle.log import FlightLog, now_s, record_telemetry, stopped
 from sprayplan.vehicle.mission_compare import differences
 from sprayplan.vehicle.preflight import check_vehicle, prepare_vehicle
 from sprayplan.vehicle.spray_output import SprayWiring
-from sprayplan.vehicle.takeover import ModeWatch, taken_over, until_left, wait_handed_over
+from sprayplan.vehicle.takeover import (
+    ModeWatch,
+    autopilots_word,
+    taken_over,
+    until_left,
+    wait_handed_over,
+)
 from sprayplan.vehicle.waits import until_climbed, until_disarmed, within
 
 #: Attempts per mission transfer that times out as a whole.
@@ -168,9 +172,7 @@ async def fly_mission(
         log.event("mission_start")
         left_for = await _follow(vehicle, ends, first_leg, seen, log, progress)
         if left_for is not None:
-            await asyncio.sleep(REASON_WAIT_S)  # the autopilot's word on it, just behind
-            texts = seen.get("texts", [])
-            reason = refusal_reason(texts, now_s() - 5.0 / speedup, any_severity=False)
+            reason = await autopilots_word(seen, speedup)
             raise taken_over(left_for, "during the mission", reason)
         done = True
         log.event("mission_done")

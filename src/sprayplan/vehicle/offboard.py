@@ -70,7 +70,13 @@ from sprayplan.vehicle.interface import FIX_3D, GlobalPosition, Setpoint, Vehicl
 from sprayplan.vehicle.log import FlightLog, now_s, record_telemetry, stopped
 from sprayplan.vehicle.preflight import check_vehicle, prepare_vehicle
 from sprayplan.vehicle.refly import Refly, Warp, plan_refly, warped_setpoint
-from sprayplan.vehicle.takeover import ModeWatch, hands_over, taken_over, wait_handed_over
+from sprayplan.vehicle.takeover import (
+    ModeWatch,
+    autopilots_word,
+    hands_over,
+    taken_over,
+    wait_handed_over,
+)
 from sprayplan.vehicle.tracking import TrackingMonitor, cross_track_m
 from sprayplan.vehicle.waits import bounded, until_climbed, until_disarmed, within
 
@@ -265,6 +271,8 @@ class _Run:
             fix = self.seen.get("gps_fix", FIX_3D)
             if fix < FIX_3D:
                 self._gps_lost(fix, s, leg)
+            if self.seen.get("armed") == 0:
+                await self._disarmed(s, leg)
             left_for = self.mode.saw(self.seen.get("mode"))
             if left_for is not None:
                 await self._taken_over(left_for, s, leg)
@@ -332,11 +340,23 @@ class _Run:
 
     async def _taken_over(self, mode: str, s: float, leg: int) -> None:
         self.log.event("taken_over", mode=mode, plan_t_s=round(s, 2), leg=leg)
-        await asyncio.sleep(REASON_WAIT_S)  # the autopilot's word on it, just behind
-        texts = self.seen.get("texts", [])
-        reason = refusal_reason(texts, now_s() - 5.0 / self.speedup, any_severity=False)
+        reason = await autopilots_word(self.seen, self.speedup)
         where = f"at plan time {s:.1f} s (leg {max(leg, self.first_leg - 1)} of {self._last_leg})"
         raise taken_over(mode, where, reason)
+
+    async def _disarmed(self, s: float, leg: int) -> None:
+        """Disarmed in the air (a pilot's kill switch, another ground station, a crash
+        detector): nothing sprayplan commands can help, and it commands nothing more."""
+        self.log.event("disarmed_in_air", plan_t_s=round(s, 2), leg=leg)
+        reason = await autopilots_word(self.seen, self.speedup)
+        why = f" ({reason})" if reason else ""
+        raise VehicleError(
+            f"the vehicle was disarmed in the air{why} at plan time {s:.1f} s (leg "
+            f"{max(leg, self.first_leg - 1)} of {self._last_leg}): the spray is off and "
+            "sprayplan commands nothing more; check the vehicle where it came down",
+            step="armed",
+            result="DISARMED",
+        )
 
     def _link_lost(self, s: float, leg: int) -> None:
         self.link_lost = True
@@ -500,6 +520,11 @@ class _Run:
         # it, and the failsafe may have landed the vehicle meanwhile
         if self.link_lost:
             await self._mode_reported_since(now_s())
+        if self.seen.get("armed") == 0 and self.offboard:
+            # disarmed before its end (in the air): there is no flight left to end
+            if keepalive is not None:
+                await stopped(keepalive)
+            return
         left_for = self.mode.saw(self.seen.get("mode"))
         if hands_over(left_for, self.link_lost):
             assert left_for is not None

@@ -13,11 +13,14 @@ A landing or a return is waited for until the vehicle disarms; the flight exits 
 
 from __future__ import annotations
 
+import asyncio
 from dataclasses import dataclass
+from typing import Any
 
 from sprayplan.errors import VehicleError
+from sprayplan.vehicle.acks import REASON_WAIT_S, refusal_reason
 from sprayplan.vehicle.interface import Vehicle
-from sprayplan.vehicle.log import FlightLog
+from sprayplan.vehicle.log import FlightLog, now_s
 from sprayplan.vehicle.waits import bounded, until_disarmed
 
 #: Modes that come down by themselves (MAVSDK's names).
@@ -51,6 +54,15 @@ async def until_left(vehicle: Vehicle, watch: ModeWatch) -> str:
         if left_for is not None:
             return left_for
     raise ConnectionError("the flight mode stream ended")
+
+
+async def autopilots_word(seen: dict[str, Any], speedup: float) -> str | None:
+    """The autopilot's reason for a take-over: a warning it said with the mode change (up
+    to 5 of its seconds before the change was seen, and at least a wall second: a low
+    battery's text comes just ahead of the return) or just behind it."""
+    since = now_s() - max(5.0 / speedup, 1.0)
+    await asyncio.sleep(REASON_WAIT_S)
+    return refusal_reason(seen.get("texts", []), since, any_severity=False)
 
 
 def taken_over(mode: str, where: str, reason: str | None) -> VehicleError:

@@ -48,7 +48,12 @@ class SimAutopilot(SimState):
         self._next_truth = 0.0
 
     def handle(self, msg: Any) -> None:
-        """Act on one message from the ground station."""
+        """Act on one message from the ground station (from no other system: .peers)."""
+        admitted, text = self.peers.admits(msg.get_srcSystem())
+        if text is not None:
+            self.say(text)
+        if not admitted:
+            return
         if not missions.handle(self, self.mission, msg):
             commands.handle(self, msg)
 

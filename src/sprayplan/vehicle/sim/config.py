@@ -138,6 +138,8 @@ class SimConfig:
     dynamics: DynamicsConfig | None = None  # None: the flavour's own (flavour_dynamics)
     faults: Faults = field(default_factory=Faults)
     params: dict[str, float] = field(default_factory=dict)  # over the flavour's own
+    #: systems allowed to talk to it (empty: the first one heard; see .peers)
+    allowed_sysids: tuple[int, ...] = ()
 
     @property
     def body(self) -> DynamicsConfig:

@@ -73,5 +73,13 @@ def free_udp_port() -> int:
 
 
 def udp_link(url: str = "udpout:127.0.0.1:14540") -> Any:
-    """A pymavlink connection that sends to a GCS (and hears its replies), as sysid 1/1."""
-    return mavutil.mavlink_connection(url, source_system=1, source_component=1, dialect="common")
+    """A pymavlink connection that sends to a GCS (and hears its replies), as sysid 1/1.
+
+    Sending to this machine, it also listens on this machine only (127.0.0.1): a socket
+    that sends is bound to every interface by default, which would let any host on the
+    network reach the simulated vehicle."""
+    conn = mavutil.mavlink_connection(url, source_system=1, source_component=1, dialect="common")
+    host = url.split(":")[1] if url.startswith("udpout:") else ""
+    if host in ("127.0.0.1", "localhost"):
+        conn.port.bind(("127.0.0.1", 0))
+    return conn

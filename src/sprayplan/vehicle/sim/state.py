@@ -30,6 +30,7 @@ from sprayplan.vehicle.sim.dynamics import PointMass, Target
 from sprayplan.vehicle.sim.link import FaultyLink
 from sprayplan.vehicle.sim.missions import MissionStore
 from sprayplan.vehicle.sim.modes import PX4_HOLD, PX4_LAND, PX4_OFFBOARD, PX4_POSCTL, PX4_RTL, Mode
+from sprayplan.vehicle.sim.peers import PeerGate
 from sprayplan.vehicle.sim.pump import Pump
 
 
@@ -48,6 +49,7 @@ class SimState:
         self.t_s = 0.0
         # a pymavlink connection (udpout:...), or any with .mav.send and .recv_msg
         self.link = FaultyLink(link, config.faults, self.rng, lambda: self.t_s)
+        self.peers = PeerGate(frozenset(config.allowed_sysids))
         self.frame = LocalFrame(config.home_lat_deg, config.home_lon_deg, config.home_alt_amsl_m)
         self.body = PointMass(config.body, self.rng)
         self.armed = False
