@@ -53,3 +53,18 @@ def test_a_folder_is_replaced_whole_or_not_at_all(tmp_path: Path) -> None:
     assert (target / "plan.json").read_text() == (target / "mission.plan").read_text() == "three\n"
     assert (target / "notes.txt").read_text() == "the operator's\n"  # not ours: kept
     assert sorted(p.name for p in tmp_path.iterdir()) == ["plan"]  # nothing left behind
+
+
+def test_a_folder_of_other_things_is_never_swapped_away(tmp_path: Path) -> None:
+    """``plan --out`` at a dry run's folder, or at the working directory: its plan files
+    are written one by one, and nothing else there moves."""
+    from sprayplan import load_mission, plan_mission, write_plan
+    from tests.conftest import MISSIONS
+
+    plan = plan_mission(load_mission(MISSIONS / "nospray.yaml"))
+    busy = tmp_path / "busy"
+    (busy / "flight").mkdir(parents=True)
+    (busy / "flight" / "events.json").write_text("[]\n")
+    write_plan(plan, busy, plot=False)
+    assert (busy / "plan.json").is_file() and (busy / "flight" / "events.json").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["busy"]

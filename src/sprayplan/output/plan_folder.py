@@ -60,7 +60,8 @@ def write_plan(plan: Plan, out_dir: Path, *, plot: bool = True) -> WrittenPlan:
     out_dir
         The folder (created if needed). The files are written into a new folder that then
         replaces it whole, so the folder always holds one plan's files (a kill mid-write
-        leaves the previous plan); other files in it are kept.
+        leaves the previous plan); other files in it are kept. A folder that holds other
+        folders (or the working directory) is written file by file instead.
     plot
         Also draw plan.png and profile.png (matplotlib; the slowest file).
 
@@ -69,9 +70,23 @@ def write_plan(plan: Plan, out_dir: Path, *, plot: bool = True) -> WrittenPlan:
     WrittenPlan
         The folder, the SHA-256 of plan.json, and the report (as in report.json).
     """
+    if not _swappable(out_dir):
+        return _write_files(plan, out_dir, plot)  # a folder of other things: file by file
     with folder_swapped_in(out_dir) as fresh:
         written = _write_files(plan, fresh, plot)
     return WrittenPlan(out_dir, written.sha256, written.report)
+
+
+def _swappable(out_dir: Path) -> bool:
+    """Whether ``out_dir`` may be replaced whole: absent, empty, or a plan folder of files
+    (never a folder holding other folders, nor the one sprayplan runs in)."""
+    if not out_dir.exists():
+        return True
+    if not out_dir.is_dir() or Path.cwd().resolve().is_relative_to(out_dir.resolve()):
+        return False
+    entries = list(out_dir.iterdir())
+    plan_folder = (out_dir / "source.json").is_file()
+    return not entries or (plan_folder and all(e.is_file() for e in entries))
 
 
 def _write_files(plan: Plan, out_dir: Path, plot: bool) -> WrittenPlan:

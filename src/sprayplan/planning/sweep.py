@@ -31,9 +31,9 @@ angle is a turn within a few decimetres at spray speed, which no position contro
 follows (ArduCopter SITL left the track by 0.3 m on a 0.3 m bend of 50 degrees) and which
 in mission mode is a waypoint of its own where the vehicle nearly stops. So each end bend
 shorter than R is made gentler where the allowed space and the coverage let it: its
-corner moves back along the strip (:data:`SOFTEN_BACK_M`), so the bend is longer and turns less; the
-strip's own segment stays on the strip's line and the longest of its path. A change is kept only
-if the strip stays as covered as before.
+corner moves back along the strip (:data:`SOFTEN_BACK_M`), so the bend is longer and
+turns less; the strip's own segment stays on the strip's line and the longest of its
+path. A change is kept only if the strip stays as covered as before.
 """
 
 from __future__ import annotations
