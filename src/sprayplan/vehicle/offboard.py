@@ -520,11 +520,6 @@ class _Run:
         # it, and the failsafe may have landed the vehicle meanwhile
         if self.link_lost:
             await self._mode_reported_since(now_s())
-        if self.seen.get("armed") == 0 and self.offboard:
-            # disarmed before its end (in the air): there is no flight left to end
-            if keepalive is not None:
-                await stopped(keepalive)
-            return
         left_for = self.mode.saw(self.seen.get("mode"))
         if hands_over(left_for, self.link_lost):
             assert left_for is not None
@@ -533,6 +528,11 @@ class _Run:
             await wait_handed_over(vehicle, left_for, log, self._disarm_timeout_s)
             if raise_problems:
                 raise taken_over(left_for, "at the end of the stream", None)
+            return
+        if self.seen.get("armed") == 0 and self.offboard:
+            # disarmed before its end (in the air, in sprayplan's mode): no flight to end
+            if keepalive is not None:
+                await stopped(keepalive)
             return
         problems: list[str] = []
         end = spec.flight.end
