@@ -84,11 +84,8 @@ def run(args: argparse.Namespace) -> int:
     def say(text: str) -> None:
         console.print(text, highlight=False)
 
-    flown: list[FlightLog] = []
-
-    async def go() -> None:
+    async def go() -> FlightLog:
         log = FlightLog(folder, speedup=args.speedup)
-        flown.append(log)
         stack = contextlib.AsyncExitStack()
         try:
             say(f"connecting to {url} ...")
@@ -119,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
                     if answer.strip().lower() not in ("y", "yes"):
                         log.event("cancelled_by_operator")
                         say("not flown")
-                        return
+                        return log
                 clock = await _vehicle_clock(vehicle, args.speedup, stack)
                 with live_status() as status:
                     await fly_plan(
@@ -137,11 +134,12 @@ def run(args: argparse.Namespace) -> int:
         finally:
             await stack.aclose()
             log.finish()
+        return log
 
     folder = log_folder(out)
     with saying_where("flight log", folder):
-        asyncio.run(stoppable(go()))
-    late_s = late_spray_off_s(flown[0].events) if flown else 0.0
+        log = asyncio.run(stoppable(go()))
+    late_s = late_spray_off_s(log.events)
     if late_s > MAX_SPRAY_OFF_TARGET_S:
         console.print(
             f"sprayplan: error: the flight ended, but spray-off commands were acknowledged up "

@@ -341,8 +341,7 @@ class _Run:
     async def _taken_over(self, mode: str, s: float, leg: int) -> None:
         self.log.event("taken_over", mode=mode, plan_t_s=round(s, 2), leg=leg)
         reason = await autopilots_word(self.seen, self.speedup)
-        where = f"at plan time {s:.1f} s (leg {max(leg, self.first_leg - 1)} of {self._last_leg})"
-        raise taken_over(mode, where, reason)
+        raise taken_over(mode, self._where(s, leg), reason)
 
     async def _disarmed(self, s: float, leg: int) -> None:
         """Disarmed in the air (a pilot's kill switch, another ground station, a crash
@@ -351,9 +350,8 @@ class _Run:
         reason = await autopilots_word(self.seen, self.speedup)
         why = f" ({reason})" if reason else ""
         raise VehicleError(
-            f"the vehicle was disarmed in the air{why} at plan time {s:.1f} s (leg "
-            f"{max(leg, self.first_leg - 1)} of {self._last_leg}): the spray is off and "
-            "sprayplan commands nothing more; check the vehicle where it came down",
+            f"the vehicle was disarmed in the air{why} {self._where(s, leg)}: the spray is "
+            "off and sprayplan commands nothing more; check the vehicle where it came down",
             step="armed",
             result="DISARMED",
         )
@@ -362,8 +360,7 @@ class _Run:
         self.link_lost = True
         self.log.event("link_lost", plan_t_s=round(s, 2), leg=leg, spray_on=self.spray_on)
         raise VehicleError(
-            f"no telemetry for {LINK_LOSS_S:g} s at plan time {s:.1f} s "
-            f"(leg {max(leg, self.first_leg - 1)} of {self._last_leg}): the spray goes off "
+            f"no telemetry for {LINK_LOSS_S:g} s {self._where(s, leg)}: the spray goes off "
             "as soon as the link is back, then the vehicle holds and comes down",
             step="link",
             result="LINK_LOST",
@@ -372,12 +369,15 @@ class _Run:
     def _gps_lost(self, fix: int, s: float, leg: int) -> None:
         self.log.event("gps_lost", fix_type=fix, plan_t_s=round(s, 2), leg=leg)
         raise VehicleError(
-            f"GPS fix lost (fix type {fix}) at plan time {s:.1f} s "
-            f"(leg {max(leg, self.first_leg - 1)} of {self._last_leg}): spray off, the "
-            "vehicle comes down; fly the rest with --resume once the fix is back",
+            f"GPS fix lost (fix type {fix}) {self._where(s, leg)}: spray off, the vehicle "
+            "comes down; fly the rest with --resume once the fix is back",
             step="gps",
             result="GPS_LOST",
         )
+
+    def _where(self, s: float, leg: int) -> str:
+        """Where in the flight a failure came: ``at plan time 61.5 s (leg 4 of 26)``."""
+        return f"at plan time {s:.1f} s (leg {max(leg, self.first_leg - 1)} of {self._last_leg})"
 
     @property
     def _last_leg(self) -> int:
