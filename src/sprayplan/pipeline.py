@@ -28,6 +28,7 @@ from sprayplan.errors import PlanningError
 from sprayplan.flight.followable import Prediction, followable_path
 from sprayplan.flight.footprint_report import (
     FootprintFigures,
+    away_from_home_s,
     check_footprint,
     footprint_figures,
 )
@@ -140,7 +141,13 @@ def plan_mission(
             stage="checks",
         )
     check_flight_path(coverage, path)
-    figures = footprint_figures(spec, coverage.sprayable, path.trajectory, spray_intervals(path))
+    figures = footprint_figures(
+        spec,
+        coverage.sprayable,
+        path.trajectory,
+        spray_intervals(path),
+        away_from_home_s(path.trajectory, coverage.route),
+    )
     check_footprint(figures)
     mission, problem = _mission_items(coverage)
     return Plan(

@@ -121,8 +121,10 @@ def test_planning_error_is_one_line_and_exit_1(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     mission = tmp_path / "m.yaml"
-    mission.write_text(BASE.replace("home: [5, 5]", "home: [39.5, 40]"))
+    wall = BASE.replace("[40, 30]", "[40, -10]").replace("[60, 30]", "[60, -10]")
+    wall = wall.replace("[60, 50]", "[60, 90]").replace("[40, 50]", "[40, 90]")
+    mission.write_text(wall.replace("home: [5, 5]", "home: [90, 5]"))  # cut off by the wall
     assert main(["plan", str(mission), "--out", str(tmp_path / "out")]) == 1
     (line,) = capsys.readouterr().err.strip().splitlines()
-    assert line.startswith("sprayplan: error: home [39.5, 40.0] is too close")
+    assert line.startswith("sprayplan: error: no obstacle-free path from home to piece 0")
     assert not (tmp_path / "out" / "plan.json").exists()

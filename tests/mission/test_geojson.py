@@ -72,11 +72,30 @@ def test_unknown_kind_is_located(write_file: Writer) -> None:
     assert '"obstacel"' in lines[problem.line - 1] if problem.line else False
 
 
-def test_needs_exactly_one_field(write_file: Writer) -> None:
+def test_a_file_without_a_field_says_how_to_mark_one(write_file: Writer) -> None:
     write_file("f.geojson", collection(feature("obstacle", [POND])))
     spec, problems = check_mission(write_file("m.yaml", MISSION))
     assert spec is None
-    assert any("exactly one feature of kind 'field', found 0" in p.message for p in problems)
+    (problem,) = problems
+    assert problem.key_path == "features" and problem.line == 3
+    assert problem.message == (
+        'no feature is the field; give the field\'s polygon the property "kind": "field"'
+    )
+
+
+def test_a_second_field_and_a_field_of_several_parts_are_located(write_file: Writer) -> None:
+    write_file("f.geojson", collection(feature("field", [FIELD]), feature("field", [POND])))
+    _, problems = check_mission(write_file("m.yaml", MISSION))
+    (second,) = problems
+    assert second.key_path == "features[1].properties.kind"
+    assert "second feature of kind 'field' (the first is features[0])" in second.message
+    multi = feature("field", [FIELD])
+    multi["geometry"] = {"type": "MultiPolygon", "coordinates": [[FIELD], [POND]]}
+    write_file("f.geojson", collection(multi))
+    _, problems = check_mission(write_file("m.yaml", MISSION))
+    (parts,) = problems
+    assert parts.key_path == "features[0].geometry.type"
+    assert "MultiPolygon of 2 parts; a mission flies one field" in parts.message
 
 
 @pytest.mark.parametrize(
@@ -84,12 +103,29 @@ def test_needs_exactly_one_field(write_file: Writer) -> None:
     [
         ("{not json", "not valid JSON"),
         ('{"type": "Feature"}', "FeatureCollection"),
-        (collection(feature("field", [[[1, 2], [3]]])), "Polygon or MultiPolygon"),
-        (collection(feature("field", [FIELD]), feature("no_spray", [POND], buffer_m=-1)), ">= 0"),
+        (
+            collection(feature("field", [[[1, 2], [3]]])),
+            "features[0].geometry.coordinates[0][1]: expected a [lon, lat] position of "
+            "numbers, got [3]; fix the position",
+        ),
+        (
+            collection({"type": "Feature", "properties": {"kind": "field"}, "geometry": None}),
+            "features[0].geometry: expected a geometry object; draw the feature as a polygon",
+        ),
+        (
+            collection(feature("field", [FIELD]) | {"geometry": {"type": "Point"}}),
+            "features[0].geometry.type: expected a Polygon or MultiPolygon, got 'Point'; draw",
+        ),
+        (
+            collection(feature("field", [FIELD]), feature("no_spray", [POND], buffer_m=-1)),
+            "features[1].properties.buffer_m: must be a number >= 0, got -1; give the buffer",
+        ),
     ],
 )
 def test_bad_geojson(write_file: Writer, text: str, fragment: str) -> None:
-    write_file("f.geojson", text)
+    path = write_file("f.geojson", text)
     spec, problems = check_mission(write_file("m.yaml", MISSION))
     assert spec is None
-    assert any(fragment in p.message for p in problems), [p.format() for p in problems]
+    (problem,) = problems
+    assert problem.file == path and (problem.line is not None or "not valid JSON" in fragment)
+    assert fragment in problem.format(), problem.format()

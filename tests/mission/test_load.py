@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
+from shapely.geometry import Polygon
 
 from sprayplan.errors import MissionError, Problem
 from sprayplan.mission import check_mission, load_mission
+from sprayplan.mission.source import load_yaml
 from tests.conftest import MISSIONS
 
 # A small, valid mission; each polygon vertex on its own line so problems have exact lines.
@@ -238,11 +241,25 @@ CASES: list[tuple[str, tuple[str, str], str, str, str]] = [
         "inside obstacle 'barn'",
     ),
     (
-        "home-outside-field",
-        ("home: [5, 5]", "home: [500, 40]"),
+        "home-far-outside-field",
+        ("home: [5, 5]", "home: [700, 40]"),
         "home",
         "home:",
-        "outside the field",
+        "600 m outside the field (more than 500 m)",
+    ),
+    (
+        "home-against-obstacle",
+        ("home: [5, 5]", "home: [60.5, 40]"),
+        "home",
+        "home:",
+        "0.50 m from obstacle 'barn', and the vehicle needs 0.72 m",
+    ),
+    (
+        "coordinate-far-from-origin",
+        ("  - [100, 0]\n", "  - [1e308, 0]\n"),
+        "field[1]",
+        "[1e308, 0]",
+        "more than 50 km from the origin; check the coordinates and their units",
     ),
     (
         "duplicate-key",
@@ -356,6 +373,15 @@ def test_obstacle_outside_field_is_a_warning(write_file: Writer) -> None:
     assert warning.key_path == "obstacles[1].polygon"
     assert warning.line == line_of(text, "polygon:", nth=1)
     assert "entirely outside the field" in warning.message
+
+
+def test_home_beside_the_field_is_a_warning_and_the_mission_loads(write_file: Writer) -> None:
+    text = BASE.replace("home: [5, 5]", "home: [-12, 40]")
+    spec, problems = check_mission(write_file("m.yaml", text))
+    assert spec is not None and spec.home_m == (-12.0, 40.0)
+    (warning,) = problems
+    assert warning.severity == "warning" and warning.key_path == "home"
+    assert "12.0 m outside the field" in warning.message and "check it is clear" in warning.message
 
 
 def test_overlapping_obstacles_are_merged_with_a_warning(write_file: Writer) -> None:
@@ -551,8 +577,11 @@ def test_sizes_no_flight_can_cover_are_refused_with_the_number(write_file: Write
     narrow = only_error(problems_of(write_file, typo))
     assert narrow.key_path == "vehicle.spray_radius_m" and "0.01 m" in narrow.message
     far = nospray.replace("[200, 0], [200, 150]", "[1000000, 0], [1000000, 150]")
-    wide = only_error(problems_of(write_file, far))
-    assert wide.key_path == "field" and "1000 km across" in wide.message
+    away = only_error(problems_of(write_file, far))
+    assert away.key_path == "field[1]" and "more than 50 km from the origin" in away.message
+    wider = nospray.replace("[200, 0], [200, 150]", "[30000, 0], [30000, 150]")
+    wide = only_error(problems_of(write_file, wider))
+    assert wide.key_path == "field" and "30 km across" in wide.message
     # 10 km square, points in its corners, R = 0.3 m: 1.7e5 km of spray lines
     huge = nospray.replace(
         "[200, 0], [200, 150], [0, 150]", "[10000, 0], [10000, 10000], [0, 10000]"
@@ -571,3 +600,36 @@ def test_a_number_as_a_key_is_named_as_a_key_at_its_line(write_file: Writer) -> 
     problem = only_error(problems_of(write_file, text))
     assert problem.key_path == "vehicle.7" and problem.line == line_of(text, "vehicle:")
     assert "a key is a name" in problem.message and "spray_speed_m_s" in problem.message
+
+
+def test_an_outline_digitised_point_by_point_is_planned_simplified_on_the_safe_side(
+    write_file: Writer,
+) -> None:
+    """A pond's bank traced by GPS: 20 000 points. Planned with a few dozen, the obstacle
+    only larger (the field only smaller), by at most 10 cm."""
+    k = np.arange(20_000) * 2 * np.pi / 20_000
+    ring = np.column_stack([70 + 8 * np.cos(k), 60 + 8 * np.sin(k)]).round(4).tolist()
+    pond = "  - name: pond\n    polygon: " + json.dumps(ring) + "\n"
+    text = BASE.replace("home: [5, 5]\n", pond + "home: [5, 5]\n")
+    spec, problems = check_mission(write_file("m.yaml", text))
+    assert spec is not None
+    (warning,) = problems
+    assert warning.severity == "warning" and warning.key_path == "obstacles[1].polygon"
+    assert "has 20000 points; it is planned with" in warning.message
+    given = Polygon(ring)
+    planned = next(a.polygon for a in spec.obstacles if a.name == "pond")
+    assert len(planned.exterior.coords) < 100
+    assert planned.covers(given)
+    assert planned.hausdorff_distance(given) <= 0.1 + 1e-9
+
+
+def test_numbers_with_an_exponent_are_numbers() -> None:
+    data, _ = load_yaml("a: 1e-3\nb: 2.5E4\nc: -3e2\nd: 1.0e+2\ne: e5\n")
+    assert data == {"a": 0.001, "b": 25000.0, "c": -300.0, "d": 100.0, "e": "e5"}
+
+
+def test_a_misspelt_choice_is_answered_with_the_closest_one(write_file: Writer) -> None:
+    text = BASE.replace("planning:\n", "flight: {end: rlt}\nplanning:\n")
+    problem = only_error(problems_of(write_file, text))
+    assert problem.key_path == "flight.end"
+    assert problem.message.endswith("got 'rlt'; did you mean 'rtl'?")

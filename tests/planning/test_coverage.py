@@ -12,6 +12,8 @@ from hypothesis import HealthCheck, assume, given, settings
 from shapely.geometry import LineString, Point, Polygon, box
 
 from sprayplan.errors import PlanningError
+from sprayplan.flight.followable import followable_path
+from sprayplan.flight.resume import resume_from
 from sprayplan.mission import MissionSpec, load_mission
 from sprayplan.planning.coverage import CoveragePlan, check_plan, plan_coverage
 from sprayplan.planning.sweep import leg_footprint, strip_count, width_at
@@ -56,13 +58,20 @@ def assert_plan_guarantees(plan: CoveragePlan) -> None:
         edges = np.arctan2(*np.diff(xy, axis=0)[:, ::-1].T)
         best = min(math.ceil(width_at(p.polygon, float(a)) / (2 * r_m) - 1e-9) for a in edges)
         assert len(p.strips) == max(1, best)
-    # legs: one connected path from home back to home; every corridor in free space
+    # legs: one connected path from home back to home; every corridor in free space, but
+    # the join legs' (from home to open ground), which keep the vehicle out of obstacles
     legs = plan.route.legs
     assert np.allclose(legs[0].start_m, spec.home_m) and np.allclose(legs[-1].end_m, spec.home_m)
     for a, b in itertools.pairwise(legs):
         assert np.allclose(a.end_m, b.start_m, atol=1e-9)
     free = plan.targets.free_space.buffer(1e-6)
-    assert all(free.covers(Polygon(leg.corridor_m)) for leg in legs)
+    assert all(free.covers(Polygon(leg.corridor_m)) for leg in legs if not leg.join)
+    joins = [leg for leg in legs if leg.join]
+    assert all(leg.kind == "TRANSIT" for leg in joins)
+    e = spec.vehicle.tracking_tolerance_m
+    for leg in joins:
+        for a in spec.obstacles:
+            assert Polygon(leg.corridor_m).distance(a.polygon) >= e - 1e-6
     leg_space = plan.targets.spray_leg_space.buffer(1e-6)
     for leg in spray:
         geom = LineString([leg.start_m, leg.end_m]) if leg.length_m > 0 else Point(leg.start_m)
@@ -137,10 +146,45 @@ def test_only_region_inside_an_obstacle_is_a_planning_error() -> None:
         plan_coverage(spec)
 
 
-def test_home_too_close_to_an_obstacle_is_a_planning_error() -> None:
+def test_home_too_close_to_an_obstacle_to_take_off_is_a_planning_error() -> None:
     spec = make_spec(box(0, 0, 100, 60), [box(10, 10, 20, 20)], cluster(60, 30), (20.5, 15))
-    with pytest.raises(PlanningError, match=r"home \[20.5, 15.0\] is too close"):
+    with pytest.raises(PlanningError, match=r"home \[20.5, 15.0\] is 0.50 m from an obstacle"):
         plan_coverage(spec)
+
+
+@pytest.mark.parametrize(
+    ("home", "outside_m"),
+    [((0.0, 0.0), 0.0), ((1.0, 1.0), 0.0), ((21.0, 15.0), 0.0), ((-20.0, 30.0), 20.0)],
+    ids=["field-corner", "at-the-edge", "beside-an-obstacle", "on-the-track-outside"],
+)
+def test_a_home_where_clearances_do_not_hold_joins_open_ground_by_the_shortest_way(
+    home: tuple[float, float], outside_m: float
+) -> None:
+    spec = make_spec(box(0, 0, 100, 60), [box(10, 10, 20, 20)], cluster(60, 30), home)
+    plan = plan_coverage(spec)
+    assert_plan_guarantees(plan)
+    join = plan.home_join
+    assert join.outside_field_m == pytest.approx(outside_m)
+    assert np.allclose(join.path_m[0], home) and len(join.path_m) == 2
+    # straight to the nearest point of the transit space: nothing shorter reaches it
+    nearest = plan.targets.transit_space.distance(Point(home))
+    assert join.length_m == pytest.approx(nearest, abs=1e-6)
+    assert plan.targets.transit_space.buffer(1e-6).covers(Point(join.path_m[-1]))
+    route = plan.route
+    assert [leg.join for leg in route.legs[:1]] == [True] and route.legs[-1].join
+    assert sum(leg.join for leg in route.legs) == 2
+    assert join.min_clearance_m >= spec.vehicle.tracking_tolerance_m
+
+
+def test_a_home_in_a_narrow_pocket_leaves_it_by_its_mouth_not_through_its_wall() -> None:
+    # a slot 2 m wide with 0.5 m walls: the nearest open ground is across the closed end
+    slot = box(43.5, 20, 46.5, 40).difference(box(44, 19, 46, 39.5))
+    spec = make_spec(box(0, 0, 100, 60), [slot], cluster(75, 30), (45.0, 38.5))
+    plan = plan_coverage(spec)
+    assert_plan_guarantees(plan)
+    path = plan.home_join.path_m
+    assert path[-1][1] < 20.0  # out through the mouth at y = 20, not over the wall
+    assert LineString(path).distance(slot) >= spec.vehicle.tracking_tolerance_m
 
 
 def test_no_free_path_between_home_and_a_piece_is_a_planning_error() -> None:
@@ -197,3 +241,15 @@ def test_every_strip_is_entered_straight_along_its_line_after_a_free_lead_in() -
             assert graph_space.buffer(1e-6).covers(LineString([before.start_m, before.end_m]))
             full += before.length_m >= lead - 1e-9
     assert entered > 10 and full >= 0.8 * entered
+
+
+def test_a_resumed_flight_leaves_home_by_the_same_join_and_keeps_every_guarantee() -> None:
+    spec = make_spec(box(0, 0, 100, 60), [box(10, 10, 20, 20)], cluster(60, 30), (-15.0, 5.0))
+    plan = plan_coverage(spec)
+    path, schedule, _ = followable_path(plan)
+    resumed = resume_from(plan, path, schedule, 3)
+    route = resumed.plan.route
+    assert np.allclose(route.join_m, plan.route.join_m)
+    assert route.legs[0].join and route.legs[-1].join
+    assert np.allclose(route.legs[0].start_m, (-15.0, 5.0))
+    assert check_plan(resumed.plan).corridors_outside_free_space == 0

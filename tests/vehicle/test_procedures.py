@@ -4,6 +4,7 @@ against the simulated autopilot)."""
 
 from __future__ import annotations
 
+import asyncio
 import dataclasses
 import tempfile
 from functools import cache
@@ -24,7 +25,7 @@ from sprayplan.vehicle.procedures import fly_plan
 from sprayplan.vehicle.spray_output import SprayWiring
 from sprayplan.vehicle.tracking import TRACKING_GRACE_S
 from tests.conftest import MISSIONS
-from tests.vehicle.fake import FakeVehicle, VirtualTimeLoop, run_virtual
+from tests.vehicle.fake import CommandLostError, FakeVehicle, VirtualTimeLoop, run_virtual
 
 MISSION = MISSIONS / "geodetic.yaml"  # 10 spray legs, 161 s
 #: The fingerprint the flights here log for their plan.
@@ -603,3 +604,56 @@ def test_a_disarm_in_the_air_is_seen_within_a_second_and_nothing_more_is_command
     assert not {"stop_offboard", "land", "hold", "return_to_launch"} & set(after)
     later = [sp for t, sp in vehicle.setpoints if t > seen["t_s"] + 0.1]
     assert all(sp == later[0] for sp in later)  # the plan stopped: at most a hold
+
+
+def test_a_disarm_in_the_air_on_a_mission_is_seen_within_a_second_and_nothing_more_is_sent(
+    tmp_path: Path,
+) -> None:
+    spec, _, _ = _planned()
+    events, _ = fly(tmp_path / "nominal", FakeVehicle(spec), mode="mission")
+    at = next(e["t_s"] for e in events if e["event"] == "mission_start") + 3.0
+    vehicle = FakeVehicle(spec, disarm_at_s=at)
+    events, error = fly(tmp_path, vehicle, mode="mission")
+    assert isinstance(error, VehicleError) and error.result == "DISARMED"
+    assert "disarmed at mission item" in str(error)
+    aborted = next(e for e in events if e["event"] == "aborted")
+    assert at <= aborted["t_s"] <= at + 1.0
+    after = [name for t, name, _ in vehicle.calls if t >= aborted["t_s"]]
+    assert "set_actuator" in after  # spray off first
+    assert not {"land", "hold", "return_to_launch"} & set(after)
+
+
+def test_a_spray_command_whose_ack_is_lost_is_not_sent_again_once_it_is_stale(
+    tmp_path: Path,
+) -> None:
+    """The first spray-on goes unacknowledged for longer than its strip lasts: sending it
+    again would switch the pump on over the transit after the strip. It is dropped, and
+    the spray-off that is wanted by then goes out at once."""
+    spec, _, schedule = _planned()
+    (t0, t1), *_ = schedule.spray_intervals_s
+    strip_s = float(t1 - t0)
+
+    class SlowFirstOn(FakeVehicle):
+        lost_once = False
+
+        async def set_actuator(self, index: int, value: float) -> None:
+            if value != off_value(spec) and not self.lost_once:
+                self.lost_once = True
+                self.calls.append((self.now(), "set_actuator:lost", (index, value)))
+                await asyncio.sleep(strip_s + 1.0)  # MAVSDK's retries, all lost
+                raise CommandLostError("set_actuator: no acknowledgement")
+            await super().set_actuator(index, value)
+
+    vehicle = SlowFirstOn(spec)
+    events, error = fly(tmp_path, vehicle)
+    dropped = [e for e in events if e["event"] == "spray_dropped"]
+    assert len(dropped) == 1 and dropped[0]["fraction"] > 0
+    ons = [
+        t
+        for t, name, args in vehicle.calls
+        if name.startswith("set_actuator") and args[1] != off_value(spec)
+    ]
+    first_lost = ons[0]
+    # no spray-on between the lost one and the next strip
+    assert not [t for t in ons[1:] if t < first_lost + strip_s + 1.0 + 0.1]
+    assert error is None  # a lost command is no reason to abort

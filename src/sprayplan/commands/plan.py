@@ -78,6 +78,17 @@ def summary_table(report: dict[str, Any], out: Path) -> Table:
                 f"{mission['flight_time_s']:.0f} s (its own waypoint navigation)",
             ),
         )
+    join = report.get("home_join")
+    if join is not None:
+        outside = join["home_outside_field_m"]
+        rows.insert(
+            -2,
+            (
+                "from home to open ground",
+                f"{join['length_m']:.1f} m"
+                + (f", home {outside:.1f} m outside the field" if outside > 0 else ""),
+            ),
+        )
     for reason, area in report["unsprayable_by_reason_m2"].items():
         rows.insert(2, (f"  {reason}", f"{area:.1f} m²"))
     for key, value in rows:

@@ -32,6 +32,7 @@ from sprayplan.flight.path import FlightPath
 from sprayplan.flight.schedule import FlightSchedule, spray_intervals
 from sprayplan.geometry.footprint import footprint
 from sprayplan.mission.model import MissionSpec
+from sprayplan.planning.route import Route
 from sprayplan.trajectory import Trajectory
 
 #: Track samples are at most this far apart (m) when a footprint is drawn.
@@ -74,8 +75,10 @@ def footprint_figures(
     target: BaseGeometry,
     traj: Trajectory,
     spray_intervals_s: FloatArray,
+    clearance_window_s: tuple[float, float] | None = None,
 ) -> FootprintFigures:
-    """The figures above for the trajectory's spray-on intervals (trajectory time)."""
+    """The figures above for the trajectory's spray-on intervals (trajectory time); the
+    clearance over ``clearance_window_s`` (default all of it; see :func:`away_from_home_s`)."""
     v = spec.vehicle
     e = v.tracking_tolerance_m
     lines = track_pieces(traj, spray_intervals_s, v.max_speed_m_s)
@@ -93,9 +96,8 @@ def footprint_figures(
         if zones and lines
         else 0.0
     )
-    whole = traj.evaluate(
-        np.linspace(0.0, traj.duration_s, max(2, math.ceil(traj.duration_s * 20)))
-    )
+    t0, t1 = clearance_window_s or (0.0, traj.duration_s)
+    whole = traj.evaluate(np.linspace(t0, t1, max(2, math.ceil((t1 - t0) * 20))))
     keep_out = shapely.union_all([spec.field.exterior, *[a.polygon for a in spec.obstacles]])
     clearance = float(LineString(whole).distance(keep_out))
     return FootprintFigures(
@@ -107,6 +109,18 @@ def footprint_figures(
         min_clearance_m=clearance,
         uncovered=missed,
     )
+
+
+def away_from_home_s(traj: Trajectory, route: Route) -> tuple[float, float]:
+    """The trajectory's time between the way out from home and the way back (the join
+    legs, which keep clear of obstacles by less than the planned clearance: see
+    :mod:`sprayplan.planning.home_join`)."""
+    joins = np.array([leg.join for leg in route.legs], dtype=bool)[traj.leg]
+    ends = traj.start_s + traj.durations_s
+    out = np.flatnonzero(~joins)
+    if out.size == 0:
+        return 0.0, traj.duration_s
+    return float(traj.start_s[out[0]]), float(ends[out[-1]])
 
 
 def application_rate(

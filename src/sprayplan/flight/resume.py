@@ -28,7 +28,7 @@ from sprayplan.flight.path import FlightPath, check_flight_path
 from sprayplan.flight.schedule import FlightSchedule
 from sprayplan.geometry.corridor import corridor
 from sprayplan.planning.coverage import CoveragePlan
-from sprayplan.planning.route import Leg, Route
+from sprayplan.planning.route import Leg, Route, join_legs
 from sprayplan.planning.transit import TransitGraph
 
 
@@ -76,10 +76,10 @@ def resume_from(
     r = _route_leg_of(plan, path, schedule, first_leg)
     if r > 0 and legs[r - 1].lead_in:  # the strip is entered along its line, as planned
         r -= 1
-    home = plan.route.home_m
+    join = plan.route.join_m
     start = legs[r].start_m
     graph = TransitGraph(plan.targets.transit_space)
-    via = graph.path(home, start)
+    via = graph.path(join[-1], start)
     if via is None:  # the route got there, so the transit space connects them
         raise PlanningError(
             f"no obstacle-free path from home to spray leg {first_leg}", stage="resume"
@@ -90,7 +90,7 @@ def resume_from(
         for a, b in itertools.pairwise(via)
         if not np.array_equal(a, b)
     ]
-    route = Route(home, (*transit, *legs[r:]), plan.route.pieces)
+    route = Route(join[0], (*join_legs(join, c), *transit, *legs[r:]), plan.route.pieces)
     resumed = replace(plan, route=route)
     new_path, new_schedule, _ = followable_path(resumed)
     check_flight_path(resumed, new_path)

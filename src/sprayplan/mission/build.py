@@ -34,6 +34,7 @@ from shapely.geometry import Point, Polygon
 from shapely.geometry.polygon import orient
 
 from sprayplan.arrays import FloatArray
+from sprayplan.geometry.corridor import corridor_reach_m
 from sprayplan.geometry.frame import LocalFrame
 from sprayplan.mission.diagnostics import Diagnostics, NamedBy
 from sprayplan.mission.inputs import RawPolygon, read_geojson, read_points_csv
@@ -154,13 +155,6 @@ def build_areas(d: Document, diag: Diagnostics) -> Areas:
             fields += features.fields
             obstacles += features.obstacles
             zones += features.no_spray
-            if len(features.fields) != 1:
-                diag.add(
-                    gpath,
-                    None,
-                    ("features",),
-                    f"needs exactly one feature of kind 'field', found {len(features.fields)}",
-                )
     for i, ob in enumerate(doc.obstacles):
         obstacles.append(_raw(d, ("obstacles", i, "polygon"), ob.polygon, ob.name))
     for i, zone in enumerate(doc.no_spray_zones):
@@ -223,6 +217,8 @@ def build_points(d: Document, diag: Diagnostics) -> Points | None:
     return Points(local, table.geodetic) if np.isfinite(local).all() else None
 
 
+#: A home farther than this (m) outside the field is taken as a mistake.
+MAX_HOME_OUTSIDE_FIELD_M = 500.0
 #: A field this far across (m) is not flown by one multicopter mission.
 MAX_FIELD_EXTENT_M = 20_000.0
 #: Spray lines (m) beyond which a plan is refused: 1000 km is 90 hours at 3 m/s.
@@ -313,28 +309,50 @@ def build_home(d: Document, diag: Diagnostics, areas: Areas) -> tuple[float, flo
             diag, d.frame, d.path, d.source, ("home",), np.array([doc.home]), d.geodetic
         )
         home = (float(local[0, 0]), float(local[0, 1]))
-    if areas.field is None:
+    if areas.field is None or not np.isfinite(home).all():
         return home
     defaulted = doc.home is None
     key: KeyPath = ("origin",) if defaulted else ("home",)
     what = "home (the origin, as no home is given)" if defaulted else "home"
-    if not areas.field.covers(Point(*home)):
+    at = f"{what} [{home[0]:.1f}, {home[1]:.1f}] m"
+    outside_m = float(areas.field.distance(Point(*home)))
+    if outside_m > MAX_HOME_OUTSIDE_FIELD_M:
         diag.add(
             d.path,
             d.source,
             key,
-            f"{what} [{home[0]:.1f}, {home[1]:.1f}] m is outside the field; "
-            "move it inside the field",
+            f"{at} is {outside_m:.0f} m outside the field (more than "
+            f"{MAX_HOME_OUTSIDE_FIELD_M:.0f} m); check it, or move it next to the field",
         )
         return home
+    if outside_m > 0:
+        diag.add(
+            d.path,
+            d.source,
+            key,
+            f"{at} is {outside_m:.1f} m outside the field: the take-off and the way to the "
+            "field cross ground sprayplan has no map of; check it is clear of trees and wires",
+            "warning",
+        )
+    vehicle = d.doc.vehicle
+    keep_m = vehicle.tracking_tolerance_m + corridor_reach_m(vehicle.corridor_half_width_m)
     for area in areas.obstacles:
-        if area.polygon.covers(Point(*home)):
+        gap_m = float(area.polygon.distance(Point(*home)))
+        if gap_m == 0.0:
             diag.add(
                 d.path,
                 d.source,
                 key,
-                f"{what} [{home[0]:.1f}, {home[1]:.1f}] m is inside obstacle "
-                f"{area.name!r}; move it to open ground",
+                f"{at} is inside obstacle {area.name!r}; move it to open ground",
+            )
+        elif gap_m < keep_m:
+            diag.add(
+                d.path,
+                d.source,
+                key,
+                f"{at} is {gap_m:.2f} m from obstacle {area.name!r}, and the vehicle needs "
+                f"{keep_m:.2f} m (tracking tolerance and corridor) to take off there without "
+                "touching it; move it away",
             )
     return home
 

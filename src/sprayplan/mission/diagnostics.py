@@ -154,7 +154,11 @@ def _message(err: Any, model: type[BaseModel], loc: KeyPath) -> str:
     if kind == "list_type":
         return f"expected a list, got {got}; write [..., ...] or '- ' items"
     if kind == "literal_error":
-        return f"must be one of {ctx.get('expected')}, got {got}"
+        expected = str(ctx.get("expected"))
+        choices = [c.strip(" '") for c in expected.replace(" or ", ", ").split(",")]
+        close = difflib.get_close_matches(str(err.get("input")), choices, n=1, cutoff=0.6)
+        hint = f"did you mean '{close[0]}'?" if close else "write one of them"
+        return f"must be one of {expected}, got {got}; {hint}"
     bounds = {
         "greater_than": ("greater than", "gt"),
         "greater_than_equal": ("at least", "ge"),

@@ -172,9 +172,10 @@ def read_geojson(path: Path, diag: Diagnostics, named_by: NamedBy) -> GeoFeature
         return None
     features = data.get("features")
     if not isinstance(features, list):
-        diag.add(path, source, ("features",), "expected a list of features")
+        diag.add(path, source, ("features",), "expected a list of features; re-export it")
         return None
     out = GeoFeatures([], [], [])
+    field_at: list[int] = []  # features of kind field, usable or not
     for i, feature in enumerate(features):
         where: KeyPath = ("features", i)
         props = feature.get("properties") if isinstance(feature, dict) else None
@@ -185,10 +186,20 @@ def read_geojson(path: Path, diag: Diagnostics, named_by: NamedBy) -> GeoFeature
                 path,
                 source,
                 (*where, "properties", "kind"),
-                f"kind must be one of {', '.join(KINDS)}, got {kind!r}; set the property",
+                f"kind must be one of {', '.join(KINDS)}, got {_shown(kind)}; set the property",
             )
             continue
         assert isinstance(props, dict)
+        if kind == "field":
+            field_at.append(i)
+            if len(field_at) == 2:
+                diag.add(
+                    path,
+                    source,
+                    (*where, "properties", "kind"),
+                    f"a second feature of kind 'field' (the first is features[{field_at[0]}]); "
+                    "a mission has one field: mark the others obstacle or no_spray, or merge them",
+                )
         name = str(props.get("name") or f"{kind} {i}")
         buffer_m = props.get("buffer_m", 0.0)
         if kind == "no_spray" and (
@@ -201,16 +212,20 @@ def read_geojson(path: Path, diag: Diagnostics, named_by: NamedBy) -> GeoFeature
                 path,
                 source,
                 (*where, "properties", "buffer_m"),
-                f"must be a number >= 0, got {buffer_m!r}",
+                f"must be a number >= 0, got {_shown(buffer_m)}; give the buffer in metres",
             )
             continue
         parts = _polygon_parts(geometry)
-        if parts is None:
+        if isinstance(parts, tuple):
+            diag.add(path, source, (*where, "geometry", *parts[0]), parts[1])
+            continue
+        if kind == "field" and len(parts) > 1:
             diag.add(
                 path,
                 source,
-                (*where, "geometry"),
-                "expected a Polygon or MultiPolygon with [lon, lat] positions",
+                (*where, "geometry", "type"),
+                f"the field is a MultiPolygon of {len(parts)} parts; a mission flies one "
+                "field: keep one part, or plan each part as its own mission",
             )
             continue
         for k, rings in enumerate(parts):
@@ -230,28 +245,61 @@ def read_geojson(path: Path, diag: Diagnostics, named_by: NamedBy) -> GeoFeature
             {"field": out.fields, "obstacle": out.obstacles, "no_spray": out.no_spray}[kind].append(
                 raw
             )
+    if not field_at:
+        diag.add(
+            path,
+            source,
+            ("features",),
+            'no feature is the field; give the field\'s polygon the property "kind": "field"',
+        )
     return out
 
 
-def _polygon_parts(geometry: object) -> list[list[FloatArray]] | None:
+def _polygon_parts(geometry: object) -> list[list[FloatArray]] | tuple[KeyPath, str]:
+    """The polygons of a Polygon or MultiPolygon geometry, or where (under ``geometry``)
+    and what is wrong with it."""
     if not isinstance(geometry, dict):
-        return None
+        return (), "expected a geometry object; draw the feature as a polygon"
     kind, coords = geometry.get("type"), geometry.get("coordinates")
-    polys = [coords] if kind == "Polygon" else coords if kind == "MultiPolygon" else None
-    if not isinstance(polys, list):
-        return None
+    if kind not in ("Polygon", "MultiPolygon"):
+        return ("type",), (
+            f"expected a Polygon or MultiPolygon, got {_shown(kind)}; draw it as a polygon"
+        )
+    if not isinstance(coords, list) or not coords:
+        return ("coordinates",), f"a {kind} needs a list of rings; re-export it"
+    polys = [coords] if kind == "Polygon" else coords
     parts: list[list[FloatArray]] = []
-    for poly in polys:
+    for k, poly in enumerate(polys):
+        at: KeyPath = ("coordinates",) if kind == "Polygon" else ("coordinates", k)
         if not isinstance(poly, list) or not poly:
-            return None
+            return at, "expected a list of rings of [lon, lat] positions; re-export it"
         rings: list[FloatArray] = []
-        for ring in poly:
-            try:
-                arr = np.asarray([p[:2] for p in ring], dtype=np.float64)
-            except (TypeError, ValueError, IndexError):
-                return None
-            if arr.ndim != 2 or arr.shape[1] != 2 or not np.isfinite(arr).all():
-                return None
-            rings.append(arr)
+        for r, ring in enumerate(poly):
+            if not isinstance(ring, list):
+                return (*at, r), "expected a ring: a list of [lon, lat] positions; re-export it"
+            for j, pos in enumerate(ring):
+                if not _is_position(pos):
+                    return (*at, r, j), (
+                        f"expected a [lon, lat] position of numbers, got {_shown(pos)}; "
+                        "fix the position"
+                    )
+            rings.append(np.asarray([p[:2] for p in ring], dtype=np.float64).reshape(-1, 2))
         parts.append(rings)
     return parts
+
+
+def _is_position(pos: object) -> bool:
+    return (
+        isinstance(pos, list)
+        and len(pos) >= 2
+        and all(
+            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+            for v in pos[:2]
+        )
+    )
+
+
+def _shown(value: object) -> str:
+    """A short, printable rendering of a value from the file (never more than 40 chars)."""
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."

@@ -28,7 +28,14 @@ from sprayplan.mission.source import KeyPath, SourceMap
 
 #: Polygons with more vertices than this are not searched for the crossing edge pair.
 MAX_CROSSING_SEARCH = 5000
-#: Geodetic input farther than this from the origin is taken as a mistake.
+#: Polygons with more points than this are planned with a simplified outline: the
+#: transit graph is quadratic in the corners, and a curve digitised point by point (a
+#: pond's bank, a tree line traced by GPS) can have 10^5.
+MAX_PLAN_VERTICES = 1000
+#: How far (m) a simplified outline may deviate from its safe-side offset (see
+#: :func:`simplified`); it lies at most twice this from the given outline.
+SIMPLIFY_TOLERANCE_M = 0.05
+#: Input farther than this from the origin (m) is taken as a mistake (units, or the origin).
 MAX_RANGE_FROM_ORIGIN_M = 50_000.0
 
 
@@ -46,14 +53,25 @@ def to_local(
 
     ``rows`` gives CSV line numbers, used instead of an index in the key path.
     """
-    if not geodetic:
-        return pts
 
     def report(i: int, message: str) -> None:
         if rows is None:
-            diag.add(file, source, (*key, i), message)
+            diag.add(file, source, (*key, i) if len(pts) > 1 else key, message)
         else:
             diag.add(file, None, (f"row {int(rows[i])}",), message, line=int(rows[i]))
+
+    if not geodetic:
+        far = np.flatnonzero(~(np.abs(pts) <= MAX_RANGE_FROM_ORIGIN_M).all(axis=1))
+        if far.size:
+            i = int(far[0])
+            report(
+                i,
+                f"[{pts[i, 0]:.6g}, {pts[i, 1]:.6g}] m lies more than "
+                f"{MAX_RANGE_FROM_ORIGIN_M / 1000:.0f} km from the origin; check the "
+                "coordinates and their units",
+            )
+            return np.full_like(pts, np.nan)
+        return pts
 
     lon, lat = pts[:, 0], pts[:, 1]
     bad = np.flatnonzero((np.abs(lon) > 180) | (np.abs(lat) > 90))
@@ -121,16 +139,14 @@ def check_polygon(
             f"{what} has zero area (its points are on one line); fix the outline",
         )
         return None
-    local_ext, local_holes = ext, holes
-    if raw.geodetic:
-        local_ext = to_local(diag, frame, raw.file, raw.source, raw.path, ext, True)
-        local_holes = [
-            to_local(diag, frame, raw.file, raw.source, (*raw.path, k + 1), h, True)
-            for k, h in enumerate(holes)
-        ]
-        if not np.isfinite(local_ext).all() or any(not np.isfinite(h).all() for h in local_holes):
-            return None
-    elif _looks_geodetic(ext, frame):
+    local_ext = to_local(diag, frame, raw.file, raw.source, raw.path, ext, raw.geodetic)
+    local_holes = [
+        to_local(diag, frame, raw.file, raw.source, (*raw.path, k + 1), h, raw.geodetic)
+        for k, h in enumerate(holes)
+    ]
+    if not np.isfinite(local_ext).all() or any(not np.isfinite(h).all() for h in local_holes):
+        return None
+    if not raw.geodetic and _looks_geodetic(ext, frame):
         diag.add(
             raw.file,
             raw.source,
@@ -146,7 +162,39 @@ def check_polygon(
         path = (*raw.path, pair[0]) if pair is not None else raw.path
         diag.add(raw.file, raw.source, path, _invalid_message(what, reason, len(ext), pair))
         return None
-    return orient(Polygon(local_ext, local_holes), 1.0)
+    poly = orient(Polygon(local_ext, local_holes), 1.0)
+    points = len(ext) + sum(len(h) for h in holes)
+    if points <= MAX_PLAN_VERTICES:
+        return poly
+    outward = what != "the field"  # keep-outs may only grow, the field only shrink
+    simple = simplified(poly, outward)
+    if simple is not None:
+        count = len(simple.exterior.coords) - 1 + sum(len(r.coords) - 1 for r in simple.interiors)
+        diag.add(
+            raw.file,
+            raw.source,
+            raw.path,
+            f"{what} has {points} points; it is planned with {count}, an outline at most "
+            f"{2 * SIMPLIFY_TOLERANCE_M * 100:.0f} cm {'outside' if outward else 'inside'} "
+            "the given one",
+            "warning",
+        )
+        return simple
+    return poly
+
+
+def simplified(poly: Polygon, outward: bool) -> Polygon | None:
+    """``poly`` with few vertices, containing it (``outward``) or inside it; None if the
+    simplification fails its check. Grown (or shrunk) by the tolerance first, so the
+    Douglas-Peucker outline, within the tolerance of that, stays on the safe side: a
+    curve digitised point by point becomes a few dozen chords."""
+    tol = SIMPLIFY_TOLERANCE_M
+    for grow in (1.01, 1.5, 2.0):
+        simple = poly.buffer(grow * tol if outward else -grow * tol, quad_segs=2).simplify(tol)
+        safe = simple.covers(poly) if outward else poly.covers(simple)
+        if isinstance(simple, Polygon) and simple.is_valid and not simple.is_empty and safe:
+            return orient(simple, 1.0)
+    return None
 
 
 def _collinear(ring: FloatArray) -> bool:
@@ -156,7 +204,8 @@ def _collinear(ring: FloatArray) -> bool:
     size = float(np.hypot(*far))
     if size == 0.0:
         return True
-    offsets = np.abs(d[:, 0] * far[1] - d[:, 1] * far[0]) / size
+    with np.errstate(over="ignore", invalid="ignore"):  # huge values: the range check names them
+        offsets = np.abs(d[:, 0] * far[1] - d[:, 1] * far[0]) / size
     return bool(offsets.max() <= 1e-9 * size)
 
 

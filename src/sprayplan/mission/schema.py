@@ -317,7 +317,10 @@ class MissionDocument(BaseModel):
         default=None, description="CSV of infected plants, path relative to the mission file."
     )
     home: Point | None = Field(
-        default=None, description="Take-off and landing point; default the origin."
+        default=None,
+        description="Take-off and landing point; default the origin. It may lie by a "
+        "field edge or an obstacle (the route joins open ground by the shortest safe way) "
+        "or up to 500 m outside the field (a warning).",
     )
     vehicle: VehicleSpec = Field(description="Vehicle and sprayer.")
     spray: SprayConfig = Field(default_factory=lambda: SprayConfig(), description="Spray actuator.")

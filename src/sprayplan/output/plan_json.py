@@ -137,6 +137,7 @@ def plan_document(
                 "end_m": xy([leg.end_m])[0],
                 "length_m": num(leg.length_m),
                 "corridor_m": xy(leg.corridor_m),
+                **({"join": True} if leg.join else {}),  # home to open ground, and back
             }
             for k, leg in enumerate(plan.route.legs)
         ],

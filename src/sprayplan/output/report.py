@@ -48,6 +48,19 @@ def trajectory_summary(path: FlightPath) -> dict[str, Any]:
     }
 
 
+def home_join_summary(plan: CoveragePlan) -> dict[str, Any] | None:
+    """How the route gets from home into the transit space, when home is not in it."""
+    join = plan.home_join
+    if len(join.path_m) < 2:
+        return None
+    return {
+        "length_m": join.length_m,
+        "end_m": [round(float(v), 2) for v in join.path_m[-1]],
+        "min_obstacle_distance_m": join.min_clearance_m,
+        "home_outside_field_m": join.outside_field_m,
+    }
+
+
 def report_document(
     plan: CoveragePlan,
     checks: PlanChecks,
@@ -111,6 +124,7 @@ def report_document(
             "spray_legs_outside_leg_space": checks.spray_legs_outside_leg_space,
             "path_min_clearance_m": checks.path_min_clearance_m,
             "obstacle_min_clearance_m": vehicle_clearance,
+            "home_join": home_join_summary(plan),
             "flight_time_s": path.trajectory.duration_s if path is not None else None,
             "trajectory": trajectory_summary(path) if path is not None else None,
             "planning_time_s": plan.timings_s.get("planning_s", 0.0)

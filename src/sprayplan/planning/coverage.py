@@ -22,8 +22,10 @@ from shapely.geometry import MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
 from sprayplan.errors import PlanningError
+from sprayplan.geometry.corridor import corridor_reach_m
 from sprayplan.mission.model import MissionSpec
 from sprayplan.planning.decompose import Decomposition, convex_partition
+from sprayplan.planning.home_join import HomeJoin, join_home
 from sprayplan.planning.regions import Targets, Unsprayable, as_multipolygon, build_targets
 from sprayplan.planning.route import Route, plan_route
 from sprayplan.planning.sweep import LegSpace, StripPath, leg_footprint, sweep_piece
@@ -59,6 +61,7 @@ class CoveragePlan:
     route: Route
     sprayable: MultiPolygon  # the target minus what no strip path reaches
     unsprayable: tuple[Unsprayable, ...]
+    home_join: HomeJoin  # how the route gets from home into the transit space
     timings_s: dict[str, float] = field(default_factory=dict)
 
     @property
@@ -162,8 +165,15 @@ def plan_coverage(
     t = time.perf_counter()
     graph = TransitGraph(targets.transit_space)
     names = [f"piece {p.index} (target part {p.target_part})" for p in pieces]
-    route = plan_route(
+    home_join = join_home(
         np.asarray(spec.home_m, dtype=np.float64),
+        spec.field,
+        shapely.union_all([a.polygon for a in spec.obstacles]),
+        targets.transit_space,
+        spec.vehicle.tracking_tolerance_m + corridor_reach_m(spec.vehicle.corridor_half_width_m),
+    )
+    route = plan_route(
+        home_join.path_m,
         [p.strips for p in pieces],
         graph,
         spec.vehicle.corridor_half_width_m,
@@ -173,7 +183,15 @@ def plan_coverage(
     timings["route_s"] = time.perf_counter() - t
     timings["planning_s"] = time.perf_counter() - t0
     return CoveragePlan(
-        spec, targets, decompositions, tuple(pieces), route, sprayable, tuple(unsprayable), timings
+        spec,
+        targets,
+        decompositions,
+        tuple(pieces),
+        route,
+        sprayable,
+        tuple(unsprayable),
+        home_join,
+        timings,
     )
 
 
@@ -183,9 +201,9 @@ class PlanChecks:
 
     coverage_ratio: float  # of the sprayable target by the SPRAY legs' R footprints
     uncovered_area_m2: float
-    corridors_outside_free_space: int  # legs whose corridor leaves F
+    corridors_outside_free_space: int  # legs whose corridor leaves F (join legs: see below)
     spray_legs_outside_leg_space: int  # SPRAY legs leaving L
-    path_min_clearance_m: float  # from the planned path to obstacles and the field edge
+    path_min_clearance_m: float  # from the path (but its join legs) to obstacles, field edge
 
     @property
     def ok(self) -> bool:
@@ -214,13 +232,27 @@ def check_plan(plan: CoveragePlan) -> PlanChecks:
     leg_space = plan.targets.spray_leg_space.buffer(CHECK_TOL_M, quad_segs=2)
     shapely.prepare(free)
     shapely.prepare(leg_space)
-    corridors = shapely.polygons([leg.corridor_m for leg in plan.route.legs])
+    legs = [leg for leg in plan.route.legs if not leg.join]
+    corridors = shapely.polygons([leg.corridor_m for leg in legs])
     outside = int((~shapely.covers(free, corridors)).sum()) if len(corridors) else 0
+    outside += _join_corridors_touching(plan)
     lines = shapely.linestrings([[leg.start_m, leg.end_m] for leg in spray]) if spray else []
     spray_out = int((~shapely.covers(leg_space, lines)).sum()) if spray else 0
     keep_out = shapely.union_all(
         [plan.spec.field.exterior, *[a.polygon for a in plan.spec.obstacles]]
     )
-    path = shapely.linestrings(plan.route.waypoints_m) if len(plan.route.legs) else None
-    clearance = float(path.distance(keep_out)) if path is not None else math.inf
+    path = shapely.linestrings([[leg.start_m, leg.end_m] for leg in legs]) if legs else None
+    clearance = float(shapely.distance(path, keep_out).min()) if path is not None else math.inf
     return PlanChecks(float(ratio), float(uncovered), outside, spray_out, clearance)
+
+
+def _join_corridors_touching(plan: CoveragePlan) -> int:
+    """Join legs whose corridor comes within the tracking tolerance of an obstacle (the
+    vehicle could touch it; see :mod:`sprayplan.planning.home_join`)."""
+    joins = [leg for leg in plan.route.legs if leg.join]
+    if not joins or not plan.spec.obstacles:
+        return 0
+    e = plan.spec.vehicle.tracking_tolerance_m
+    grown = shapely.union_all([a.polygon for a in plan.spec.obstacles]).buffer(e - CHECK_TOL_M)
+    corridors = shapely.polygons([leg.corridor_m for leg in joins])
+    return int(shapely.intersects(grown, corridors).sum())

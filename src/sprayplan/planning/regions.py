@@ -216,7 +216,7 @@ def as_multipolygon(geom: BaseGeometry) -> MultiPolygon:
     return MultiPolygon(polys)
 
 
-def _grow(poly: Polygon, distance_m: float) -> BaseGeometry:
+def grow_keepout(poly: BaseGeometry, distance_m: float) -> BaseGeometry:
     """A keep-out: ``poly`` grown by at least ``distance_m`` everywhere (mitred corners)."""
     if distance_m <= 0:
         return poly
@@ -247,14 +247,14 @@ def build_targets(spec: MissionSpec) -> Targets:
         planning.region_margin_m,
     )
     obstacles = shapely.union_all([a.polygon for a in spec.obstacles])
-    grown_obstacles = shapely.union_all([_grow(a.polygon, keep_m) for a in spec.obstacles])
+    grown_obstacles = shapely.union_all([grow_keepout(a.polygon, keep_m) for a in spec.obstacles])
     free = shapely.make_valid(_shrink(spec.field, keep_m)).difference(grown_obstacles)
 
     def zones_grown_by(extra_m: float) -> BaseGeometry:
         """Every no-spray zone grown by its buffer, the footprint radius, e and extra_m."""
         return shapely.union_all(
             [
-                _grow(z.polygon, z.buffer_m + vehicle.spray_radius_m + e + extra_m)
+                grow_keepout(z.polygon, z.buffer_m + vehicle.spray_radius_m + e + extra_m)
                 for z in spec.no_spray_zones
             ]
         )

@@ -112,14 +112,21 @@ def late_spray_off_s(events: list[dict[str, Any]]) -> float:
     )
 
 
+#: What :meth:`SpraySender._send` returns for a stale command it stopped re-sending.
+DROPPED = float("-inf")
+
+
 class SpraySender:
     """Sends spray commands from its own task, so the setpoint stream never waits for them.
 
     A command waits for its ack, and MAVSDK re-sends a lost one for a second or two. Only
     the latest wish matters: one that became stale while an earlier command was being
-    retried is skipped, not sent late. A lost acknowledgement is sent again
-    (:data:`SPRAY_ATTEMPTS` in all); a refusal ends the sending at once (``refused``):
-    the wiring is wrong, and repeating it would not change the autopilot's mind. With a
+    retried is skipped, not sent late, and a command whose acknowledgement was lost is sent
+    again (:data:`SPRAY_ATTEMPTS` in all) only while it is still the one wanted (else it
+    is dropped: late, it would act off target). A refusal ends the sending at once
+    (``refused``): the wiring is wrong, and repeating it would not change the autopilot's
+    mind. A spray-on that MAVSDK itself re-sends arrives up to its retry window late; the
+    spray-off follows its acknowledgement at once. With a
     keep-alive wiring (ArduPilot offboard) the command is re-sent every
     :data:`~sprayplan.vehicle.spray_output.KEEPALIVE_S` while the pump is on.
     """
@@ -160,6 +167,11 @@ class SpraySender:
                 continue
             self.since = now_s()
             value = await self._send(fraction)
+            if value is DROPPED:
+                # it may have got through with its ack lost: the pump's state is unknown,
+                # so the wish now wanted is sent whatever it is
+                sent = None
+                continue
             if value is None:
                 return
             # how long the ack took (vehicle seconds): a lossy link shows here as late spray
@@ -170,8 +182,14 @@ class SpraySender:
             sent = fraction
 
     async def _send(self, fraction: float) -> float | None:
-        """The command sent (its value), or None when it failed for good."""
+        """The command sent (its value), None when it failed for good, or :data:`DROPPED`
+        when a newer wish came while its acknowledgement was lost: re-sending it would
+        apply it late, off target (a spray-on over the transit after its strip)."""
         for attempt in range(SPRAY_ATTEMPTS):
+            if attempt and self._wanted != fraction:
+                self._log.event("spray_dropped", fraction=fraction, why="a newer one is wanted")
+                self.since = None
+                return DROPPED
             try:
                 return await set_spray(self._vehicle, self.wiring, fraction)
             except CommandTimeoutError as exc:  # a lost ack: MAVSDK's retries are used up

@@ -156,7 +156,7 @@ async def fly_mission(
     if legs is not None and len(ends) != legs:
         log.event("legs_unmatched", legs=legs, spray_off_items=len(ends))
         ends = []
-    started = done = False
+    started = done = disarmed = False
     left_for: str | None = None
     try:
         await prepare_vehicle(vehicle, spec, log)
@@ -183,6 +183,7 @@ async def fly_mission(
         log.event("aborted", why="interrupted")
         raise
     except VehicleError as exc:
+        disarmed = started and exc.result == "DISARMED"
         log.event("aborted", why=str(exc))
         raise
     except Exception as exc:
@@ -198,7 +199,9 @@ async def fly_mission(
             await spray_off_until_acked(vehicle, wiring, log, clock, was_on=started and not done)
         if left_for is not None:  # the autopilot's or the pilot's now
             await wait_handed_over(vehicle, left_for, log, 300 / max(speedup, 1.0) + 30)
-        elif started and not done:  # an aborted mission: hold, then come down
+        elif started and not done and not disarmed:  # aborted: hold, then come down
+            # (a vehicle disarmed in the air is commanded nothing more: it is falling, or
+            # a pilot's kill switch or another ground station stopped it)
             try:
                 await until_acked("hold", vehicle.hold, log)
                 await until_acked("land", vehicle.land, log)
@@ -252,9 +255,10 @@ async def _follow(
     try:
         tasks = {following, watching, landing}
         await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
-        if not following.done():
+        near_end = at.total > 0 and at.current >= at.total - 1
+        if not following.done() and near_end:
             # at the end the autopilot may switch (PX4 holds) or disarm just before it
-            # says so
+            # says so; before it, a disarm or a mode change is acted on at once
             await asyncio.wait({following}, timeout=END_GRACE_S)
         if following.done():
             following.result()

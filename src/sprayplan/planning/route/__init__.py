@@ -62,6 +62,7 @@ class Leg:
     piece: int  # the piece it sprays or turns in; -1 between pieces
     strip: int  # the strip it sprays; -1 for transits
     lead_in: bool = False  # a TRANSIT straight into a strip (flown at spray speed)
+    join: bool = False  # a TRANSIT between home and the transit space (see home_join)
 
     @property
     def length_m(self) -> float:
@@ -106,6 +107,16 @@ class Route:
     def length_m(self, kind: LegKind | None = None) -> float:
         return float(sum(leg.length_m for leg in self.legs if kind is None or leg.kind == kind))
 
+    @property
+    def join_m(self) -> FloatArray:
+        """(K, 2): the way out from home into the transit space (just home if none)."""
+        out = [self.home_m]
+        for leg in self.legs:
+            if not leg.join:
+                break
+            out.append(leg.end_m)
+        return np.vstack(out)
+
 
 def _ends(strips: tuple[StripPath, ...]) -> FloatArray:
     """(4, 2): start and end of the first and of the last flyable strip."""
@@ -132,7 +143,7 @@ def _variant_ends(strips: tuple[StripPath, ...]) -> tuple[list[tuple[int, int]],
 
 
 def plan_route(
-    home_m: FloatArray,
+    join_m: FloatArray,
     pieces: list[tuple[StripPath, ...]],
     graph: TransitGraph,
     corridor_half_width_m: float,
@@ -140,12 +151,18 @@ def plan_route(
     lead_in_m: float = 0.0,
 ) -> Route:
     """The tour from home through every piece with a flyable strip, and its legs (with a
-    lead-in of up to ``lead_in_m`` before each strip)."""
-    home = np.asarray(home_m, dtype=np.float64)
+    lead-in of up to ``lead_in_m`` before each strip).
+
+    ``join_m`` is the way from home (its first point) into the transit space
+    (:mod:`sprayplan.planning.home_join`); the tour starts and ends at its last point, and
+    the route starts with it and ends with it reversed (legs marked ``join``).
+    """
+    join = np.asarray(join_m, dtype=np.float64).reshape(-1, 2)
+    home = join[-1]
     if not graph.contains(home[None, :])[0]:
         raise PlanningError(
-            f"home {home.tolist()} is too close to an obstacle or the field edge for the "
-            "vehicle's clearance and corridor; move it further in",
+            f"the way from home ends at {np.round(home, 2).tolist()}, outside the transit "
+            "space; please report this mission",
             stage="route",
             where_m=(float(home[0]), float(home[1])),
         )
@@ -176,7 +193,19 @@ def plan_route(
         PieceRoute(flyable[k], pieces[flyable[k]], v) for k, v in zip(order, var, strict=True)
     ]
     legs = _legs(home, routes, order, paths, graph, corridor_half_width_m, lead_in_m)
-    return Route(home, tuple(legs), tuple(routes))
+    out = join_legs(join, corridor_half_width_m)
+    back = join_legs(join[::-1], corridor_half_width_m)
+    return Route(join[0], (*out, *legs, *back), tuple(routes))
+
+
+def join_legs(path_m: FloatArray, corridor_half_width_m: float) -> list[Leg]:
+    """TRANSIT legs along ``path_m`` marked as joining home and the transit space."""
+    c = corridor_half_width_m
+    return [
+        Leg("TRANSIT", a, b, corridor(a, b, c), -1, -1, join=True)
+        for a, b in itertools.pairwise(path_m)
+        if not np.array_equal(a, b)
+    ]
 
 
 def _legs(
