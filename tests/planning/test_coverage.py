@@ -253,3 +253,21 @@ def test_a_resumed_flight_leaves_home_by_the_same_join_and_keeps_every_guarantee
     assert route.legs[0].join and route.legs[-1].join
     assert np.allclose(route.legs[0].start_m, (-15.0, 5.0))
     assert check_plan(resumed.plan).corridors_outside_free_space == 0
+
+
+def test_a_no_spray_buffer_costs_little_beyond_its_exact_distance() -> None:
+    """Buffers are cut with mitred corners (fewer pieces); the slivers between the mitre
+    and the true round offset are sprayed where the strips reach them anyway."""
+    spec = load_mission(MISSIONS / "nospray.yaml")
+    plan = plan_coverage(spec)
+    assert_plan_guarantees(plan)
+    (zone,) = spec.no_spray_zones
+    d = zone.buffer_m + spec.vehicle.spray_radius_m + spec.vehicle.tracking_tolerance_m
+    assert plan.sprayable.distance(zone.polygon) >= d - 1e-6  # nothing forbidden
+    corners = plan.targets.zone_corners.area
+    assert corners > 10.0  # the mitre cuts ~14 m² here
+    assert plan.sprayable.area - plan.targets.target.area > 0.75 * corners
+    true_offset = zone.polygon.buffer(d, quad_segs=64)  # inscribed: a hair inside the truth
+    lost = [u for u in plan.unsprayable if u.reason == "no_spray_buffer"]
+    beyond = sum(u.geometry.difference(true_offset).area for u in lost)
+    assert beyond < 0.25 * corners

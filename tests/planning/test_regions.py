@@ -102,7 +102,7 @@ def test_target_invariants(mission: Path) -> None:
         assert target.distance(zone.polygon) >= keep - 1e-2 * keep  # chord error of the buffer
     # every part of the regions is either target or reported
     wanted = shapely.union_all([r.polygon for r in targets.regions])
-    accounted = target.area + targets.unsprayable_area_m2
+    accounted = target.area + targets.unsprayable_area_m2 + targets.zone_corners.area
     assert accounted == pytest.approx(wanted.area, rel=1e-6)
     # the target is within reach of the spray-leg space, which is inside free space
     assert target.difference(targets.spray_leg_space.buffer(spec.sweep_half_width_m)).area <= tol

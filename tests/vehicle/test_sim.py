@@ -6,6 +6,7 @@ import asyncio
 import contextlib
 import dataclasses
 import math
+import threading
 from collections.abc import AsyncIterator
 from pathlib import Path
 from typing import Any
@@ -14,12 +15,13 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
 
 from sprayplan.flight.mavlink_ids import NAV_WAYPOINT, SPRAY_COMMANDS
 from sprayplan.flight.mavlink_items import Item, MissionPlan
 from sprayplan.vehicle.interface import RawItem
-from sprayplan.vehicle.mavsdk_link import STREAM_RATES_HZ
+from sprayplan.vehicle.mavsdk_link import STREAM_RATES_HZ, connected
 from sprayplan.vehicle.mission_compare import differences
 from sprayplan.vehicle.mission_mode import raw_items
 from sprayplan.vehicle.sim import (
@@ -741,3 +743,44 @@ def test_a_simulator_sending_to_this_machine_listens_on_this_machine_only() -> N
         assert link.port.getsockname()[0] == "127.0.0.1"
     finally:
         link.close()
+
+
+def test_the_driver_hears_only_the_vehicle_it_connected_to() -> None:
+    """A second autopilot on the same port (another drone's telemetry relayed, a replayed
+    log) reporting a position 1 km away: the driver's position stays its own vehicle's."""
+    port = free_udp_port()
+    sim = SimAutopilot(SimConfig(flavor="px4"), udp_link(f"udpout:127.0.0.1:{port}"))
+    stop = threading.Event()
+
+    def impostor() -> None:
+        conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=2)
+        k = 0
+        while not stop.wait(0.05):
+            conn.mav.heartbeat_send(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4, 0, 0, 0)
+            lat, lon = (
+                int((sim.config.home_lat_deg + 0.01) * 1e7),
+                int(sim.config.home_lon_deg * 1e7),
+            )
+            conn.mav.global_position_int_send(k, lat, lon, 20_000, 8_000, 0, 0, 0, 0)
+            k += 50
+        conn.close()
+
+    async def positions() -> list[tuple[float, float]]:
+        async with connected(f"udpin://127.0.0.1:{port}") as vehicle:
+            other = threading.Thread(target=impostor, daemon=True)
+            other.start()
+            out: list[tuple[float, float]] = []
+            async for p in vehicle.global_positions():
+                out.append((p.lat_deg, p.lon_deg))
+                if len(out) == 30:
+                    return out
+        return out
+
+    try:
+        with running(sim, speedup=1.0, join_s=5):
+            seen = asyncio.run(asyncio.wait_for(positions(), 60))
+    finally:
+        stop.set()
+    home = (sim.config.home_lat_deg, sim.config.home_lon_deg)
+    assert len(seen) == 30
+    assert all(abs(lat - home[0]) < 1e-4 and abs(lon - home[1]) < 1e-4 for lat, lon in seen)

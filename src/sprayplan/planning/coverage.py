@@ -26,7 +26,13 @@ from sprayplan.geometry.corridor import corridor_reach_m
 from sprayplan.mission.model import MissionSpec
 from sprayplan.planning.decompose import Decomposition, convex_partition
 from sprayplan.planning.home_join import HomeJoin, join_home
-from sprayplan.planning.regions import Targets, Unsprayable, as_multipolygon, build_targets
+from sprayplan.planning.regions import (
+    DUST_AREA_M2,
+    Targets,
+    Unsprayable,
+    as_multipolygon,
+    build_targets,
+)
 from sprayplan.planning.route import Route, plan_route
 from sprayplan.planning.sweep import LegSpace, StripPath, leg_footprint, sweep_piece
 from sprayplan.planning.transit import TransitGraph
@@ -180,6 +186,7 @@ def plan_coverage(
         names,
         spec.planning.lead_in_m,
     )
+    sprayable, unsprayable = _zone_corners_sprayed(targets, route, r_m, sprayable, unsprayable)
     timings["route_s"] = time.perf_counter() - t
     timings["planning_s"] = time.perf_counter() - t0
     return CoveragePlan(
@@ -193,6 +200,40 @@ def plan_coverage(
         home_join,
         timings,
     )
+
+
+def _zone_corners_sprayed(
+    targets: Targets,
+    route: Route,
+    r_m: float,
+    sprayable: MultiPolygon,
+    unsprayable: list[Unsprayable],
+) -> tuple[MultiPolygon, list[Unsprayable]]:
+    """The sprayable target with the no-spray corners the spray legs cover anyway, and
+    the rest of them reported (see :mod:`sprayplan.planning.regions`, "No-spray
+    corners")."""
+    corners = targets.zone_corners
+    if corners.is_empty:
+        return sprayable, unsprayable
+    spray = [leg for leg in route.legs if leg.kind == "SPRAY"]
+    covered = corners.intersection(
+        shapely.union_all([leg_footprint(np.array([leg.start_m, leg.end_m]), r_m) for leg in spray])
+    )
+    rest = corners.difference(covered)
+    if rest.area > DUST_AREA_M2:
+        unsprayable = [
+            *unsprayable,
+            Unsprayable(
+                "no_spray_buffer",
+                float(rest.area),
+                as_multipolygon(rest),
+                "just outside a no-spray buffer's corner, which the planner cuts with a "
+                "mitre (fewer pieces); no strip nearby reaches it",
+            ),
+        ]
+    if covered.area <= DUST_AREA_M2:
+        return sprayable, unsprayable
+    return as_multipolygon(shapely.union_all([sprayable, covered])), unsprayable
 
 
 @dataclass(frozen=True, slots=True)

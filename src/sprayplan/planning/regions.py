@@ -19,6 +19,16 @@ corridor_half_width_m, R = spray_radius_m - e - c):
   where it is, and why (outside the field, inside an obstacle, inside a no-spray buffer,
   unreachable).
 
+**No-spray corners.** What may not be sprayed is within buffer_m + spray_radius_m + e of a
+zone: a round offset, taken exactly (:func:`exact_keepout`). The planner itself grows zones
+with mitred corners, a superset with a single corner where the round offset has an arc:
+the target then has one reflex corner there instead of a dozen, and the decomposition
+fewer pieces (the nospray mission: 5 pieces and 282 s of flight; cut by the round offset,
+17 pieces and 400 s). The sliver between the two outlines (:attr:`Targets.zone_corners`)
+is sprayable: the part of it the strips nearby cover anyway (within R of a spray leg, most
+of it: 12.3 of 14.4 m² in the nospray mission) is added to the sprayable target, the rest
+is reported as unsprayable with its own note.
+
 Clustering is single linkage: points closer than cluster_distance_m share a cluster. Its
 components are those of the Delaunay edges no longer than the distance (the Euclidean
 minimum spanning tree is a subgraph of the Delaunay triangulation), so memory stays O(n)
@@ -28,7 +38,8 @@ pairs inside a dense patch.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -50,6 +61,9 @@ MIN_POINT_REGION_RADIUS_M = 0.5
 #: the chords are inside it: a grown keep-out is slightly larger, never smaller, when it
 #: is subtracted; a grown reach is slightly smaller, never larger).
 QUAD_SEGS = 8
+#: Segments per quarter circle of :func:`exact_keepout` (its arcs lie 0.12 % beyond the
+#: true distance; it only measures what is forbidden, so its vertices cost nothing).
+EXACT_QUAD_SEGS = 32
 #: Segments per quarter circle of a hull's margin. Few are enough (the polygon still
 #: contains the cluster's hull and every infected point), and each arc vertex costs the
 #: exact decomposition time (O(n^3)) without ever adding a piece (they are convex).
@@ -95,6 +109,10 @@ class Targets:
     spray_leg_space: BaseGeometry  # L
     target: MultiPolygon  # T
     unsprayable: tuple[Unsprayable, ...]
+    #: Parts of the regions outside every no-spray buffer that T leaves out only because
+    #: buffers are grown with mitred corners (see "No-spray corners"); sprayed where the
+    #: strips reach them anyway.
+    zone_corners: MultiPolygon = field(default_factory=MultiPolygon)
 
     @property
     def target_area_m2(self) -> float:
@@ -216,6 +234,20 @@ def as_multipolygon(geom: BaseGeometry) -> MultiPolygon:
     return MultiPolygon(polys)
 
 
+def exact_keepout(poly: BaseGeometry, distance_m: float) -> BaseGeometry:
+    """``poly`` grown by ``distance_m`` with round corners whose chords lie outside the true
+    arcs: vertices at ``distance_m / cos(step)``, since GEOS rounds a corner's segment
+    count, so a step can reach 1.5 times the nominal one (half a step's cosine is not
+    enough: a chord then dipped 6 mm inside 8.3 m). It contains every point within
+    ``distance_m`` and little else."""
+    if distance_m <= 0:
+        return poly
+    grown = distance_m / math.cos(math.pi / (2 * EXACT_QUAD_SEGS))
+    # the edges' offsets at distance_m exactly: the mitred offset has them there
+    outline = poly.buffer(grown, quad_segs=EXACT_QUAD_SEGS)
+    return outline.intersection(grow_keepout(poly, distance_m))
+
+
 def grow_keepout(poly: BaseGeometry, distance_m: float) -> BaseGeometry:
     """A keep-out: ``poly`` grown by at least ``distance_m`` everywhere (mitred corners)."""
     if distance_m <= 0:
@@ -261,6 +293,12 @@ def build_targets(spec: MissionSpec) -> Targets:
 
     rho = corridor_reach_m(c)
     zone_target_keepout = zones_grown_by(0.0)
+    zone_exact = shapely.union_all(
+        [
+            exact_keepout(z.polygon, z.buffer_m + vehicle.spray_radius_m + e)
+            for z in spec.no_spray_zones
+        ]
+    )
     zone_leg_keepout = zones_grown_by(rho)
     transit = shapely.make_valid(_shrink(free, rho))
     leg_space = transit.difference(zone_leg_keepout)
@@ -281,12 +319,15 @@ def build_targets(spec: MissionSpec) -> Targets:
         wanted, wanted.difference(spec.field), "outside_field", "regions reach past the field"
     )
     remaining = cut(remaining, obstacles, "inside_obstacle", "regions overlap obstacles")
-    remaining = cut(
-        remaining,
-        zone_target_keepout,
+    mitred = remaining.intersection(zone_target_keepout)
+    corners = mitred.difference(zone_exact)
+    cut(
+        mitred,
+        zone_exact,
         "no_spray_buffer",
         "within buffer_m + spray_radius_m + tracking_tolerance_m of a no-spray zone",
     )
+    remaining = remaining.difference(zone_target_keepout)
     remaining = cut(
         remaining,
         remaining.difference(reach),
@@ -301,4 +342,5 @@ def build_targets(spec: MissionSpec) -> Targets:
         spray_leg_space=leg_space,
         target=as_multipolygon(remaining),
         unsprayable=tuple(unsprayable),
+        zone_corners=as_multipolygon(corners),
     )
