@@ -216,8 +216,10 @@ def _zone_corners_sprayed(
     if corners.is_empty:
         return sprayable, unsprayable
     spray = [leg for leg in route.legs if leg.kind == "SPRAY"]
+    ends = [np.array([leg.start_m, leg.end_m]) for leg in spray]
+    near = shapely.dwithin(shapely.linestrings(ends), corners, r_m) if ends else []
     covered = corners.intersection(
-        shapely.union_all([leg_footprint(np.array([leg.start_m, leg.end_m]), r_m) for leg in spray])
+        shapely.union_all([leg_footprint(e, r_m) for e, n in zip(ends, near, strict=True) if n])
     )
     rest = corners.difference(covered)
     if rest.area > DUST_AREA_M2:
