@@ -633,3 +633,23 @@ def test_a_misspelt_choice_is_answered_with_the_closest_one(write_file: Writer) 
     problem = only_error(problems_of(write_file, text))
     assert problem.key_path == "flight.end"
     assert problem.message.endswith("got 'rlt'; did you mean 'rtl'?")
+
+
+def test_a_dose_gives_the_pump_flow_within_its_limit(write_file: Writer) -> None:
+    dosed = BASE.replace("planning:\n", "spray: {rate_l_ha: 50, flow_mode: speed}\nplanning:\n")
+    spec = load_mission(write_file("m.yaml", dosed))
+    # 50 L/ha over strips 2R = 4.8 m apart at 3 m/s: 50 * 4.8 * 3 * 60 / 10 000 L/min
+    assert spec.pump_flow_l_min == pytest.approx(4.32)
+    over = dosed.replace("flow_mode: speed}", "flow_mode: speed, max_flow_l_min: 4}")
+    problem = only_error(problems_of(write_file, over))
+    assert problem.key_path == "spray.rate_l_ha"
+    assert "needs 4.32 L/min, more than max_flow_l_min (4); lower spray_speed_m_s to 2.78" in (
+        problem.message
+    )
+    both = dosed.replace("flow_mode: speed}", "flow_mode: speed, flow_l_min: 2}")
+    problem = only_error(problems_of(write_file, both))
+    assert problem.key_path == "spray.rate_l_ha" and "not both" in problem.message
+    constant = BASE.replace("planning:\n", "spray: {rate_l_ha: 50}\nplanning:\n")
+    _, problems = check_mission(write_file("m.yaml", constant))
+    (warning,) = problems
+    assert warning.severity == "warning" and warning.key_path == "spray.flow_mode"

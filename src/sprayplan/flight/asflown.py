@@ -18,9 +18,10 @@ import shapely
 from shapely.geometry import LineString, Point
 
 from sprayplan.arrays import BoolArray, FloatArray
-from sprayplan.flight.footprint_report import track_footprint
+from sprayplan.flight.footprint_report import dose_figures, track_footprint
 from sprayplan.flight.path import FlightPath
 from sprayplan.flight.schedule import FlightSchedule
+from sprayplan.mission.model import MissionSpec
 from sprayplan.planning.coverage import CoveragePlan
 
 
@@ -130,4 +131,17 @@ def score(
         ),
         "spray_on_over_transit_s": float(np.sum(dt[away])),
         "spray_time_s": float(np.sum(dt[on])),
+        "application_rate": _applied(spec, truth, on & ~away, dt),
     }
+
+
+def _applied(
+    spec: MissionSpec, truth: FloatArray, strips: BoolArray, dt: FloatArray
+) -> dict[str, float] | None:
+    """The true application rate over the sprayed strips (the true flow is the pump's
+    full flow times the true spray fraction on the ground)."""
+    flow = spec.pump_flow_l_min
+    if flow is None or not strips.any():
+        return None
+    speed = np.hypot(truth[strips, 4], truth[strips, 5])
+    return dose_figures(spec, speed, flow * truth[strips, 7], dt[strips])

@@ -126,27 +126,48 @@ def away_from_home_s(traj: Trajectory, route: Route) -> tuple[float, float]:
 def application_rate(
     spec: MissionSpec, traj: Trajectory, spray_intervals_s: FloatArray
 ) -> dict[str, float] | None:
-    """L/ha statistics over the spray-on time, when the flow is known."""
-    flow = spec.spray.flow_l_min
+    """L/ha over the spray-on time, when the flow is known (see :func:`dose_figures`)."""
+    flow = spec.pump_flow_l_min
     if flow is None or len(spray_intervals_s) == 0:
         return None
     t = np.concatenate(
         [np.linspace(a, b, max(2, math.ceil((b - a) * 20))) for a, b in spray_intervals_s]
     )
-    speed = np.maximum(np.hypot(*traj.evaluate(t, 1).T), 1e-3)
-    swath = 2.0 * spec.vehicle.spray_radius_m
+    speed = np.hypot(*traj.evaluate(t, 1).T)
     fraction = (
         np.minimum(1.0, speed / spec.vehicle.spray_speed_m_s)
         if spec.spray.flow_mode == "speed"
-        else 1.0
+        else np.ones_like(speed)
     )
-    # L/ha = (L/min / 60) / (m/s * m) * 10000
-    rate = flow * fraction / 60.0 / (speed * swath) * 10_000.0
-    mean = float(np.mean(rate))
+    return dose_figures(spec, speed, flow * fraction)
+
+
+def dose_figures(
+    spec: MissionSpec,
+    speed_m_s: FloatArray,
+    flow_l_min: FloatArray,
+    dt_s: FloatArray | None = None,
+) -> dict[str, float] | None:
+    """The application rate along the sprayed strips from samples of the ground speed and
+    the flow (``dt_s`` apart, default evenly): L/ha = flow / (speed x 2R), the strips
+    being 2R apart. Shares are of the sprayed length (each sample weighted by the way it
+    stands for); within 10 % of the dose (``spray.rate_l_ha``), or of the mean when no
+    dose is given."""
+    dt = np.ones_like(speed_m_s) if dt_s is None else np.asarray(dt_s, dtype=np.float64)
+    moving = speed_m_s > 1e-3
+    if not moving.any():
+        return None
+    speed, flow = speed_m_s[moving], flow_l_min[moving]
+    rate = flow / 60.0 / (speed * 2.0 * spec.sweep_half_width_m) * 10_000.0
+    weight = speed * dt[moving] / np.sum(speed * dt[moving])
+    mean = float(np.sum(rate * weight))
+    dose = spec.spray.rate_l_ha
+    aim = float(dose) if dose is not None else mean
     return {
         "mean_l_ha": mean,
-        "cv": float(np.std(rate) / mean),
-        "share_within_10_percent": float(np.mean(np.abs(rate - mean) <= 0.1 * mean)),
+        "cv": float(np.sqrt(np.sum(weight * (rate - mean) ** 2)) / mean),
+        "share_within_10_percent": float(np.sum(weight[np.abs(rate - aim) <= 0.1 * aim])),
+        **({"dose_l_ha": float(dose)} if dose is not None else {}),
     }
 
 
@@ -174,7 +195,7 @@ def flight_summary(
     spec: MissionSpec, path: FlightPath, schedule: FlightSchedule, figures: FootprintFigures
 ) -> dict[str, Any]:
     """The flight figures of report.json."""
-    flow = spec.spray.flow_l_min
+    flow = spec.pump_flow_l_min
     return {
         "coverage_ratio": figures.coverage_ratio,
         "uncovered_area_m2": figures.uncovered_area_m2,

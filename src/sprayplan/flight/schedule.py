@@ -10,9 +10,10 @@ they reproduce the trajectory exactly at their times.
 **Spray.** The nozzle must spray over SPRAY pieces and nowhere else. Liquid reaches the
 ground ``latency_s`` after a command, so every change is commanded that much earlier.
 With ``flow_mode: speed`` the commanded fraction follows ground speed (a fraction of the
-spray speed, capped at 1), so the application rate (L/ha = flow / (speed x swath)) stays
-steady through slow-downs; updates are issued only on a change of at least
-:data:`FLOW_STEP` and at most :data:`FLOW_UPDATE_HZ` times a second.
+spray speed, capped at 1, for the speed half-way through each hold), so the application
+rate (L/ha = flow / (speed x 2R)) stays steady through slow-downs; updates are issued only
+on a change of at least :data:`FLOW_STEP` of the fraction and at most
+:data:`FLOW_UPDATE_HZ` times a second.
 """
 
 from __future__ import annotations
@@ -27,8 +28,11 @@ from sprayplan.flight.path import FlightPath
 from sprayplan.mission.model import MissionSpec
 from sprayplan.trajectory import stop_profile_factors
 
-#: Smallest change of the commanded flow fraction worth a command.
-FLOW_STEP = 0.05
+#: Smallest change of the commanded flow fraction worth a command, relative to it (the
+#: application rate stays within this of the dose between updates).
+FLOW_STEP = 0.04
+#: The least flow fraction commanded while spraying (a nozzle's shut-off pressure).
+MIN_FLOW_FRACTION = 0.05
 #: Most flow updates per second.
 FLOW_UPDATE_HZ = 4.0
 #: Speeds below this (m/s) keep the previous yaw (no heading from a standstill).
@@ -223,9 +227,11 @@ def _spray_commands(
             step = 1.0 / FLOW_UPDATE_HZ
             last = -1.0
             for when in np.arange(on, off, step):
-                speed = float(np.hypot(*path.trajectory.evaluate(when - t_to, 1)))
-                frac = min(1.0, max(FLOW_STEP, speed / spec.vehicle.spray_speed_m_s))
-                if abs(frac - last) >= FLOW_STEP:
+                # the speed half-way through the hold: the flow is right on average over it
+                mid = min(when + 0.5 * step, off) - t_to
+                speed = float(np.hypot(*path.trajectory.evaluate(mid, 1)))
+                frac = min(1.0, max(MIN_FLOW_FRACTION, speed / spec.vehicle.spray_speed_m_s))
+                if abs(frac - last) >= FLOW_STEP * frac:
                     commands.append(SprayCommand(when - lead_s, round(frac, 3)))
                     last = frac
         commands.append(SprayCommand(off - lead_s, 0.0))

@@ -291,12 +291,65 @@ def check_vehicle(d: Document, diag: Diagnostics) -> None:
             f"{vehicle.spray_speed_m_s:g} m/s exceeds max_speed_m_s "
             f"({vehicle.max_speed_m_s:g}); lower it or raise the limit",
         )
+    check_dose(d, diag)
     if spray.on_value == spray.off_value:
         diag.add(
             d.path,
             d.source,
             ("spray", "on_value"),
             "on_value equals off_value, so the spray could never switch; make them differ",
+        )
+
+
+def check_dose(d: Document, diag: Diagnostics) -> None:
+    """A dose (``spray.rate_l_ha``) instead of a flow, and within the pump's flow."""
+    vehicle, spray = d.doc.vehicle, d.doc.spray
+    if spray.rate_l_ha is None:
+        if (
+            spray.flow_l_min is not None
+            and spray.max_flow_l_min is not None
+            and spray.flow_l_min > spray.max_flow_l_min
+        ):
+            diag.add(
+                d.path,
+                d.source,
+                ("spray", "flow_l_min"),
+                f"{spray.flow_l_min:g} L/min is more than max_flow_l_min "
+                f"({spray.max_flow_l_min:g}); lower it",
+            )
+        return
+    if spray.flow_l_min is not None:
+        diag.add(
+            d.path,
+            d.source,
+            ("spray", "rate_l_ha"),
+            "give either rate_l_ha (the dose) or flow_l_min (the pump's flow), not both; "
+            "remove one",
+            at_key=True,
+        )
+        return
+    r_m, speed = vehicle.sweep_half_width_m, vehicle.spray_speed_m_s
+    flow = spray.flow_for(r_m, speed)
+    if r_m <= 0 or flow is None:
+        return
+    if spray.max_flow_l_min is not None and flow > spray.max_flow_l_min:
+        fits = spray.max_flow_l_min * 10_000.0 / (60.0 * 2.0 * r_m * spray.rate_l_ha)
+        diag.add(
+            d.path,
+            d.source,
+            ("spray", "rate_l_ha"),
+            f"{spray.rate_l_ha:g} L/ha over {2 * r_m:g} m strips at {speed:g} m/s needs "
+            f"{flow:.2f} L/min, more than max_flow_l_min ({spray.max_flow_l_min:g}); lower "
+            f"spray_speed_m_s to {fits:.2f} m/s or less, or the dose",
+        )
+    if spray.flow_mode == "constant":
+        diag.add(
+            d.path,
+            d.source,
+            ("spray", "flow_mode"),
+            "a constant flow gives the dose only at spray_speed_m_s (more where the "
+            "vehicle slows); set flow_mode: speed to keep it through slow-downs",
+            "warning",
         )
 
 

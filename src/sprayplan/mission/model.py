@@ -54,3 +54,8 @@ class MissionSpec:
     def sweep_half_width_m(self) -> float:
         """R: half the strip width (see :class:`VehicleSpec`)."""
         return self.vehicle.sweep_half_width_m
+
+    @property
+    def pump_flow_l_min(self) -> float | None:
+        """The pump's full flow: given, or the dose's (see ``SprayConfig.flow_for``)."""
+        return self.spray.flow_for(self.sweep_half_width_m, self.vehicle.spray_speed_m_s)

@@ -138,6 +138,26 @@ class SprayConfig:
         description="'constant' flow, or flow proportional to ground speed (steady L/ha "
         "through slow-downs; full flow at the spray speed).",
     )
+    rate_l_ha: Number | None = Field(
+        default=None,
+        gt=0.0,
+        le=1000.0,
+        description="The dose (L/ha), instead of flow_l_min: the pump's full flow is the "
+        "dose over strips 2R apart at spray_speed_m_s.",
+    )
+    max_flow_l_min: Number | None = Field(
+        default=None,
+        gt=0.0,
+        le=100.0,
+        description="The pump's largest flow (L/min); a dose that needs more is refused.",
+    )
+
+    def flow_for(self, sweep_half_width_m: float, speed_m_s: float) -> float | None:
+        """The pump's full flow (L/min): flow_l_min, or the dose's at ``speed_m_s`` over
+        strips 2R apart (L/ha = flow / (speed x 2R), in L/min, m/s and m)."""
+        if self.rate_l_ha is None:
+            return self.flow_l_min
+        return self.rate_l_ha * 2.0 * sweep_half_width_m * speed_m_s * 60.0 / 10_000.0
 
     def output_for(self, autopilot: str) -> int:
         """The pump's output number on that autopilot (``actuator``, or its usual wiring)."""

@@ -53,7 +53,7 @@ from typing import Any
 import numpy as np
 
 from sprayplan.errors import VehicleError
-from sprayplan.flight.schedule import FLOW_STEP, FlightSchedule, SprayCommand
+from sprayplan.flight.schedule import MIN_FLOW_FRACTION, FlightSchedule, SprayCommand
 from sprayplan.mission.model import MissionSpec
 from sprayplan.vehicle.acks import (
     COMMAND_RETRY_WINDOW_S,
@@ -406,7 +406,7 @@ class _Run:
                 break
             fraction = command.fraction
             if phase != "plan" and fraction > 0 and self.spec.spray.flow_mode == "speed":
-                fraction = round(max(fraction * stream.rate, FLOW_STEP), 3)  # on stays on
+                fraction = round(max(fraction * stream.rate, MIN_FLOW_FRACTION), 3)  # on stays on
             self.sender.want(fraction)
             self.spray_on = command.fraction > 0
             stream.next_cmd += 1
