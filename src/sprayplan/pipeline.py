@@ -149,6 +149,7 @@ def plan_mission(
         away_from_home_s(path.trajectory, coverage.route),
     )
     check_footprint(figures)
+    _check_tank(spec, schedule)
     mission, problem = _mission_items(coverage)
     return Plan(
         spec,
@@ -162,6 +163,21 @@ def plan_mission(
         prediction,
         mission_flight=_mission_flight(spec, mission),
     )
+
+
+def _check_tank(spec: MissionSpec, schedule: FlightSchedule) -> None:
+    """A plan that sprays more than the tank holds would run dry mid-strip: refused."""
+    flow, tank = spec.pump_flow_l_min, spec.vehicle.tank_l
+    if flow is None or tank is None:
+        return
+    liquid = flow * schedule.spray_fraction_s / 60.0
+    if liquid > tank:
+        raise PlanningError(
+            f"the plan sprays {liquid:.1f} L and the tank holds {tank:g} L "
+            f"(vehicle.tank_l); lower the dose, or split the field into missions that "
+            f"need at most {tank:g} L each",
+            stage="liquid",
+        )
 
 
 def _mission_flight(spec: MissionSpec, mission: MissionPlan | None) -> MissionPrediction | None:

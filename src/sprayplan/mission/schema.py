@@ -98,6 +98,13 @@ class VehicleSpec:
         description="Yaw-rate limit of the plan (ArduCopter ATC_SLEW_YAW 60, PX4 "
         "MPC_YAWRAUTO_MAX 45 deg/s); the nose stays along the strips of a piece.",
     )
+    tank_l: Number | None = Field(
+        default=None,
+        gt=0.0,
+        le=100.0,
+        description="Liquid the tank holds (L); a plan that sprays more (with the pump's flow "
+        "known) is refused with both figures.",
+    )
 
     @property
     def sweep_half_width_m(self) -> float:
