@@ -31,6 +31,7 @@ from sprayplan.flight.footprint_report import (
     away_from_home_s,
     check_footprint,
     footprint_figures,
+    liquid_l,
 )
 from sprayplan.flight.mavlink_items import MissionPlan, mission_items
 from sprayplan.flight.mission_flight import MissionPrediction, predict_mission
@@ -167,10 +168,9 @@ def plan_mission(
 
 def _check_tank(spec: MissionSpec, schedule: FlightSchedule) -> None:
     """A plan that sprays more than the tank holds would run dry mid-strip: refused."""
-    flow, tank = spec.pump_flow_l_min, spec.vehicle.tank_l
-    if flow is None or tank is None:
+    liquid, tank = liquid_l(spec, schedule), spec.vehicle.tank_l
+    if liquid is None or tank is None:
         return
-    liquid = flow * schedule.spray_fraction_s / 60.0
     if liquid > tank:
         raise PlanningError(
             f"the plan sprays {liquid:.1f} L and the tank holds {tank:g} L "
@@ -184,8 +184,7 @@ def _mission_flight(spec: MissionSpec, mission: MissionPlan | None) -> MissionPr
     """The autopilot's navigation through the items, for a mission flight."""
     if mission is None or spec.flight.mode != "mission":
         return None
-    home = (float(spec.home_m[0]), float(spec.home_m[1]))
-    return predict_mission(mission, spec.frame, spec.vehicle.spray_altitude_m, home)
+    return predict_mission(mission, spec.frame, spec.vehicle.spray_altitude_m, spec.home_m)
 
 
 def _mission_items(coverage: CoveragePlan) -> tuple[MissionPlan | None, str | None]:

@@ -191,11 +191,16 @@ def check_footprint(figures: FootprintFigures) -> None:
         )
 
 
+def liquid_l(spec: MissionSpec, schedule: FlightSchedule) -> float | None:
+    """The liquid the flight sprays (L), when the pump's flow is known."""
+    flow = spec.pump_flow_l_min
+    return flow * schedule.spray_fraction_s / 60.0 if flow is not None else None
+
+
 def flight_summary(
     spec: MissionSpec, path: FlightPath, schedule: FlightSchedule, figures: FootprintFigures
 ) -> dict[str, Any]:
     """The flight figures of report.json."""
-    flow = spec.pump_flow_l_min
     return {
         "coverage_ratio": figures.coverage_ratio,
         "uncovered_area_m2": figures.uncovered_area_m2,
@@ -208,6 +213,6 @@ def flight_summary(
         "spray_time_s": schedule.spray_time_s,
         "spray_commands": len(schedule.commands),
         "setpoints": len(schedule.t_s),
-        "liquid_l": flow * schedule.spray_fraction_s / 60.0 if flow is not None else None,
+        "liquid_l": liquid_l(spec, schedule),
         "application_rate": application_rate(spec, path.trajectory, spray_intervals(path)),
     }

@@ -39,6 +39,7 @@ pairs inside a dense patch.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -282,23 +283,20 @@ def build_targets(spec: MissionSpec) -> Targets:
     grown_obstacles = shapely.union_all([grow_keepout(a.polygon, keep_m) for a in spec.obstacles])
     free = shapely.make_valid(_shrink(spec.field, keep_m)).difference(grown_obstacles)
 
-    def zones_grown_by(extra_m: float) -> BaseGeometry:
+    def zones_grown_by(
+        extra_m: float, grow: Callable[[BaseGeometry, float], BaseGeometry] = grow_keepout
+    ) -> BaseGeometry:
         """Every no-spray zone grown by its buffer, the footprint radius, e and extra_m."""
         return shapely.union_all(
             [
-                grow_keepout(z.polygon, z.buffer_m + vehicle.spray_radius_m + e + extra_m)
+                grow(z.polygon, z.buffer_m + vehicle.spray_radius_m + e + extra_m)
                 for z in spec.no_spray_zones
             ]
         )
 
     rho = corridor_reach_m(c)
     zone_target_keepout = zones_grown_by(0.0)
-    zone_exact = shapely.union_all(
-        [
-            exact_keepout(z.polygon, z.buffer_m + vehicle.spray_radius_m + e)
-            for z in spec.no_spray_zones
-        ]
-    )
+    zone_exact = zones_grown_by(0.0, exact_keepout)
     zone_leg_keepout = zones_grown_by(rho)
     transit = shapely.make_valid(_shrink(free, rho))
     leg_space = transit.difference(zone_leg_keepout)

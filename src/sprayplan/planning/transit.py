@@ -11,6 +11,7 @@ in M has its whole corridor in free space (see :mod:`sprayplan.regions`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import numpy.typing as npt
@@ -75,10 +76,14 @@ class TransitGraph:
         self._slack = space.buffer(CONTAIN_TOL_M, quad_segs=2)
         shapely.prepare(self._slack)
         self.corners = _reflex_corners(space)
-        v = len(self.corners)
-        i, j = np.triu_indices(v, 1)
+
+    @cached_property
+    def _edges(self) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp], FloatArray]:
+        """Corner pairs that see each other, and their lengths: built on the first query
+        that needs them (a straight :meth:`path` does not)."""
+        i, j = np.triu_indices(len(self.corners), 1)
         ok = self.sees(self.corners[i], self.corners[j])
-        self._edges = (i[ok], j[ok], np.hypot(*(self.corners[i[ok]] - self.corners[j[ok]]).T))
+        return i[ok], j[ok], np.hypot(*(self.corners[i[ok]] - self.corners[j[ok]]).T)
 
     def contains(self, points: FloatArray) -> BoolArray:
         return np.asarray(shapely.covers(self._slack, shapely.points(points)))
