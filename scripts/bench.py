@@ -536,7 +536,7 @@ def _stream_60s(rate_hz: float) -> Record:
     )
 
     async def fly(vehicle: Vehicle, log: FlightLog) -> None:
-        await fly_plan(vehicle, spec, schedule, None, log)
+        await fly_plan(vehicle, spec, schedule, None, log, fence=None)
 
     sim = _against_sim(fly)
     got = np.asarray(sim.received)  # type: ignore[attr-defined]

@@ -33,6 +33,7 @@ from sprayplan.flight.footprint_report import (
     footprint_figures,
     liquid_l,
 )
+from sprayplan.flight.geofence import Geofence, plan_fence
 from sprayplan.flight.mavlink_items import MissionPlan, mission_items
 from sprayplan.flight.mission_flight import MissionPrediction, predict_mission
 from sprayplan.flight.path import FlightPath, check_flight_path
@@ -71,6 +72,8 @@ class Plan:
     first_leg: int = 1
     #: the autopilot's own navigation through the items, for a mission flight
     mission_flight: MissionPrediction | None = None
+    #: what the autopilot keeps the vehicle in (None with ``flight.fence_action: off``)
+    fence: Geofence | None = None
 
     @property
     def planned_flight_time_s(self) -> float:
@@ -163,6 +166,7 @@ def plan_mission(
         problem,
         prediction,
         mission_flight=_mission_flight(spec, mission),
+        fence=plan_fence(spec, coverage.route.legs),
     )
 
 
@@ -221,4 +225,5 @@ def resume_plan(plan: Plan, progress: LogProgress, plan_sha256: str) -> Plan:
         mission_problem=problem,
         first_leg=first_leg,
         mission_flight=_mission_flight(plan.spec, mission),
+        fence=plan_fence(plan.spec, resumed.plan.route.legs),
     )

@@ -20,6 +20,7 @@ from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink2
 
 from sprayplan.errors import PlanningError
+from sprayplan.flight.geofence import Geofence, plan_fence
 from sprayplan.flight.mavlink_ids import (
     DO_SET_ACTUATOR,
     DO_SPRAYER,
@@ -31,6 +32,7 @@ from sprayplan.flight.mavlink_items import Item, MissionPlan, mission_items
 from sprayplan.mission import MissionSpec, load_mission
 from sprayplan.output.mission_files import qgc_plan, wpl_text
 from sprayplan.planning.coverage import plan_coverage
+from sprayplan.vehicle.fence_upload import fence_items
 from tests.conftest import MISSIONS
 from tests.strategies import mission_items_of
 
@@ -83,17 +85,27 @@ def assert_items_match(mission: MissionPlan, imported: list[Any]) -> None:
             assert theirs.z == pytest.approx(ours.alt_m, abs=1e-3)
 
 
-def write_files(spec: MissionSpec, mission: MissionPlan, folder: Path) -> None:
-    (folder / "mission.plan").write_text(json.dumps(qgc_plan(spec, mission)))
+def write_files(
+    spec: MissionSpec, mission: MissionPlan, folder: Path, fence: Geofence | None = None
+) -> None:
+    (folder / "mission.plan").write_text(json.dumps(qgc_plan(spec, mission, fence)))
     (folder / "mission.waypoints").write_text(wpl_text(mission), newline="")
 
 
-def assert_round_trip(spec: MissionSpec, mission: MissionPlan, folder: Path, sdk: Any) -> None:
-    """Both files, read back by MAVSDK's own importers, give the items written."""
-    write_files(spec, mission, folder)
+def assert_round_trip(
+    spec: MissionSpec, mission: MissionPlan, folder: Path, sdk: Any, fence: Geofence | None = None
+) -> None:
+    """Both files, read back by MAVSDK's own importers, give the items written; the
+    .plan's geoFence gives the fence points sprayplan uploads itself."""
+    write_files(spec, mission, folder, fence)
     qgc = sdk.import_qgroundcontrol_mission(str(folder / "mission.plan"))
     assert_items_match(mission, list(qgc.mission_items))
-    assert len(qgc.geofence_items) > 0  # the field and the obstacles as fences
+    theirs = list(qgc.geofence_items)
+    ours = fence_items(fence, spec.frame) if fence is not None else []
+    assert len(theirs) == len(ours)
+    for a, b in zip(ours, theirs, strict=True):
+        assert (b.command, int(b.param1)) == (a.command, int(a.param1))
+        assert abs(b.x - a.x) <= 1 and abs(b.y - a.y) <= 1
     wpl = sdk.import_mission_planner_mission(str(folder / "mission.waypoints"))
     items = list(wpl.mission_items)
     # Mission Planner files carry home as item 0
@@ -107,7 +119,9 @@ def assert_round_trip(spec: MissionSpec, mission: MissionPlan, folder: Path, sdk
 @pytest.mark.parametrize("name", ["demo", "geodetic"])
 def test_exports_round_trip_through_mavsdk(name: str, tmp_path: Path, mission_raw: Any) -> None:
     plan = plan_coverage(load_mission(MISSIONS / f"{name}.yaml"))
-    assert_round_trip(plan.spec, mission_items(plan), tmp_path, mission_raw)
+    fence = plan_fence(plan.spec, plan.route.legs)
+    assert fence is not None and len(fence.zones) == 1 + len(plan.spec.obstacles)
+    assert_round_trip(plan.spec, mission_items(plan), tmp_path, mission_raw, fence)
 
 
 SPEC = load_mission(MISSIONS / "demo.yaml")

@@ -18,12 +18,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from shapely.geometry import Point, Polygon
 
 from sprayplan.cli import main
+from sprayplan.errors import VehicleError
 from sprayplan.flight.mavlink_ids import DO_SPRAYER
+from sprayplan.vehicle.log import FlightLog
 from sprayplan.vehicle.mavsdk_link import connected
 from sprayplan.vehicle.mission_compare import differences
 from sprayplan.vehicle.mission_mode import raw_items
+from sprayplan.vehicle.procedures import fly_plan
 from tests.sitl.flights import (
     MISSIONS,
     SPEEDUP,
@@ -37,6 +41,7 @@ from tests.sitl.flights import (
     start,
 )
 from tests.sitl.harness import Sitl, cutter
+from tests.straight import INTO_BARN, straight_schedule
 
 NOSPRAY = MISSIONS / "nospray.yaml"
 #: A wind that pushes the vehicle beyond the tolerance before its controller catches up.
@@ -72,6 +77,12 @@ def sitl_for() -> Iterator[SitlFor]:
 def pump_on(sitl: Sitl) -> bool:
     pwm = sitl.recorder.servo_pwm(PUMP)
     return len(pwm) > 0 and pwm[-1, 1] > PUMP_OFF
+
+
+def pump_on_at(sitl: Sitl, t_s: float) -> bool:
+    pwm = sitl.recorder.servo_pwm(PUMP)
+    before = pwm[pwm[:, 0] <= t_s]
+    return len(before) > 0 and before[-1, 1] > PUMP_OFF
 
 
 def wait_spraying(sitl: Sitl, vehicle_s: float, timeout_s: float = 120.0) -> float:
@@ -279,3 +290,49 @@ def test_a_motor_as_the_spray_output_is_refused_before_arming(
     assert len(lines) == 1 and "motor" in lines[0], flight.stderr
     assert not any(armed for _, _, armed in sitl.recorder.record.modes)
     assert not any("ServoRelayEvent" in text for _, text in sitl.recorder.record.texts)
+
+
+# --- the fence on the autopilot --------------------------------------------------------
+
+
+def test_a_setpoint_into_an_obstacle_is_stopped_by_the_autopilots_own_fence(
+    sitl_for: SitlFor, tmp_path: Path
+) -> None:
+    """Setpoints straight through the barn (a flight gone wrong): ArduCopter's polygon
+    fence, as sprayplan uploaded it, trips where the vehicle crosses the barn's zone and
+    brakes it there; the pump, on until then, is off within a second; sprayplan names the
+    breach.
+
+    ArduCopter's BRAKE is gentle: from 3 m/s the vehicle came to rest 4.7 m past the zone's
+    edge (3.7 m into the barn's outline) in this SITL; the fence is the last line, not a
+    wall, and the bound asserted is its measured stop with a margin."""
+    sitl = sitl_for(DEMO, "offboard")
+    plan = planned(DEMO, "offboard")
+    spec, fence = plan.spec, plan.fence
+    assert fence is not None
+    log = FlightLog(tmp_path / "flight", speedup=SPEEDUP)
+
+    async def flight() -> None:
+        async with connected(sitl.url) as vehicle:
+            schedule = straight_schedule(spec, INTO_BARN)
+            await fly_plan(vehicle, spec, schedule, None, log, speedup=SPEEDUP, fence=fence)
+
+    with pytest.raises(VehicleError) as caught:
+        try:
+            asyncio.run(flight())
+        finally:
+            log.finish()
+    assert "fence" in str(caught.value).lower(), caught.value
+    texts = [text for _, text in sitl.recorder.record.texts]
+    assert "Polygon fence breached" in texts
+    sitl.recorder.wait_for("a stop", lambda r: abs(r.state[-1][2]) + abs(r.state[-1][3]) < 0.1, 60)
+    assert "BRAKE" in sitl.recorder.modes_seen()
+    truth = sitl.recorder.truth(spec, PUMP, spec.spray.latency_s)
+    breach_s = next(t for t, text in sitl.recorder.record.texts if text == "Polygon fence breached")
+    assert pump_on_at(sitl, breach_s)  # spraying when it crossed
+    assert pump_off_after(sitl, breach_s) < 1.0 and not pump_on(sitl)
+    barn = Polygon(next(z.polygon_m for z in fence.zones if z.name == "barn"))
+    beyond = [barn.exterior.distance(Point(e, n)) for n, e in truth[:, 1:3]
+              if barn.contains(Point(e, n))]  # fmt: skip
+    assert beyond, "the vehicle never reached the barn's zone"
+    assert max(beyond) < 7.0  # measured 4.7 m at 3 m/s

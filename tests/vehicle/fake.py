@@ -116,6 +116,9 @@ class FakeVehicle:
     #: loop time until which a held servo stays at its value (a dead man's switch)
     held_until: float | None = None
     mission: list[RawItem] = field(default_factory=list)
+    fence: list[RawItem] = field(default_factory=list)
+    #: the fence as the vehicle stores it (a faulty store moves or drops points)
+    store_fence: Callable[[list[RawItem]], list[RawItem]] = list
     armed_now: bool = False
     mode: str = "HOLD"
     altitude_m: float = 0.0
@@ -220,6 +223,13 @@ class FakeVehicle:
         await self._command("get_param", name)
         return self.params.get(name)
 
+    async def set_param(self, name: str, value: float) -> float | None:
+        await self._command("set_param", name, value)
+        if name not in self.params:
+            return None
+        self.params[name] = float(value)
+        return self.params[name]
+
     async def health(self) -> AsyncIterator[Health]:
         async for _ in self._every(2.0):
             yield Health()
@@ -317,6 +327,14 @@ class FakeVehicle:
     async def download_mission(self) -> list[RawItem]:
         await self._command("download_mission")
         return list(self.mission)
+
+    async def upload_fence(self, items: list[RawItem]) -> None:
+        await self._command("upload_fence", len(items))
+        self.fence = self.store_fence(list(items))
+
+    async def download_fence(self) -> list[RawItem]:
+        await self._command("download_fence")
+        return list(self.fence)
 
     async def start_mission(self) -> None:
         await self._command("start_mission")

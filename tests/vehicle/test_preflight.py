@@ -23,7 +23,7 @@ def check(tmp_path: Path, vehicle: FakeVehicle) -> SprayWiring:
     loop = VirtualTimeLoop()
     log = FlightLog(tmp_path / "flight", clock=loop.time)
     try:
-        return run_virtual(loop, check_vehicle(vehicle, vehicle.spec, log))
+        return run_virtual(loop, check_vehicle(vehicle, vehicle.spec, log, None))
     finally:
         log.finish()
 

@@ -69,6 +69,7 @@ def fly(
                 log,
                 plan_sha256=PLAN_SHA,
                 first_leg=plan.first_leg,
+                fence=plan.fence,
             ),
         )
     except VehicleError as exc:
@@ -379,7 +380,9 @@ def test_a_mission_flight_cut_short_resumes_from_its_first_unfinished_leg(
     assert mission is not None
     legs = len(schedule.spray_intervals_s)
     with pytest.raises(VehicleError, match="link lost"):
-        run_virtual(loop, fly_mission(vehicle, spec, mission, log, 1.0, 1, legs, shown.append))
+        run_virtual(
+            loop, fly_mission(vehicle, spec, mission, log, 1.0, 1, legs, shown.append, fence=None)
+        )
     log.finish()
     ends = spray_off_items(raw_items(mission), spec.spray.off_value, spec.spray.output_for("px4"))
     passed = sum(1 for seq in ends if seq < 29)
@@ -447,6 +450,7 @@ def fly_until(
             log,
             plan_sha256=PLAN_SHA,
             first_leg=plan.first_leg,
+            fence=plan.fence,
         )
     )
     loop.call_at(cancel_at_s, flight.cancel)

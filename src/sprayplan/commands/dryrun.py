@@ -80,6 +80,7 @@ async def fly_against(
                     plan_sha256=plan_sha256,
                     first_leg=plan.first_leg,
                     status=status,
+                    fence=plan.fence,
                 )
     finally:
         log.finish()

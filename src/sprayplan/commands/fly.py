@@ -130,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
                         plan_sha256=ready.written.sha256,
                         first_leg=plan.first_leg,
                         status=status,
+                        fence=plan.fence,
                     )
         finally:
             await stack.aclose()

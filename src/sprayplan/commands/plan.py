@@ -89,6 +89,16 @@ def summary_table(report: dict[str, Any], out: Path) -> Table:
                 + (f", home {outside:.1f} m outside the field" if outside > 0 else ""),
             ),
         )
+    fence = report.get("geofence")
+    rows.insert(
+        -2,
+        (
+            "autopilot fence",
+            "none (flight.fence_action: off)"
+            if fence is None
+            else f"{fence['zones']} zones, {fence['points']} points; {fence['action']} on a breach",
+        ),
+    )
     for reason, area in report["unsprayable_by_reason_m2"].items():
         rows.insert(2, (f"  {reason}", f"{area:.1f} m²"))
     for key, value in rows:

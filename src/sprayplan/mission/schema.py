@@ -248,6 +248,13 @@ class FlightConfig:
     end: Literal["land", "rtl", "hold"] = Field(
         default="land", description="What the vehicle does after the last leg."
     )
+    fence_action: Literal["brake", "land", "rtl", "report", "off"] = Field(
+        default="brake",
+        description="What the autopilot does when the vehicle crosses the fence sprayplan "
+        "uploads before arming (the field as inclusion, each obstacle grown by the clearance "
+        "as exclusion): brake (ArduPilot BRAKE, PX4 Hold), land, rtl, report (a warning "
+        "only), or off (no fence uploaded).",
+    )
     on_tracking_loss: Literal["refly", "abort"] = Field(
         default="refly",
         description="Off track beyond tracking_tolerance_m while spraying (offboard): spray "

@@ -1,7 +1,8 @@
 """mission.plan (QGroundControl) and mission.waypoints (QGC WPL 110) for mission mode.
 
-Both carry the items of :mod:`sprayplan.flight.mavlink_items`; the .plan also carries the field
-as an inclusion geofence and each obstacle as an exclusion fence. Formats as QGC and
+Both carry the items of :mod:`sprayplan.flight.mavlink_items`; the .plan also carries the
+autopilot fence (the field as an inclusion zone, each obstacle grown by the clearance as an
+exclusion zone: :mod:`sprayplan.flight.geofence`). Formats as QGC and
 MAVSDK read them (see the vehicle facts): .plan params are [p1..p4, lat, lon, alt] with
 null for unused; WPL lines are 12 TAB-separated fields with line 0 the home position, LF
 line endings and ``nan`` in unused slots.
@@ -12,8 +13,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from shapely.geometry.polygon import orient
 
+from sprayplan.flight.geofence import Geofence
 from sprayplan.flight.mavlink_ids import FRAME_GLOBAL, NAV_WAYPOINT
 from sprayplan.flight.mavlink_items import MissionPlan
 from sprayplan.mission.model import MissionSpec
@@ -23,7 +24,16 @@ FIRMWARE = {"px4": 12, "ardupilot": 3}
 VEHICLE_MULTIROTOR = 2
 
 
-def qgc_plan(spec: MissionSpec, mission: MissionPlan) -> dict[str, Any]:
+def latlon(spec: MissionSpec, poly_xy: np.ndarray) -> list[list[float]]:
+    """A local polygon as [[lat, lon], ...] (QGroundControl's order)."""
+    ll = spec.frame.to_geodetic(poly_xy)
+    return [[round(float(lat), 9), round(float(lon), 9)] for lon, lat in ll]
+
+
+def qgc_plan(spec: MissionSpec, mission: MissionPlan, fence: Geofence | None) -> dict[str, Any]:
+    """QGroundControl's .plan: the items, and the autopilot fence (:mod:`sprayplan.flight.
+    geofence`) in its geoFence section, so a plan loaded into QGroundControl uploads the
+    same fence sprayplan does."""
     items = []
     for k, it in enumerate(mission.items):
         pos = [round(it.lat_deg, 9), round(it.lon_deg, 9), round(it.alt_m, 3)]
@@ -41,24 +51,9 @@ def qgc_plan(spec: MissionSpec, mission: MissionPlan) -> dict[str, Any]:
             }
         )
 
-    def latlon(poly_xy: np.ndarray) -> list[list[float]]:
-        ll = spec.frame.to_geodetic(poly_xy)
-        return [[round(float(lat), 9), round(float(lon), 9)] for lon, lat in ll]
-
     fences = [
-        {
-            "inclusion": True,
-            "version": 1,
-            "polygon": latlon(np.asarray(orient(spec.field, 1.0).exterior.coords)[:-1]),
-        }
-    ]
-    fences += [
-        {
-            "inclusion": False,
-            "version": 1,
-            "polygon": latlon(np.asarray(orient(a.polygon, 1.0).exterior.coords)[:-1]),
-        }
-        for a in spec.obstacles
+        {"inclusion": zone.inclusion, "version": 1, "polygon": latlon(spec, zone.polygon_m)}
+        for zone in (fence.zones if fence is not None else ())
     ]
     return {
         "fileType": "Plan",

@@ -42,7 +42,7 @@ class WrittenPlan:
 
 def plan_json_bytes(plan: Plan) -> bytes:
     """plan.json exactly as written (byte-stable for the same plan)."""
-    return json_bytes(plan_document(plan.coverage, plan.path, plan.schedule))
+    return json_bytes(plan_document(plan.coverage, plan.path, plan.schedule, plan.fence))
 
 
 def plan_sha256(plan: Plan) -> str:
@@ -99,7 +99,7 @@ def _write_files(plan: Plan, out_dir: Path, plot: bool) -> WrittenPlan:
     write_json_atomic(out_dir / "plan.geojson", plan_geojson(plan.coverage, plan.path))
     write_setpoints_csv(plan.schedule, out_dir / "setpoints.csv")
     if plan.mission is not None:
-        write_json_atomic(out_dir / "mission.plan", qgc_plan(spec, plan.mission))
+        write_json_atomic(out_dir / "mission.plan", qgc_plan(spec, plan.mission, plan.fence))
         write_text_atomic(out_dir / "mission.waypoints", wpl_text(plan.mission))
     report = plan_report(plan)
     write_json_atomic(out_dir / "report.json", report)

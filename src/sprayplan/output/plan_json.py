@@ -16,6 +16,7 @@ import shapely
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
+from sprayplan.flight.geofence import Geofence
 from sprayplan.flight.path import FlightPath
 from sprayplan.flight.schedule import CSV_HEADER, FlightSchedule
 from sprayplan.geometry.corridor import corridor_reach_m
@@ -74,7 +75,10 @@ def setpoints_document(schedule: FlightSchedule, rate_hz: float) -> dict[str, An
 
 
 def plan_document(
-    plan: CoveragePlan, path: FlightPath | None = None, schedule: FlightSchedule | None = None
+    plan: CoveragePlan,
+    path: FlightPath | None = None,
+    schedule: FlightSchedule | None = None,
+    fence: Geofence | None = None,
 ) -> dict[str, Any]:
     spec = plan.spec
     v = spec.vehicle
@@ -149,6 +153,16 @@ def plan_document(
                 "polygons_m": polygons(u.geometry),
             }
             for u in plan.unsprayable
+        ],
+        # what the autopilot is told to keep the vehicle in (sprayplan.flight.geofence)
+        "geofence": [
+            {
+                "kind": z.kind,
+                "name": z.name,
+                "grown_m": num(z.grown_m),
+                "polygon_m": xy(z.polygon_m),
+            }
+            for z in (fence.zones if fence is not None else ())
         ],
         "trajectory": trajectory_document(path) if path is not None else None,
         "setpoints": (

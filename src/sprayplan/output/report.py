@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from shapely.geometry import Polygon
+
 from sprayplan.flight.footprint_report import flight_summary
 from sprayplan.flight.path import FlightPath
 from sprayplan.geometry.corridor import corridor_reach_m
@@ -156,7 +158,28 @@ def plan_report(plan: Plan) -> dict[str, Any]:
     flight["mission_export"] = mission_export(plan)
     flight["predicted_tracking"] = predicted_tracking(plan)
     flight["mission_flight"] = mission_flight(plan)
+    flight["geofence"] = geofence_summary(plan)
     return report_document(plan.coverage, plan.checks, plan.path, flight)
+
+
+def geofence_summary(plan: Plan) -> dict[str, Any] | None:
+    """The fence the autopilot is given: its zones, how far each exclusion reaches beyond
+    its obstacle, and the least gap to where a flight within its tolerance may be."""
+    fence = plan.fence
+    if fence is None:
+        return None
+    return {
+        "action": plan.spec.flight.fence_action,
+        "zones": len(fence.zones),
+        "points": fence.vertices,
+        "inclusion_area_m2": next(Polygon(z.polygon_m).area for z in fence.zones if z.inclusion),
+        "exclusions": [
+            {"name": z.name, "grown_m": z.grown_m, "points": len(z.polygon_m)}
+            for z in fence.zones
+            if not z.inclusion
+        ],
+        "gap_to_flight_m": fence.clearance_m,
+    }
 
 
 def mission_flight(plan: Plan) -> dict[str, Any] | None:

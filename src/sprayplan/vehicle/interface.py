@@ -156,6 +156,10 @@ class Vehicle(Protocol):
     async def get_param(self, name: str) -> float | None:
         """A parameter's value, or None when the vehicle has no such parameter."""
 
+    async def set_param(self, name: str, value: float) -> float | None:
+        """Set a parameter; the value the vehicle then reports (None: it has no such
+        parameter)."""
+
     # commands
     async def set_takeoff_altitude(self, altitude_m: float) -> None: ...
     async def arm(self) -> None: ...
@@ -183,6 +187,10 @@ class Vehicle(Protocol):
     async def upload_mission(self, items: list[RawItem]) -> None: ...
     async def download_mission(self) -> list[RawItem]: ...
     async def start_mission(self) -> None: ...
+    async def upload_fence(self, items: list[RawItem]) -> None:
+        """The fence (mission type FENCE) in place of the vehicle's."""
+
+    async def download_fence(self) -> list[RawItem]: ...
 
 
 async def first(stream: AsyncIterator[T]) -> T:

@@ -87,6 +87,7 @@ class MavsdkVehicle:
         self._param, self._direct = ParamAsync(system), MavlinkDirectAsync(system)
         self._streams_requested = False
         self._params: dict[str, float] | None = None
+        self._int_params: set[str] = set()
 
     async def odometry(self) -> AsyncIterator[Odometry]:
         """LOCAL_POSITION_NED as sent, with its boot-time stamp (MAVSDK's telemetry drops
@@ -148,9 +149,25 @@ class MavsdkVehicle:
         parameter the vehicle does not have gets no answer, only a time-out)."""
         if self._params is None:
             every = await _acked(self._param.get_all_params(), TRANSFER_DEADLINE_S)
+            self._int_params = {p.name for p in every.int_params}
             self._params = {p.name: float(p.value) for p in every.int_params}
             self._params |= {p.name: float(p.value) for p in every.float_params}
         return self._params.get(name)
+
+    async def set_param(self, name: str, value: float) -> float | None:
+        """Set as the vehicle types it (MAVSDK needs int or float), then read it back
+        from the vehicle itself, not from the list read before."""
+        if await self.get_param(name) is None:
+            return None
+        assert self._params is not None
+        if name in self._int_params:
+            await _acked(self._param.set_param_int(name, round(value)))
+            back = float(await _acked(self._param.get_param_int(name)))
+        else:
+            await _acked(self._param.set_param_float(name, float(value)))
+            back = float(await _acked(self._param.get_param_float(name)))
+        self._params[name] = back
+        return back
 
     async def _command_long(self, command: int, *params: float) -> None:
         """A COMMAND_LONG to the autopilot through MAVSDK's MavlinkDirect (re-sent until
@@ -223,23 +240,31 @@ class MavsdkVehicle:
         await _acked(self._off.stop())
 
     async def upload_mission(self, items: list[RawItem]) -> None:
-        from mavsdk.asyncio.plugins.mission_raw import MissionItem
-
-        mission_type = 0  # a mission (not a geofence or rally points)
-        await _acked(
-            self._mis.upload_mission(
-                [MissionItem(*dataclasses.astuple(i), mission_type) for i in items]
-            ),
-            TRANSFER_DEADLINE_S,
-        )
+        await _acked(self._mis.upload_mission(_mission_items(items, 0)), TRANSFER_DEADLINE_S)
 
     async def download_mission(self) -> list[RawItem]:
-        names = [f.name for f in dataclasses.fields(RawItem)]
-        back = await _acked(self._mis.download_mission(), TRANSFER_DEADLINE_S)
-        return [RawItem(*(getattr(i, n) for n in names)) for i in back]
+        return _raw_items(await _acked(self._mis.download_mission(), TRANSFER_DEADLINE_S))
+
+    async def upload_fence(self, items: list[RawItem]) -> None:
+        await _acked(self._mis.upload_geofence(_mission_items(items, 1)), TRANSFER_DEADLINE_S)
+
+    async def download_fence(self) -> list[RawItem]:
+        return _raw_items(await _acked(self._mis.download_geofence(), TRANSFER_DEADLINE_S))
 
     async def start_mission(self) -> None:
         await _acked(self._mis.start_mission())
+
+
+def _mission_items(items: list[RawItem], mission_type: int) -> list[Any]:
+    """MAVSDK's items of one mission type (0 mission, 1 fence, 2 rally points)."""
+    from mavsdk.asyncio.plugins.mission_raw import MissionItem
+
+    return [MissionItem(*dataclasses.astuple(i), mission_type) for i in items]
+
+
+def _raw_items(back: Any) -> list[RawItem]:
+    names = [f.name for f in dataclasses.fields(RawItem)]
+    return [RawItem(*(getattr(i, n) for n in names)) for i in back]
 
 
 @contextlib.asynccontextmanager

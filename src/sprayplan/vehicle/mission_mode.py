@@ -1,17 +1,18 @@
 """Flying a plan as an uploaded mission (mission mode), through the vehicle interface.
 
-Upload the items of :mod:`sprayplan.flight.mavlink_items`, download them back and compare
-them by meaning (:mod:`sprayplan.vehicle.mission_compare`) — any difference and the flight
-is refused — check the vehicle (:func:`sprayplan.vehicle.preflight.check_vehicle`), then
-arm, start and follow the progress to the last item. ArduPilot keeps home as item 0, so it
-is prepended there; ArduCopter does not start a mission from the ground in its other
+Check the vehicle and install the fence
+(:func:`sprayplan.vehicle.preflight.check_vehicle`), upload the items of
+:mod:`sprayplan.flight.mavlink_items`, download them back and compare them by meaning
+(:mod:`sprayplan.vehicle.mission_compare`) — any difference and the flight is refused —
+then arm, start and follow the progress to the last item. ArduPilot keeps home as item 0,
+so it is prepended there; ArduCopter does not start a mission from the ground in its other
 modes, so it arms in GUIDED, takes off there to the spray altitude and then starts the
-mission (AUTO), whose take-off item is then already done. Each spray
-stretch whose spray-off item the vehicle has passed is logged as ``leg_done``, as offboard
-flights log them, so ``fly --resume`` works after a mission flight too. On every exit
-path the spray is turned off first (repeated until acknowledged, as offboard does); an
-aborted mission is left for hold and a landing. A vehicle that leaves the mission by
-itself (a failsafe, a pilot's switch) is theirs: see :mod:`sprayplan.vehicle.takeover`.
+mission (AUTO), whose take-off item is then already done. Each spray stretch whose
+spray-off item the vehicle has passed is logged as ``leg_done``, as offboard flights log
+them, so ``fly --resume`` works after a mission flight too. On every exit path the spray
+is turned off first (repeated until acknowledged, as offboard does); an aborted mission is
+left for hold and a landing. A vehicle that leaves the mission by itself (a failsafe, a
+pilot's switch) is theirs: see :mod:`sprayplan.vehicle.takeover`.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from collections.abc import Callable
 from typing import Any
 
 from sprayplan.errors import VehicleError
+from sprayplan.flight.geofence import Geofence
 from sprayplan.flight.mavlink_ids import (
     DO_SET_ACTUATOR,
     DO_SPRAYER,
@@ -143,10 +145,13 @@ async def fly_mission(
     first_leg: int = 1,
     legs: int | None = None,
     progress: Callable[[str], None] | None = None,
+    *,
+    fence: Geofence | None,
 ) -> None:
     """Upload, verify and fly ``mission`` (see the module docstring); ``legs``: the spray
     legs the plan has, checked against the mission's spray-off items before they are
-    used as leg ends; ``progress`` gets a status line at every mission item."""
+    used as leg ends; ``progress`` gets a status line at every mission item; ``fence``
+    goes onto the autopilot before arming."""
     ardupilot = mission.autopilot == "ardupilot"
     seen: dict[str, Any] = {}
     recorder = asyncio.create_task(record_telemetry(vehicle, log, speedup, seen))
@@ -160,8 +165,11 @@ async def fly_mission(
     left_for: str | None = None
     try:
         await prepare_vehicle(vehicle, spec, log)
+        # the fence before the mission: MAVSDK's mission progress counts the items of
+        # the last transfer, whatever its type (a fence uploaded after the mission made
+        # its total the fence's point count, and the mission's end was never seen)
+        wiring = await check_vehicle(vehicle, spec, log, fence)
         await upload_verified(vehicle, items, log, mission.autopilot)
-        wiring = await check_vehicle(vehicle, spec, log)
         if ardupilot:
             await _take_off_guided(vehicle, spec, seen, log)
         else:
@@ -172,6 +180,11 @@ async def fly_mission(
         log.event("mission_start")
         left_for = await _follow(vehicle, ends, first_leg, seen, log, progress)
         if left_for is not None:
+            # the spray off before the autopilot's reason is waited for (the wind-down
+            # repeats it until acknowledged)
+            assert wiring is not None
+            clock = lambda: now_s() * speedup  # noqa: E731
+            await spray_off_until_acked(vehicle, wiring, log, clock, was_on=True)
             reason = await autopilots_word(seen, speedup)
             raise taken_over(left_for, "during the mission", reason)
         done = True

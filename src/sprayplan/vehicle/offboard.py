@@ -53,6 +53,7 @@ from typing import Any
 import numpy as np
 
 from sprayplan.errors import VehicleError
+from sprayplan.flight.geofence import Geofence
 from sprayplan.flight.schedule import MIN_FLOW_FRACTION, FlightSchedule, SprayCommand
 from sprayplan.mission.model import MissionSpec
 from sprayplan.vehicle.acks import (
@@ -110,8 +111,11 @@ async def fly_offboard(
     vehicle_clock: Callable[[], float] | None = None,
     progress: Callable[[str], None] | None = None,
     first_leg: int = 1,
+    *,
+    fence: Geofence | None,
 ) -> None:
-    """Fly ``schedule`` on ``vehicle`` (see the module docstring).
+    """Fly ``schedule`` on ``vehicle`` (see the module docstring); ``fence`` goes onto the
+    autopilot before arming (None: flown unfenced, ``flight.fence_action: off``).
 
     ``vehicle_clock`` (seconds) paces the stream when the vehicle's time is not the wall
     clock's: the in-process simulator passes its own, so a loaded machine slows the whole
@@ -136,7 +140,7 @@ async def fly_offboard(
         north, east = run.frames.offset_m
         log.event("frame_offset", north_m=round(north, 3), east_m=round(east, 3))
         run.spray = SpraySender(
-            vehicle, await check_vehicle(vehicle, spec, log), log, clock_speedup
+            vehicle, await check_vehicle(vehicle, spec, log, fence), log, clock_speedup
         )
         sender = asyncio.create_task(run.spray.run())
         if ardupilot:  # it arms and takes off in GUIDED (its BRAKE, LOITER... may not arm)
@@ -338,7 +342,14 @@ class _Run:
             stream.done += 1
         return self.first_leg + int(np.searchsorted(legs[:, 0], s, side="right")) - 1
 
+    def _spray_off_now(self) -> None:
+        """The spray off at once, before the autopilot's reason is waited for (the
+        wind-down then repeats it until acknowledged)."""
+        if self.spray is not None:
+            self.spray.want(0.0)
+
     async def _taken_over(self, mode: str, s: float, leg: int) -> None:
+        self._spray_off_now()
         self.log.event("taken_over", mode=mode, plan_t_s=round(s, 2), leg=leg)
         reason = await autopilots_word(self.seen, self.speedup)
         raise taken_over(mode, self._where(s, leg), reason)
@@ -346,6 +357,7 @@ class _Run:
     async def _disarmed(self, s: float, leg: int) -> None:
         """Disarmed in the air (a pilot's kill switch, another ground station, a crash
         detector): nothing sprayplan commands can help, and it commands nothing more."""
+        self._spray_off_now()
         self.log.event("disarmed_in_air", plan_t_s=round(s, 2), leg=leg)
         reason = await autopilots_word(self.seen, self.speedup)
         why = f" ({reason})" if reason else ""

@@ -11,8 +11,9 @@ function; on ArduPilot with the trim at pump-off and, for offboard flights, a
 ground-station failsafe that watches sprayplan's heartbeats), the vehicle stands within
 ``flight.home_tolerance_m`` of the mission's home (it takes off where it stands, and the
 plan starts at home), its GPS fix is good enough for the tracking tolerance (under 1 m
-needs RTK fixed), and its battery holds ``flight.min_battery_percent``. Each refusal is
-one line saying what to set.
+needs RTK fixed), and its battery holds ``flight.min_battery_percent``; last, the plan's
+fence goes onto the autopilot and is read back. Each refusal is one line saying what to
+set.
 """
 
 from __future__ import annotations
@@ -23,8 +24,10 @@ from collections.abc import Callable
 import numpy as np
 
 from sprayplan.errors import VehicleError
+from sprayplan.flight.geofence import Geofence
 from sprayplan.mission.model import MissionSpec
 from sprayplan.vehicle.acks import until_acked
+from sprayplan.vehicle.fence_upload import install_fence
 from sprayplan.vehicle.interface import FIX_3D, RTK_FIXED, SPRAYPLAN_SYSID, Vehicle, first
 from sprayplan.vehicle.log import FlightLog
 from sprayplan.vehicle.spray_output import DEFAULT_PWM, SprayWiring
@@ -204,9 +207,12 @@ async def px4_wiring(vehicle: Vehicle, spec: MissionSpec) -> SprayWiring:
     return SprayWiring.of(spec)
 
 
-async def check_vehicle(vehicle: Vehicle, spec: MissionSpec, log: FlightLog) -> SprayWiring:
+async def check_vehicle(
+    vehicle: Vehicle, spec: MissionSpec, log: FlightLog, fence: Geofence | None
+) -> SprayWiring:
     """Everything the vehicle itself must be before it arms, read from it: the spray
-    output (and, on ArduPilot, its failsafes), where it stands, its GPS fix, its battery.
+    output (and, on ArduPilot, its failsafes), where it stands, its GPS fix, its battery;
+    then the plan's ``fence`` is installed (:mod:`sprayplan.vehicle.fence_upload`).
     The pump's wiring; a VehicleError of one line (what, and what to do) when not."""
     wiring = await (
         ardupilot_wiring(vehicle, spec)
@@ -241,4 +247,5 @@ async def check_vehicle(vehicle: Vehicle, spec: MissionSpec, log: FlightLog) -> 
             "charge or swap it",
         )
     log.event("preflight_ok", home_distance_m=round(away, 2), gps_fix=gps.fix_type, battery=battery)
+    await install_fence(vehicle, spec, fence, log)
     return wiring

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from sprayplan.flight.geofence import Geofence
 from sprayplan.flight.mavlink_items import MissionPlan
 from sprayplan.flight.schedule import FlightSchedule
 from sprayplan.mission.model import MissionSpec
@@ -25,6 +26,7 @@ async def fly_plan(
     plan_sha256: str | None = None,
     first_leg: int = 1,
     status: Callable[[str], None] | None = None,
+    fence: Geofence | None,
 ) -> None:
     """Upload and fly ``mission`` when given, else stream ``schedule`` offboard.
 
@@ -43,6 +45,9 @@ async def fly_plan(
         For a simulator faster than real time: its speed-up, and its own clock.
     first_leg
         The number of the schedule's first spray leg (> 1 for a resumed flight).
+    fence
+        The plan's fence, installed on the autopilot before arming (None: none, as
+        ``flight.fence_action: off`` says).
     status
         Called with a one-line status (progress, leg k of n, spray, cross-track,
         battery) as the flight goes.
@@ -61,7 +66,9 @@ async def fly_plan(
     )
     if mission is not None:
         legs = len(schedule.spray_intervals_s)
-        await fly_mission(vehicle, spec, mission, log, speedup, first_leg, legs, status)
+        await fly_mission(
+            vehicle, spec, mission, log, speedup, first_leg, legs, status, fence=fence
+        )
         return
     await fly_offboard(
         vehicle,
@@ -73,4 +80,5 @@ async def fly_plan(
         vehicle_clock=vehicle_clock,
         progress=status,
         first_leg=first_leg,
+        fence=fence,
     )

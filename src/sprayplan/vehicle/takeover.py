@@ -62,7 +62,11 @@ async def autopilots_word(seen: dict[str, Any], speedup: float) -> str | None:
     battery's text comes just ahead of the return) or just behind it."""
     since = now_s() - max(5.0 / speedup, 1.0)
     await asyncio.sleep(REASON_WAIT_S)
-    return refusal_reason(seen.get("texts", []), since, any_severity=False)
+    texts = seen.get("texts", [])
+    # a fence breach is the reason whatever its severity (ArduCopter says "Polygon fence
+    # breached" as a NOTICE)
+    fence = [text for at, text, _ in texts if at >= since and "fence" in text.lower()]
+    return fence[-1] if fence else refusal_reason(texts, since, any_severity=False)
 
 
 def taken_over(mode: str, where: str, reason: str | None) -> VehicleError:

@@ -54,7 +54,7 @@ class SimAutopilot(SimState):
             self.say(text)
         if not admitted:
             return
-        if not missions.handle(self, self.mission, msg):
+        if not missions.handle(self, self.stores, msg):
             commands.handle(self, msg)
 
     def step(self) -> None:
@@ -63,8 +63,10 @@ class SimAutopilot(SimState):
             self.handle(msg)
         self.link.flush()
         dt = 1.0 / self.config.physics_hz
-        missions.tick(self, self.mission)
+        for store in self.stores.values():
+            missions.tick(self, store)
         control.control(self)
+        self.fence.check(self)
         self.body.config.max_speed_m_s = self.params["MPC_XY_VEL_MAX"]
         gust = self.config.faults.gust
         active = gust is not None and gust[0] <= self.t_s < gust[1]

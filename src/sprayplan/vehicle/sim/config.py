@@ -59,11 +59,18 @@ FLAVOR_PARAMS: dict[str, dict[str, float]] = {
         "WPNAV_JERK": 1.0,
         "WPNAV_RADIUS": 200.0,
         "ATC_INPUT_TC": 0.15,
+        # the fence as ArduCopter boots (off; altitude, circle and polygon; RTL or land)
+        "FENCE_ENABLE": 0.0,
+        "FENCE_TYPE": 7.0,
+        "FENCE_ACTION": 1.0,
+        "FENCE_ALT_MAX": 100.0,
+        "FENCE_MARGIN": 2.0,
     },
     "px4": {
         **{f"PWM_MAIN_FUNC{n}": 100.0 + n for n in range(1, 5)},
         **{f"PWM_MAIN_FUNC{n}": 0.0 for n in range(5, 9)},
         "PWM_MAIN_FUNC5": 301.0,
+        "GF_ACTION": 2.0,  # PX4's default: Hold on a breach
     },
 }
 
@@ -82,6 +89,12 @@ GCS_HEARTBEAT_S = 1.0
 STREAM_HICCUP_WALL_S = 0.5
 #: Wall seconds MAVSDK re-sends a lost command for (about three tries, 0.5 s apart).
 COMMAND_RETRY_WALL_S = 2.0
+#: Seconds the mission service waits before asking for an item again (PX4's and
+#: ArduPilot's are a fraction of a second), and at least this many wall seconds in a
+#: sped-up run: MAVSDK's own transfer timeouts are wall-clock, and five re-requests within
+#: a tenth of a wall second at 4x gave up a transfer a real link would have finished.
+MISSION_REQUEST_S = 0.5
+MISSION_REQUEST_WALL_S = 0.25
 
 
 def speedup_params(speedup: float, params: dict[str, float]) -> dict[str, float]:
@@ -140,6 +153,8 @@ class SimConfig:
     params: dict[str, float] = field(default_factory=dict)  # over the flavour's own
     #: systems allowed to talk to it (empty: the first one heard; see .peers)
     allowed_sysids: tuple[int, ...] = ()
+    #: the mission service's wait before asking for an item again (sim s)
+    mission_request_s: float = MISSION_REQUEST_S
 
     @property
     def body(self) -> DynamicsConfig:
@@ -171,4 +186,5 @@ def config_for(
         nozzle_latency_s=spec.spray.latency_s,
         faults=faults or Faults(),
         params=speedup_params(speedup, flavour_params(flavor)),
+        mission_request_s=max(MISSION_REQUEST_S, MISSION_REQUEST_WALL_S * speedup),
     )

@@ -1,7 +1,7 @@
 """The simulator's mission microservice: upload, download, clear, and flying the items.
 
 Upload: MISSION_COUNT -> the vehicle asks MISSION_REQUEST_INT for each seq, re-asking after
-:data:`REQUEST_TIMEOUT_S` (up to :data:`REQUEST_RETRIES` times) -> MISSION_ITEM_INT ->
+``SimConfig.mission_request_s`` (up to :data:`REQUEST_RETRIES` times) -> MISSION_ITEM_INT ->
 MISSION_ACK; more items than the limit: MISSION_ACK NO_SPACE. Download: MISSION_REQUEST_LIST
 -> MISSION_COUNT -> the GCS asks for each item. Flying (mode AUTO.MISSION): take-off, pass
 through waypoints, speed changes and spray commands in order, land or return;
@@ -27,7 +27,6 @@ from sprayplan.geometry.frame import LocalFrame
 from sprayplan.vehicle.sim.config import SimConfig
 from sprayplan.vehicle.sim.dynamics import PointMass, Target
 
-REQUEST_TIMEOUT_S = 0.5
 REQUEST_RETRIES = 5
 #: Within this distance (m) of a waypoint the vehicle is steered onto it by position.
 CAPTURE_M = 1.0
@@ -57,6 +56,9 @@ class MissionHost(Protocol):
 
 @dataclass
 class MissionStore:
+    """One mission type's items (the mission, or the fence) and its transfer state."""
+
+    mission_type: int = mav.MAV_MISSION_TYPE_MISSION
     items: list[Any] = field(default_factory=list)
     current: int = 0
     # an upload in progress
@@ -80,7 +82,7 @@ class MissionStore:
             self.nav.set_speed(speed_m_s)
 
 
-def item_int_message(it: Any, target: tuple[int, int], current: int) -> Any:
+def item_int_message(it: Any, target: tuple[int, int], current: int, mission_type: int = 0) -> Any:
     """MISSION_ITEM_INT of an item (a received message, or any object with its fields)."""
     return mav.MAVLink_mission_item_int_message(
         target[0],
@@ -97,40 +99,44 @@ def item_int_message(it: Any, target: tuple[int, int], current: int) -> Any:
         it.x,
         it.y,
         it.z,
-        mav.MAV_MISSION_TYPE_MISSION,
+        mission_type,
     )
 
 
 def _request(sim: MissionHost, store: MissionStore, seq: int) -> None:
     sysid, compid = store.peer
-    sim.send(
-        mav.MAVLink_mission_request_int_message(sysid, compid, seq, mav.MAV_MISSION_TYPE_MISSION)
-    )
+    sim.send(mav.MAVLink_mission_request_int_message(sysid, compid, seq, store.mission_type))
     store.asked_at = sim.t_s
 
 
 def _ack(sim: MissionHost, store: MissionStore, result: int) -> None:
     sysid, compid = store.peer
-    sim.send(mav.MAVLink_mission_ack_message(sysid, compid, result, mav.MAV_MISSION_TYPE_MISSION))
+    sim.send(mav.MAVLink_mission_ack_message(sysid, compid, result, store.mission_type))
 
 
-def handle(sim: MissionHost, store: MissionStore, msg: Any) -> bool:
-    """Mission protocol messages; True if ``msg`` was one."""
+def handle(sim: MissionHost, stores: dict[int, MissionStore], msg: Any) -> bool:
+    """Mission protocol messages, for the mission and the fence (rally points are
+    refused); True if ``msg`` was one."""
     kind = msg.get_type()
-    mission_type = getattr(msg, "mission_type", 0)
-    if kind in ("MISSION_COUNT", "MISSION_REQUEST_LIST", "MISSION_CLEAR_ALL") and mission_type != 0:
-        store.peer = (msg.get_srcSystem(), msg.get_srcComponent())
-        _ack(
-            sim,
-            store,
-            mav.MAV_MISSION_ACCEPTED
-            if kind == "MISSION_CLEAR_ALL"
-            else mav.MAV_MISSION_UNSUPPORTED,
-        )
+    if not kind.startswith("MISSION_"):
+        return False
+    store = stores.get(getattr(msg, "mission_type", 0))
+    if store is None:
+        if kind in ("MISSION_COUNT", "MISSION_REQUEST_LIST", "MISSION_CLEAR_ALL"):
+            sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
+            result = (
+                mav.MAV_MISSION_ACCEPTED
+                if kind == "MISSION_CLEAR_ALL"
+                else (mav.MAV_MISSION_UNSUPPORTED)
+            )
+            sim.send(mav.MAVLink_mission_ack_message(sysid, compid, result, msg.mission_type))
         return True
+    mission = store.mission_type == mav.MAV_MISSION_TYPE_MISSION
     if kind == "MISSION_COUNT":
+        for other in stores.values():
+            other.expected = 0  # one transfer at a time: the ground station gave up the last
         store.peer = (msg.get_srcSystem(), msg.get_srcComponent())
-        if msg.count > int(sim.params["MIS_ITEM_LIMIT"]):
+        if mission and msg.count > int(sim.params["MIS_ITEM_LIMIT"]):
             limit = int(sim.params["MIS_ITEM_LIMIT"])
             sim.say(f"Mission rejected: {msg.count} items, storage holds {limit}")
             _ack(sim, store, mav.MAV_MISSION_NO_SPACE)
@@ -144,11 +150,13 @@ def handle(sim: MissionHost, store: MissionStore, msg: Any) -> bool:
         return True
     if kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
         if store.expected == 0:
+            if store.items and msg.seq == len(store.items) - 1:
+                _ack(sim, store, mav.MAV_MISSION_ACCEPTED)  # the last item again: its ack was lost
             return True
         if kind == "MISSION_ITEM":
             _ack(sim, store, mav.MAV_MISSION_UNSUPPORTED)
             return True
-        if sim.config.flavor == "ardupilot" and msg.command == DO_SET_ACTUATOR:
+        if mission and sim.config.flavor == "ardupilot" and msg.command == DO_SET_ACTUATOR:
             store.expected = 0  # ArduCopter does not take DO_SET_ACTUATOR in a mission
             sim.say("Mission: DO_SET_ACTUATOR is not supported")
             _ack(sim, store, mav.MAV_MISSION_UNSUPPORTED)
@@ -161,11 +169,11 @@ def handle(sim: MissionHost, store: MissionStore, msg: Any) -> bool:
             store.retries = 0
             if len(store.incoming) == store.expected:
                 store.items, store.current, store.expected = store.incoming, 0, 0
-                store.current = (
-                    1 if sim.config.flavor == "ardupilot" and len(store.items) > 1 else 0
-                )
+                ardupilot = sim.config.flavor == "ardupilot"
+                store.current = 1 if mission and ardupilot and len(store.items) > 1 else 0
                 _ack(sim, store, mav.MAV_MISSION_ACCEPTED)
-                current_msg(sim, store)
+                if mission:
+                    current_msg(sim, store)
             else:
                 _request(sim, store, len(store.incoming))
         return True
@@ -173,9 +181,7 @@ def handle(sim: MissionHost, store: MissionStore, msg: Any) -> bool:
         store.peer = (msg.get_srcSystem(), msg.get_srcComponent())
         sysid, compid = store.peer
         sim.send(
-            mav.MAVLink_mission_count_message(
-                sysid, compid, len(store.items), mav.MAV_MISSION_TYPE_MISSION
-            )
+            mav.MAVLink_mission_count_message(sysid, compid, len(store.items), store.mission_type)
         )
         return True
     if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
@@ -184,7 +190,8 @@ def handle(sim: MissionHost, store: MissionStore, msg: Any) -> bool:
         if 0 <= msg.seq < len(store.items):
             it = store.items[msg.seq]
             sysid, compid = store.peer
-            sim.send(item_int_message(it, (sysid, compid), int(it.seq == store.current)))
+            current = int(mission and it.seq == store.current)
+            sim.send(item_int_message(it, (sysid, compid), current, store.mission_type))
         return True
     if kind == "MISSION_ACK":
         return True
@@ -202,15 +209,16 @@ def handle(sim: MissionHost, store: MissionStore, msg: Any) -> bool:
 
 
 def tick(sim: MissionHost, store: MissionStore) -> None:
-    """Per physics step: upload re-requests, MISSION_CURRENT at 1 Hz."""
-    if store.expected and sim.t_s - store.asked_at >= REQUEST_TIMEOUT_S:
+    """Per physics step: upload re-requests, MISSION_CURRENT at 1 Hz (of the mission)."""
+    if store.expected and sim.t_s - store.asked_at >= sim.config.mission_request_s:
         if store.retries >= REQUEST_RETRIES:
             store.expected = 0
             _ack(sim, store, mav.MAV_MISSION_OPERATION_CANCELLED)
         else:
             store.retries += 1
             _request(sim, store, len(store.incoming))
-    if sim.t_s - store.last_current_s >= 1.0:
+    mission = store.mission_type == mav.MAV_MISSION_TYPE_MISSION
+    if mission and sim.t_s - store.last_current_s >= 1.0:
         current_msg(sim, store)
 
 

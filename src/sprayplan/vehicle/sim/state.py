@@ -27,6 +27,7 @@ from sprayplan.flight.mavlink_ids import (
 from sprayplan.geometry.frame import LocalFrame
 from sprayplan.vehicle.sim.config import RATES_HZ, SimConfig, flavour_params
 from sprayplan.vehicle.sim.dynamics import PointMass, Target
+from sprayplan.vehicle.sim.fence import FenceWatch
 from sprayplan.vehicle.sim.link import FaultyLink
 from sprayplan.vehicle.sim.missions import MissionStore
 from sprayplan.vehicle.sim.modes import PX4_HOLD, PX4_LAND, PX4_OFFBOARD, PX4_POSCTL, PX4_RTL, Mode
@@ -71,6 +72,9 @@ class SimState:
         self.landed_since: float | None = None
         self.flown = False  # since arming (which disarm delay applies)
         self.mission = MissionStore(drop_items=set(config.faults.drop_mission_items))
+        self.fence_store = MissionStore(mav.MAV_MISSION_TYPE_FENCE)
+        self.stores = {store.mission_type: store for store in (self.mission, self.fence_store)}
+        self.fence = FenceWatch()
         self.land_xy = (0.0, 0.0)
 
     @property
