@@ -23,6 +23,10 @@ vehicle:
   spray_speed_m_s: 3.0
   max_speed_m_s: 8.0
   max_accel_m_s2: 2.5
+  tank_l: 10.0
+  battery_wh: 500.0           # 52.2 V x 9.5 Ah
+  hover_power_w: 2400.0       # empty tank
+  power_w_per_kg: 160.0       # each kg of liquid on board
 spray: {on_value: 1.0, off_value: -1.0, latency_s: 0.3, flow_l_min: 1.6, flow_mode: speed}
 planning:
   cluster_distance_m: 8.0

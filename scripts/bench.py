@@ -40,6 +40,7 @@ from shapely.geometry import Polygon
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "src"))
 
+from sprayplan.flight.geofence import plan_fence  # noqa: E402
 from sprayplan.mission import MissionSpec, load_mission  # noqa: E402
 from sprayplan.mission.model import Area  # noqa: E402
 from sprayplan.output.plan_folder import write_plan  # noqa: E402
@@ -250,6 +251,28 @@ def bench_plan_100ha(runs: int) -> Record:
             f"{len(spec.infected_points_m)} points, {len(plan.pieces)} pieces, "
             f"{plan.strip_count} strips; target also < 1024 MB peak"
         ),
+    )
+
+
+def bench_fence_100ha(runs: int) -> Record:
+    """The autopilot fence of the 100 ha plan, against planning it: the fence is built on
+    every plan, so it must stay a small share of the planning."""
+    spec = scene(2, 1000.0, 50, 40, 100_000)
+    plan = plan_coverage(spec)
+    base = statistics.median(timed(lambda: plan_coverage(spec), max(1, runs // 2)))
+    t = timed(lambda: plan_fence(spec, plan.route.legs), runs)
+    med = statistics.median(t)
+    fence = plan_fence(spec, plan.route.legs)
+    assert fence is not None
+    return measured(
+        "fence_100ha_100k_points",
+        t,
+        target_s=0.2 * base,
+        met=med <= 0.2 * base,
+        baseline="planning the same field (plan_coverage)",
+        ratio=med / base,
+        note=f"{len(plan.route.legs)} legs, {len(fence.zones)} zones, {fence.vertices} points; "
+        "target within 20 % of the planning",
     )
 
 
@@ -622,6 +645,7 @@ BENCHMARKS: dict[str, Callable[[int], Record]] = {
     "exact_decomposition_150_vertices": bench_decompose_150,
     "plan_50_vertex_field_6_obstacles_20_clusters": bench_plan_50_vertices,
     "plan_100ha_100k_points": bench_plan_100ha,
+    "fence_100ha_100k_points": bench_fence_100ha,
     "trajectory_unconstrained_1000_pieces": bench_unconstrained_1000,
     "trajectory_lawnmower_1000_pieces": bench_lawnmower_1000,
     "trajectory_lawnmower_10000_pieces": bench_lawnmower_10000,

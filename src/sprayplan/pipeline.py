@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from sprayplan.errors import PlanningError
+from sprayplan.flight.energy import energy_use
 from sprayplan.flight.followable import Prediction, followable_path
 from sprayplan.flight.footprint_report import (
     FootprintFigures,
@@ -154,6 +155,7 @@ def plan_mission(
     )
     check_footprint(figures)
     _check_tank(spec, schedule)
+    _check_energy(spec, schedule)
     mission, problem = _mission_items(coverage)
     return Plan(
         spec,
@@ -182,6 +184,22 @@ def _check_tank(spec: MissionSpec, schedule: FlightSchedule) -> None:
             f"need at most {tank:g} L each",
             stage="liquid",
         )
+
+
+def _check_energy(spec: MissionSpec, schedule: FlightSchedule) -> None:
+    """A plan that needs more than the battery gives above its reserve would land short of
+    it, or not land at all: refused."""
+    use = energy_use(spec, schedule)
+    if use is None or use.fits:
+        return
+    v = spec.vehicle
+    raise PlanningError(
+        f"the flight needs {use.energy_wh:.0f} Wh and the battery gives {use.usable_wh:.0f} Wh "
+        f"above its {v.reserve_percent:g} % reserve (vehicle.battery_wh {v.battery_wh:g}, "
+        f"hover_power_w {v.hover_power_w:g}); use a larger battery, or split the field into "
+        f"missions of at most {100 * use.usable_wh / use.energy_wh:.0f} % of this one",
+        stage="energy",
+    )
 
 
 def _mission_flight(spec: MissionSpec, mission: MissionPlan | None) -> MissionPrediction | None:

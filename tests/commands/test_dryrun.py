@@ -381,3 +381,17 @@ def test_a_dose_in_l_ha_is_what_lands_on_the_strips_on_average(tmp_path: Path) -
     assert applied["mean_l_ha"] == pytest.approx(20.0, rel=0.03)
     planned = json.loads((out / "report.json").read_text())["application_rate"]
     assert planned["share_within_10_percent"] >= 0.95
+
+
+@pytest.mark.timeout(90)
+def test_a_tank_that_runs_dry_mid_flight_is_a_shortfall_of_the_dry_run(tmp_path: Path) -> None:
+    """0.1 L loaded where the plan sprays 0.21 L: the simulator's pump stops when it is
+    gone, and the dry run, scored from its truth, exits non-zero naming the coverage."""
+    out = tmp_path / "dry"
+    args = ["dry-run", str(SMALL), "--out", str(out), "--no-plot", "--speedup", "8"]
+    assert main([*args, "--faults", "tank_l=0.1"]) != 0
+    result = json.loads((out / "asflown.json").read_text())
+    assert 0.3 < result["asflown_coverage_ratio"] < 0.9
+    assert any("coverage" in s for s in result["shortfalls"])
+    events = json.loads((out / "flight" / "events.json").read_text())
+    assert any(e.get("text") == "Sprayer: tank empty" for e in events)

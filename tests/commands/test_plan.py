@@ -134,21 +134,15 @@ def test_a_plan_that_sprays_more_than_the_tank_holds_is_refused_with_both_figure
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     demo = (MISSIONS / "demo.yaml").read_text()
-    assert "  max_accel_m_s2: 2.5\n" in demo
+    assert "  tank_l: 10.0\n" in demo
     small = tmp_path / "small-tank.yaml"
-    small.write_text(
-        demo.replace("  max_accel_m_s2: 2.5\n", "  max_accel_m_s2: 2.5\n  tank_l: 2\n")
-    )
+    small.write_text(demo.replace("  tank_l: 10.0\n", "  tank_l: 2\n"))
     assert main(["plan", str(small), "--out", str(tmp_path / "small")]) == 1
     (line,) = capsys.readouterr().err.strip().splitlines()
     sprays = float(line.split("the plan sprays ")[1].split(" L")[0])
     assert sprays > 2.0 and "the tank holds 2 L (vehicle.tank_l)" in line
     big = tmp_path / "big-tank.yaml"
-    big.write_text(
-        demo.replace(
-            "  max_accel_m_s2: 2.5\n", f"  max_accel_m_s2: 2.5\n  tank_l: {sprays + 0.2:.1f}\n"
-        )
-    )
+    big.write_text(demo.replace("  tank_l: 10.0\n", f"  tank_l: {sprays + 0.2:.1f}\n"))
     assert main(["plan", str(big), "--out", str(tmp_path / "big"), "--no-plot"]) == 0
     report = json.loads((tmp_path / "big" / "report.json").read_text())
     assert report["liquid_l"] == pytest.approx(sprays, abs=0.05)

@@ -653,3 +653,15 @@ def test_a_dose_gives_the_pump_flow_within_its_limit(write_file: Writer) -> None
     _, problems = check_mission(write_file("m.yaml", constant))
     (warning,) = problems
     assert warning.severity == "warning" and warning.key_path == "spray.flow_mode"
+
+
+def test_a_battery_needs_the_power_it_feeds(write_file: Writer) -> None:
+    text = BASE.replace("  spray_speed_m_s: 3.0\n", "  spray_speed_m_s: 3.0\n  battery_wh: 355\n")
+    problem = only_error(problems_of(write_file, text))
+    assert (
+        problem.key_path == "vehicle.battery_wh" and "set vehicle.hover_power_w" in problem.message
+    )
+    assert problem.line == line_of(text, "battery_wh")
+    both = text.replace("  battery_wh: 355\n", "  battery_wh: 355\n  hover_power_w: 900\n")
+    spec = load_mission(write_file("m.yaml", both))
+    assert (spec.vehicle.battery_wh, spec.vehicle.reserve_percent) == (355, 20.0)

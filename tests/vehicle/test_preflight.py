@@ -13,7 +13,7 @@ import pytest
 from sprayplan.errors import VehicleError
 from sprayplan.mission import MissionSpec
 from sprayplan.vehicle.log import FlightLog
-from sprayplan.vehicle.preflight import check_vehicle
+from sprayplan.vehicle.preflight import PlanNeeds, check_vehicle
 from sprayplan.vehicle.spray_output import SprayWiring
 from tests.vehicle.fake import FakeVehicle, VirtualTimeLoop, run_virtual
 from tests.vehicle.test_procedures import _planned, _spec, fly, kinds
@@ -23,7 +23,7 @@ def check(tmp_path: Path, vehicle: FakeVehicle) -> SprayWiring:
     loop = VirtualTimeLoop()
     log = FlightLog(tmp_path / "flight", clock=loop.time)
     try:
-        return run_virtual(loop, check_vehicle(vehicle, vehicle.spec, log, None))
+        return run_virtual(loop, check_vehicle(vehicle, vehicle.spec, log, PlanNeeds(None)))
     finally:
         log.finish()
 

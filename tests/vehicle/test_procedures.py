@@ -21,6 +21,7 @@ from sprayplan.mission import MissionSpec, load_mission
 from sprayplan.pipeline import Plan, plan_mission
 from sprayplan.vehicle.log import FlightLog
 from sprayplan.vehicle.offboard import LINK_LOSS_S
+from sprayplan.vehicle.preflight import PlanNeeds
 from sprayplan.vehicle.procedures import fly_plan
 from sprayplan.vehicle.spray_output import SprayWiring
 from sprayplan.vehicle.tracking import TRACKING_GRACE_S
@@ -381,7 +382,10 @@ def test_a_mission_flight_cut_short_resumes_from_its_first_unfinished_leg(
     legs = len(schedule.spray_intervals_s)
     with pytest.raises(VehicleError, match="link lost"):
         run_virtual(
-            loop, fly_mission(vehicle, spec, mission, log, 1.0, 1, legs, shown.append, fence=None)
+            loop,
+            fly_mission(
+                vehicle, spec, mission, log, 1.0, 1, legs, shown.append, needs=PlanNeeds(None)
+            ),
         )
     log.finish()
     ends = spray_off_items(raw_items(mission), spec.spray.off_value, spec.spray.output_for("px4"))

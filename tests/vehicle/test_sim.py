@@ -784,3 +784,26 @@ def test_the_driver_hears_only_the_vehicle_it_connected_to() -> None:
     home = (sim.config.home_lat_deg, sim.config.home_lon_deg)
     assert len(seen) == 30
     assert all(abs(lat - home[0]) < 1e-4 and abs(lon - home[1]) < 1e-4 for lat, lon in seen)
+
+
+def test_the_tank_empties_with_the_flow_and_the_battery_with_the_power_it_feeds() -> None:
+    """1 L at 6 L/min lasts 10 s, then the pump stops and says so; the battery drains by
+    hover power plus the liquid's weight (50 W/kg) while it is in the air."""
+    link = FakeLink()
+    config = SimConfig(
+        battery_wh=100.0, hover_power_w=720.0, power_w_per_kg=50.0, tank_l=1.0, pump_flow_l_min=6.0
+    )
+    sim = SimAutopilot(config, link)
+    link.inbox += [command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1), command(mav.MAV_CMD_NAV_TAKEOFF)]
+    run_for(sim, 6.0)
+    assert not sim.landed
+    before, t0 = sim.battery, sim.t_s
+    link.inbox.append(command(mav.MAV_CMD_DO_SET_ACTUATOR, 1.0, math.nan, math.nan, math.nan))
+    run_for(sim, 12.0)
+    on = next(e.t_s for e in sim.spray_events if e.value == 1.0)
+    off = next(e.t_s for e in sim.spray_events if e.t_s > on and e.value == 0.0)
+    assert off - on == pytest.approx(10.0, abs=0.02) and sim.liquid_l == 0.0
+    assert "Sprayer: tank empty" in sim.statustexts
+    # 720 W for 12 s, plus 50 W/kg over the litre falling to nothing in 10 s (25 Wh.s/kg)
+    used_wh = (720.0 * (sim.t_s - t0) + 50.0 * 0.5 * 1.0 * 10.0) / 3600.0
+    assert (before - sim.battery) * 100.0 == pytest.approx(used_wh, rel=0.02)

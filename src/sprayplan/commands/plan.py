@@ -99,6 +99,16 @@ def summary_table(report: dict[str, Any], out: Path) -> Table:
             else f"{fence['zones']} zones, {fence['points']} points; {fence['action']} on a breach",
         ),
     )
+    energy = report.get("energy")
+    if energy is not None:
+        rows.insert(
+            -2,
+            (
+                "battery",
+                f"{energy['energy_wh']:.0f} Wh of {energy['battery_wh']:g} Wh, lands with "
+                f"{energy['left_percent']:.0f} %",
+            ),
+        )
     for reason, area in report["unsprayable_by_reason_m2"].items():
         rows.insert(2, (f"  {reason}", f"{area:.1f} m²"))
     for key, value in rows:

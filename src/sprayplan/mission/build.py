@@ -283,6 +283,15 @@ def check_vehicle(d: Document, diag: Diagnostics) -> None:
             f"is narrower than any spray boom ({MIN_SWEEP_HALF_WIDTH_M:g} m at least); check "
             "spray_radius_m (a missing digit?)",
         )
+    if vehicle.battery_wh is not None and vehicle.hover_power_w is None:
+        diag.add(
+            d.path,
+            d.source,
+            ("vehicle", "battery_wh"),
+            "a battery needs the power it feeds: set vehicle.hover_power_w (W, hovering "
+            "with an empty tank), or remove battery_wh",
+            at_key=True,
+        )
     if vehicle.spray_speed_m_s > vehicle.max_speed_m_s:
         diag.add(
             d.path,

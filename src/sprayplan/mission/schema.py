@@ -105,6 +105,33 @@ class VehicleSpec:
         description="Liquid the tank holds (L); a plan that sprays more (with the pump's flow "
         "known) is refused with both figures.",
     )
+    battery_wh: Number | None = Field(
+        default=None,
+        gt=0.0,
+        le=100_000.0,
+        description="Energy of a full battery (Wh, e.g. 22.2 V x 16 Ah = 355 Wh); with "
+        "hover_power_w, a plan that needs more than the battery less its reserve is refused.",
+    )
+    hover_power_w: Number | None = Field(
+        default=None,
+        gt=0.0,
+        le=100_000.0,
+        description="Power the vehicle draws hovering with an empty tank (W); needed with "
+        "battery_wh.",
+    )
+    power_w_per_kg: Number = Field(
+        default=0.0,
+        ge=0.0,
+        le=10_000.0,
+        description="Power each kg of liquid on board adds (W/kg; liquid taken at 1 kg/L).",
+    )
+    reserve_percent: Number = Field(
+        default=20.0,
+        ge=0.0,
+        lt=100.0,
+        description="Battery kept for the landing and the unexpected: a flight must land "
+        "with at least this much.",
+    )
 
     @property
     def sweep_half_width_m(self) -> float:

@@ -7,6 +7,7 @@ from typing import Any
 
 from shapely.geometry import Polygon
 
+from sprayplan.flight.energy import energy_use
 from sprayplan.flight.footprint_report import flight_summary
 from sprayplan.flight.path import FlightPath
 from sprayplan.geometry.corridor import corridor_reach_m
@@ -159,7 +160,24 @@ def plan_report(plan: Plan) -> dict[str, Any]:
     flight["predicted_tracking"] = predicted_tracking(plan)
     flight["mission_flight"] = mission_flight(plan)
     flight["geofence"] = geofence_summary(plan)
+    flight["energy"] = energy_summary(plan)
     return report_document(plan.coverage, plan.checks, plan.path, flight)
+
+
+def energy_summary(plan: Plan) -> dict[str, Any] | None:
+    """What the flight takes from the battery (:mod:`sprayplan.flight.energy`)."""
+    use = energy_use(plan.spec, plan.schedule)
+    if use is None:
+        return None
+    return {
+        "energy_wh": use.energy_wh,
+        "battery_wh": use.battery_wh,
+        "usable_wh": use.usable_wh,
+        "peak_power_w": use.peak_power_w,
+        "flight_time_s": use.flight_time_s,
+        "left_percent": use.left_percent,
+        "needed_at_takeoff_percent": use.needed_percent,
+    }
 
 
 def geofence_summary(plan: Plan) -> dict[str, Any] | None:

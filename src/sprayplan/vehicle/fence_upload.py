@@ -88,7 +88,6 @@ async def install_fence(
         log.event("fence_off")
         return
     items = fence_items(fence, spec.frame)
-    lost = CommandTimeoutError
     try:
         held = await vehicle.download_fence()
     except Exception:
@@ -99,12 +98,13 @@ async def install_fence(
         log.event("fence_ok", points=len(items), action=spec.flight.fence_action)
         return
     log.event("fence_upload", zones=len(fence.zones), points=len(items))
+    # whatever ended a transfer (lost, or cancelled by either side on a poor link), it is
+    # started again: it replaces the vehicle's whole fence, so a repeat changes nothing
     try:
-        await until_acked(
-            "fence upload", lambda: vehicle.upload_fence(items), log, FENCE_ATTEMPTS, lost
-        )
+        upload = lambda: vehicle.upload_fence(items)  # noqa: E731
+        await until_acked("fence upload", upload, log, FENCE_ATTEMPTS, Exception)
         back = await until_acked(
-            "fence download", vehicle.download_fence, log, FENCE_ATTEMPTS, lost
+            "fence download", vehicle.download_fence, log, FENCE_ATTEMPTS, Exception
         )
     except Exception as exc:
         log.event("fence_failed", why=str(exc))

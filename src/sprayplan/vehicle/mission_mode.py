@@ -23,7 +23,6 @@ from collections.abc import Callable
 from typing import Any
 
 from sprayplan.errors import VehicleError
-from sprayplan.flight.geofence import Geofence
 from sprayplan.flight.mavlink_ids import (
     DO_SET_ACTUATOR,
     DO_SPRAYER,
@@ -43,7 +42,7 @@ from sprayplan.vehicle.acks import (
 from sprayplan.vehicle.interface import CommandTimeoutError, MissionProgress, RawItem, Vehicle
 from sprayplan.vehicle.log import FlightLog, now_s, record_telemetry, stopped
 from sprayplan.vehicle.mission_compare import differences
-from sprayplan.vehicle.preflight import check_vehicle, prepare_vehicle
+from sprayplan.vehicle.preflight import PlanNeeds, check_vehicle, prepare_vehicle
 from sprayplan.vehicle.spray_output import SprayWiring
 from sprayplan.vehicle.takeover import (
     ModeWatch,
@@ -146,12 +145,12 @@ async def fly_mission(
     legs: int | None = None,
     progress: Callable[[str], None] | None = None,
     *,
-    fence: Geofence | None,
+    needs: PlanNeeds,
 ) -> None:
     """Upload, verify and fly ``mission`` (see the module docstring); ``legs``: the spray
     legs the plan has, checked against the mission's spray-off items before they are
-    used as leg ends; ``progress`` gets a status line at every mission item; ``fence``
-    goes onto the autopilot before arming."""
+    used as leg ends; ``progress`` gets a status line at every mission item; ``needs``
+    is what the plan asks of the vehicle before it arms (its fence, its battery)."""
     ardupilot = mission.autopilot == "ardupilot"
     seen: dict[str, Any] = {}
     recorder = asyncio.create_task(record_telemetry(vehicle, log, speedup, seen))
@@ -168,7 +167,7 @@ async def fly_mission(
         # the fence before the mission: MAVSDK's mission progress counts the items of
         # the last transfer, whatever its type (a fence uploaded after the mission made
         # its total the fence's point count, and the mission's end was never seen)
-        wiring = await check_vehicle(vehicle, spec, log, fence)
+        wiring = await check_vehicle(vehicle, spec, log, needs)
         await upload_verified(vehicle, items, log, mission.autopilot)
         if ardupilot:
             await _take_off_guided(vehicle, spec, seen, log)

@@ -53,7 +53,6 @@ from typing import Any
 import numpy as np
 
 from sprayplan.errors import VehicleError
-from sprayplan.flight.geofence import Geofence
 from sprayplan.flight.schedule import MIN_FLOW_FRACTION, FlightSchedule, SprayCommand
 from sprayplan.mission.model import MissionSpec
 from sprayplan.vehicle.acks import (
@@ -69,7 +68,7 @@ from sprayplan.vehicle.acks import (
 from sprayplan.vehicle.frame_offset import FrameTracker
 from sprayplan.vehicle.interface import FIX_3D, GlobalPosition, Setpoint, Vehicle, first
 from sprayplan.vehicle.log import FlightLog, now_s, record_telemetry, stopped
-from sprayplan.vehicle.preflight import check_vehicle, prepare_vehicle
+from sprayplan.vehicle.preflight import PlanNeeds, check_vehicle, prepare_vehicle
 from sprayplan.vehicle.refly import Refly, Warp, plan_refly, warped_setpoint
 from sprayplan.vehicle.takeover import (
     ModeWatch,
@@ -112,10 +111,10 @@ async def fly_offboard(
     progress: Callable[[str], None] | None = None,
     first_leg: int = 1,
     *,
-    fence: Geofence | None,
+    needs: PlanNeeds,
 ) -> None:
-    """Fly ``schedule`` on ``vehicle`` (see the module docstring); ``fence`` goes onto the
-    autopilot before arming (None: flown unfenced, ``flight.fence_action: off``).
+    """Fly ``schedule`` on ``vehicle`` (see the module docstring); ``needs`` is what the
+    plan asks of the vehicle before it arms (its fence, its battery).
 
     ``vehicle_clock`` (seconds) paces the stream when the vehicle's time is not the wall
     clock's: the in-process simulator passes its own, so a loaded machine slows the whole
@@ -140,7 +139,7 @@ async def fly_offboard(
         north, east = run.frames.offset_m
         log.event("frame_offset", north_m=round(north, 3), east_m=round(east, 3))
         run.spray = SpraySender(
-            vehicle, await check_vehicle(vehicle, spec, log, fence), log, clock_speedup
+            vehicle, await check_vehicle(vehicle, spec, log, needs), log, clock_speedup
         )
         sender = asyncio.create_task(run.spray.run())
         if ardupilot:  # it arms and takes off in GUIDED (its BRAKE, LOITER... may not arm)

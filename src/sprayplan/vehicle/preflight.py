@@ -11,7 +11,8 @@ function; on ArduPilot with the trim at pump-off and, for offboard flights, a
 ground-station failsafe that watches sprayplan's heartbeats), the vehicle stands within
 ``flight.home_tolerance_m`` of the mission's home (it takes off where it stands, and the
 plan starts at home), its GPS fix is good enough for the tracking tolerance (under 1 m
-needs RTK fixed), and its battery holds ``flight.min_battery_percent``; last, the plan's
+needs RTK fixed), and its battery holds ``flight.min_battery_percent`` and what the flight
+takes with its reserve (:mod:`sprayplan.flight.energy`); last, the plan's
 fence goes onto the autopilot and is read back. Each refusal is one line saying what to
 set.
 """
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -207,12 +209,22 @@ async def px4_wiring(vehicle: Vehicle, spec: MissionSpec) -> SprayWiring:
     return SprayWiring.of(spec)
 
 
+@dataclass(frozen=True, slots=True)
+class PlanNeeds:
+    """What the plan asks of the vehicle before it arms."""
+
+    fence: Geofence | None  # None: flown unfenced (``flight.fence_action: off``)
+    #: the battery at take-off (% of full): the flight's energy and the reserve
+    battery_percent: float | None = None
+
+
 async def check_vehicle(
-    vehicle: Vehicle, spec: MissionSpec, log: FlightLog, fence: Geofence | None
+    vehicle: Vehicle, spec: MissionSpec, log: FlightLog, needs: PlanNeeds
 ) -> SprayWiring:
     """Everything the vehicle itself must be before it arms, read from it: the spray
-    output (and, on ArduPilot, its failsafes), where it stands, its GPS fix, its battery;
-    then the plan's ``fence`` is installed (:mod:`sprayplan.vehicle.fence_upload`).
+    output (and, on ArduPilot, its failsafes), where it stands, its GPS fix, its battery
+    (``flight.min_battery_percent``, and what this flight needs); then the plan's fence
+    is installed (:mod:`sprayplan.vehicle.fence_upload`).
     The pump's wiring; a VehicleError of one line (what, and what to do) when not."""
     wiring = await (
         ardupilot_wiring(vehicle, spec)
@@ -246,6 +258,12 @@ async def check_vehicle(
             f"({spec.flight.min_battery_percent:g} %)",
             "charge or swap it",
         )
+    if needs.battery_percent is not None and battery < needs.battery_percent:
+        raise refused(
+            f"battery at {battery:.0f} %, and this flight needs {needs.battery_percent:.0f} % "
+            f"(its energy and the {spec.vehicle.reserve_percent:g} % reserve)",
+            "swap in a charged battery",
+        )
     log.event("preflight_ok", home_distance_m=round(away, 2), gps_fix=gps.fix_type, battery=battery)
-    await install_fence(vehicle, spec, fence, log)
+    await install_fence(vehicle, spec, needs.fence, log)
     return wiring

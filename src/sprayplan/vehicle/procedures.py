@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from sprayplan.flight.energy import energy_use
 from sprayplan.flight.geofence import Geofence
 from sprayplan.flight.mavlink_items import MissionPlan
 from sprayplan.flight.schedule import FlightSchedule
@@ -12,6 +13,7 @@ from sprayplan.vehicle.interface import Vehicle
 from sprayplan.vehicle.log import FlightLog
 from sprayplan.vehicle.mission_mode import fly_mission
 from sprayplan.vehicle.offboard import fly_offboard
+from sprayplan.vehicle.preflight import PlanNeeds
 
 
 async def fly_plan(
@@ -64,10 +66,12 @@ async def fly_plan(
         legs=first_leg - 1 + len(schedule.spray_intervals_s),
         first_leg=first_leg,
     )
+    use = energy_use(spec, schedule)
+    needs = PlanNeeds(fence, use.needed_percent if use is not None else None)
     if mission is not None:
         legs = len(schedule.spray_intervals_s)
         await fly_mission(
-            vehicle, spec, mission, log, speedup, first_leg, legs, status, fence=fence
+            vehicle, spec, mission, log, speedup, first_leg, legs, status, needs=needs
         )
         return
     await fly_offboard(
@@ -80,5 +84,5 @@ async def fly_plan(
         vehicle_clock=vehicle_clock,
         progress=status,
         first_leg=first_leg,
-        fence=fence,
+        needs=needs,
     )

@@ -74,8 +74,7 @@ class SimAutopilot(SimState):
         self.body.step(dt, self.target, self.landed)
         self.t_s += dt
         self.update_spray()
-        if self.armed and not self.landed:
-            self.battery = max(0.0, self.battery - dt / self.config.battery_capacity_s)
+        self.drain(dt)
         if self.t_s + 1e-9 >= self._next_truth:
             self._next_truth = max(self._next_truth + 1.0 / TRUTH_HZ, self.t_s)
             p, v = self.body.position_m, self.body.velocity_m_s

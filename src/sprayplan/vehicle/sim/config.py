@@ -133,6 +133,7 @@ class Faults:
     gust: tuple[float, float, float, float] | None = None  # start, end, north, east m/s
     drop_mission_items: tuple[int, ...] = ()  # upload items lost once (by seq)
     latency_s: float = 0.0  # added to everything the vehicle sends
+    tank_l: float | None = None  # liquid loaded, instead of the mission's tank
 
 
 @dataclass
@@ -146,7 +147,13 @@ class SimConfig:
     spray_off_value: float = -1.0
     nozzle_latency_s: float = 0.3
     physics_hz: float = 100.0
-    battery_capacity_s: float = 1800.0  # hover time on a full battery
+    #: the battery and the power it feeds (hovering 30 min by default); the liquid on
+    #: board (None: a tank that never runs dry) and the pump's flow at full (L/min)
+    battery_wh: float = 250.0
+    hover_power_w: float = 500.0
+    power_w_per_kg: float = 0.0
+    tank_l: float | None = None
+    pump_flow_l_min: float | None = None
     seed: int = 0
     dynamics: DynamicsConfig | None = None  # None: the flavour's own (flavour_dynamics)
     faults: Faults = field(default_factory=Faults)
@@ -175,7 +182,14 @@ def config_for(
     """A simulator for ``spec``: booting at its home, its sprayer wired as the mission says,
     its timeouts stretched for a run at ``speedup``."""
     lon, lat = spec.frame.to_geodetic([spec.home_m])[0]
+    v, f = spec.vehicle, faults or Faults()
+    battery = v.battery_wh is not None and v.hover_power_w is not None
     return SimConfig(
+        battery_wh=v.battery_wh if battery and v.battery_wh else SimConfig.battery_wh,
+        hover_power_w=v.hover_power_w if battery and v.hover_power_w else SimConfig.hover_power_w,
+        power_w_per_kg=v.power_w_per_kg,
+        tank_l=f.tank_l if f.tank_l is not None else v.tank_l,
+        pump_flow_l_min=spec.pump_flow_l_min,
         flavor=flavor,
         home_lat_deg=float(lat),
         home_lon_deg=float(lon),
@@ -184,7 +198,7 @@ def config_for(
         spray_on_value=spec.spray.on_value,
         spray_off_value=spec.spray.off_value,
         nozzle_latency_s=spec.spray.latency_s,
-        faults=faults or Faults(),
+        faults=f,
         params=speedup_params(speedup, flavour_params(flavor)),
         mission_request_s=max(MISSION_REQUEST_S, MISSION_REQUEST_WALL_S * speedup),
     )

@@ -69,6 +69,7 @@ class SimState:
         self.rates = dict(RATES_HZ) if config.flavor == "px4" else {"HEARTBEAT": 1.0}
         self.next_send: dict[str, float] = dict.fromkeys(self.rates, 0.0)
         self.battery = 1.0
+        self.liquid_l = config.tank_l  # on board; None: never runs dry
         self.landed_since: float | None = None
         self.flown = False  # since arming (which disarm delay applies)
         self.mission = MissionStore(drop_items=set(config.faults.drop_mission_items))
@@ -152,8 +153,25 @@ class SimState:
         value = self.pump.fraction(
             self.t_s, speed, self.armed, (cfg.spray_on_value, cfg.spray_off_value)
         )
+        if self.liquid_l is not None and self.liquid_l <= 0.0:
+            value = 0.0  # nothing left to pump
         if value != self.spray_events[-1].value:
             self.spray_events.append(SprayEvent(self.t_s, value))
+
+    def drain(self, dt: float) -> None:
+        """One step of the tank (the pump's flow) and the battery (the power it feeds, the
+        liquid's weight included; only in the air)."""
+        cfg = self.config
+        if self.liquid_l is not None and cfg.pump_flow_l_min is not None:
+            was = self.liquid_l
+            self.liquid_l = max(
+                0.0, was - self.spray_events[-1].value * cfg.pump_flow_l_min * dt / 60
+            )
+            if was > 0.0 and self.liquid_l == 0.0:
+                self.say("Sprayer: tank empty")
+        if self.armed and not self.landed:
+            power = cfg.hover_power_w + cfg.power_w_per_kg * (self.liquid_l or 0.0)
+            self.battery = max(0.0, self.battery - power * dt / (cfg.battery_wh * 3600.0))
 
     # --- what the mission service asks of the vehicle ----------------------------------
 
