@@ -217,7 +217,9 @@ def test_upload_verifies_the_items_for_the_autopilot_named_and_leaves_the_vehicl
         args = ["upload", str(mission), "--connect", f"udpin://127.0.0.1:{port}"]
         assert main([*args, "--out", str(out), "--autopilot", "ardupilot"]) == 0
     err = " ".join(capsys.readouterr().err.split())  # as one line, however it was wrapped
-    assert "items uploaded to the ardupilot autopilot" in err and "verified item by item" in err
+    assert "uploaded to the ardupilot autopilot" in err and "verified item by item" in err
+    assert "and its fence (2 zones, brake on a breach)" in err
+    assert sim.params["FENCE_ENABLE"] == 1.0 and len(sim.fence_store.items) > 0
     events = json.loads((out / "flight" / "events.json").read_text())
     kinds = [e["event"] for e in events]
     assert kinds.index("plan") < kinds.index("upload") < kinds.index("verified")

@@ -4,6 +4,8 @@ always inside its exclusion zone, and the zones fit what an autopilot stores."""
 from __future__ import annotations
 
 import dataclasses
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,6 +21,7 @@ from sprayplan.flight.geofence import (
 )
 from sprayplan.mission import MissionSpec, load_mission
 from sprayplan.mission.model import Area
+from sprayplan.output.plan_folder import write_plan
 from sprayplan.pipeline import plan_mission
 from sprayplan.planning.coverage import plan_coverage
 from tests.conftest import MISSIONS
@@ -126,3 +129,19 @@ def test_fence_action_off_uploads_no_fence() -> None:
     demo = load_mission(MISSIONS / "demo.yaml")
     spec = dataclasses.replace(demo, flight=dataclasses.replace(demo.flight, fence_action="off"))
     assert plan_fence(spec, plan_coverage(spec).route.legs) is None
+
+
+def test_the_plan_files_carry_the_same_zones(tmp_path: Path) -> None:
+    """plan.json, plan.geojson and mission.plan's geoFence hold the zones uploaded."""
+    plan = plan_mission(load_mission(MISSIONS / "nospray.yaml"), mode="mission")
+    assert plan.fence is not None
+    write_plan(plan, tmp_path, plot=False)
+    zones = plan.fence.zones
+    doc = json.loads((tmp_path / "plan.json").read_text())
+    assert [(z["kind"], z["name"]) for z in doc["geofence"]] == [(z.kind, z.name) for z in zones]
+    geo = json.loads((tmp_path / "plan.geojson").read_text())
+    fences = [f["properties"] for f in geo["features"] if f["properties"]["kind"] == "fence"]
+    assert [(f["fence"], f["name"]) for f in fences] == [(z.kind, z.name) for z in zones]
+    qgc = json.loads((tmp_path / "mission.plan").read_text())["geoFence"]["polygons"]
+    assert [p["inclusion"] for p in qgc] == [z.inclusion for z in zones]
+    assert [len(p["polygon"]) for p in qgc] == [len(z.polygon_m) for z in zones]

@@ -1,8 +1,9 @@
 """``sprayplan upload MISSION|PLANDIR --connect URL``: mission mode without flying.
 
-Plans the mission (files in ``DIR/plan``), connects, uploads the mission items with their
-spray commands through MAVSDK's MissionRaw, downloads them back and compares them item by
-item; any difference is an error. Nothing is armed: the operator starts the mission from
+Plans the mission (files in ``DIR/plan``), connects, installs the plan's fence (as ``fly``
+does before arming: :mod:`sprayplan.vehicle.fence_upload`), uploads the mission items with
+their spray commands through MAVSDK's MissionRaw, downloads them back and compares them
+item by item; any difference is an error. Nothing is armed: the operator starts the mission from
 the ground station. The upload is logged in ``DIR/flight`` like a flight.
 """
 
@@ -48,15 +49,20 @@ def run(args: argparse.Namespace) -> int:
         try:
             console.print(f"connecting to {url} ...", highlight=False)
             async with connected(url) as vehicle:
-                return await upload_only(vehicle, mission, log)
+                return await upload_only(vehicle, spec, mission, plan.fence, log)
         finally:
             log.finish()
 
     with saying_where("upload log", folder):
         count = asyncio.run(stoppable(go()))
+    fenced = (
+        f" and its fence ({len(plan.fence.zones)} zones, {spec.flight.fence_action} on a breach)"
+        if plan.fence is not None
+        else ""
+    )
     console.print(
-        f"{spec.name}: {count} items uploaded to the {spec.flight.autopilot} autopilot and "
-        "verified item by item; start the mission from the ground station",
+        f"{spec.name}: {count} items{fenced} uploaded to the {spec.flight.autopilot} autopilot "
+        "and verified item by item; start the mission from the ground station",
         highlight=False,
     )
     return 0

@@ -1,9 +1,10 @@
 """plan.geojson: the plan on a map (RFC 7946: WGS84 longitude/latitude, CCW exteriors).
 
 One FeatureCollection; every feature has a ``kind`` property (field, obstacle, no_spray,
-region, piece, unsprayable, leg, home, trajectory) so a GIS or a web map can style it;
-legs also carry ``leg_kind`` (SPRAY or TRANSIT), their index and length; trajectory
-pieces carry ``spray`` and their mean ``speed_m_s``.
+region, piece, unsprayable, leg, home, fence, trajectory) so a GIS or a web map can style
+it; legs also carry ``leg_kind`` (SPRAY or TRANSIT), their index and length; fence zones
+``fence`` (inclusion or exclusion) and how far they reach beyond their obstacle
+(``grown_m``); trajectory pieces carry ``spray`` and their mean ``speed_m_s``.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 from shapely.geometry.polygon import orient
 
+from sprayplan.flight.geofence import Geofence
 from sprayplan.flight.path import FlightPath
 from sprayplan.geometry.frame import LocalFrame
 from sprayplan.planning.coverage import CoveragePlan
@@ -69,7 +71,9 @@ def _trajectory_features(frame: LocalFrame, path: FlightPath) -> list[dict[str, 
     return out
 
 
-def plan_geojson(plan: CoveragePlan, path: FlightPath | None = None) -> dict[str, Any]:
+def plan_geojson(
+    plan: CoveragePlan, path: FlightPath | None = None, fence: Geofence | None = None
+) -> dict[str, Any]:
     spec, frame = plan.spec, plan.spec.frame
     feats: list[dict[str, Any] | None] = [_feature(_polygon(frame, spec.field), kind="field")]
     feats += [
@@ -107,6 +111,16 @@ def plan_geojson(plan: CoveragePlan, path: FlightPath | None = None) -> dict[str
     feats.append(
         _feature({"type": "Point", "coordinates": _ll(frame, [spec.home_m])[0]}, kind="home")
     )
+    feats += [
+        _feature(
+            _polygon(frame, Polygon(z.polygon_m)),
+            kind="fence",
+            fence=z.kind,
+            name=z.name,
+            grown_m=num(z.grown_m),
+        )
+        for z in (fence.zones if fence is not None else ())
+    ]
     if path is not None:
         feats += _trajectory_features(frame, path)
     return {"type": "FeatureCollection", "features": [f for f in feats if f is not None]}

@@ -96,7 +96,7 @@ def _write_files(plan: Plan, out_dir: Path, plot: bool) -> WrittenPlan:
     write_bytes_atomic(out_dir / "plan.json", data)
     source = str(spec.source.resolve()) if spec.source else None
     write_json_atomic(out_dir / "source.json", {"mission": source, "plan_sha256": sha})
-    write_json_atomic(out_dir / "plan.geojson", plan_geojson(plan.coverage, plan.path))
+    write_json_atomic(out_dir / "plan.geojson", plan_geojson(plan.coverage, plan.path, plan.fence))
     write_setpoints_csv(plan.schedule, out_dir / "setpoints.csv")
     if plan.mission is not None:
         write_json_atomic(out_dir / "mission.plan", qgc_plan(spec, plan.mission, plan.fence))
@@ -106,7 +106,9 @@ def _write_files(plan: Plan, out_dir: Path, plot: bool) -> WrittenPlan:
     if plot:
         from sprayplan.output.plot import plan_figure_png, profile_figure_png
 
-        write_bytes_atomic(out_dir / "plan.png", plan_figure_png(plan.coverage, plan.path))
+        write_bytes_atomic(
+            out_dir / "plan.png", plan_figure_png(plan.coverage, plan.path, plan.fence)
+        )
         write_bytes_atomic(out_dir / "profile.png", profile_figure_png(spec, plan.schedule))
     return WrittenPlan(out_dir, sha, report)
 

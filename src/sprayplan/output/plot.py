@@ -1,6 +1,6 @@
-"""plan.png (field, obstacles, pieces, unsprayable parts, the trajectory coloured by spray
-state and the area its footprint covers) and profile.png (speed, acceleration and spray
-against time, with the limits)."""
+"""plan.png (field, obstacles, the autopilot's fence, pieces, unsprayable parts, the
+trajectory coloured by spray state and the area its footprint covers) and profile.png
+(speed, acceleration and spray against time, with the limits)."""
 
 from __future__ import annotations
 
@@ -21,6 +21,7 @@ from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
 from sprayplan.flight.footprint_report import track_footprint, track_pieces
+from sprayplan.flight.geofence import Geofence
 from sprayplan.flight.path import FlightPath
 from sprayplan.flight.schedule import FlightSchedule, spray_intervals
 from sprayplan.mission.model import MissionSpec
@@ -49,7 +50,9 @@ def _patch(ax: Axes, geom: BaseGeometry, **style: object) -> None:
         ax.add_patch(PathPatch(MplPath(verts, codes), **style))
 
 
-def plan_figure_png(plan: CoveragePlan, path: FlightPath | None = None) -> bytes:
+def plan_figure_png(
+    plan: CoveragePlan, path: FlightPath | None = None, fence: Geofence | None = None
+) -> bytes:
     spec = plan.spec
     fig, ax = plt.subplots(figsize=(10, 8), dpi=110)
     _patch(ax, spec.field, facecolor="#f4f1e8", edgecolor="#6b5d3f", lw=1.2)
@@ -64,6 +67,9 @@ def plan_figure_png(plan: CoveragePlan, path: FlightPath | None = None) -> bytes
         )
         _patch(ax, z.polygon, facecolor="#9cc3ea", edgecolor="#3f79b5", lw=0.8)
     _patch(ax, plan.targets.free_space, facecolor="none", edgecolor="#b9b09a", lw=0.5, ls=":")
+    for zone in fence.zones if fence is not None else ():  # the autopilot's fence, dash-dot
+        outline = Polygon(zone.polygon_m).exterior
+        ax.plot(*outline.xy, color="#e65100", lw=0.9, ls="-.", zorder=4)
     for a in spec.obstacles:
         _patch(ax, a.polygon, facecolor="#555555", edgecolor="#222222", lw=0.8)
     for p in plan.pieces:

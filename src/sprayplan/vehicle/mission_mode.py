@@ -23,6 +23,7 @@ from collections.abc import Callable
 from typing import Any
 
 from sprayplan.errors import VehicleError
+from sprayplan.flight.geofence import Geofence
 from sprayplan.flight.mavlink_ids import (
     DO_SET_ACTUATOR,
     DO_SPRAYER,
@@ -39,6 +40,7 @@ from sprayplan.vehicle.acks import (
     spray_off_until_acked,
     until_acked,
 )
+from sprayplan.vehicle.fence_upload import install_fence
 from sprayplan.vehicle.interface import CommandTimeoutError, MissionProgress, RawItem, Vehicle
 from sprayplan.vehicle.log import FlightLog, now_s, record_telemetry, stopped
 from sprayplan.vehicle.mission_compare import differences
@@ -122,10 +124,20 @@ async def upload_verified(
     log.event("verified", items=len(back))
 
 
-async def upload_only(vehicle: Vehicle, mission: MissionPlan, log: FlightLog) -> int:
-    """``sprayplan upload``: the verified upload of mission mode, without flying."""
+async def upload_only(
+    vehicle: Vehicle,
+    spec: MissionSpec,
+    mission: MissionPlan,
+    fence: Geofence | None,
+    log: FlightLog,
+) -> int:
+    """``sprayplan upload``: the fence installed (:mod:`sprayplan.vehicle.fence_upload`),
+    then the verified upload of mission mode, without flying."""
     items = raw_items(mission)
     try:
+        if spec.flight.autopilot == "ardupilot":
+            await until_acked("telemetry rates", vehicle.request_streams, log)
+        await install_fence(vehicle, spec, fence, log)
         await upload_verified(vehicle, items, log, mission.autopilot)
     except VehicleError:
         raise
