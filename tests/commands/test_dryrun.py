@@ -364,11 +364,10 @@ def test_a_killed_flights_journal_is_never_flown_over(tmp_path: Path) -> None:
 @pytest.mark.timeout(120)
 def test_a_dose_in_l_ha_is_what_lands_on_the_strips_on_average(tmp_path: Path) -> None:
     """The dose sets the pump's flow (over strips 2R apart at the spray speed, following
-    the planned ground speed); the simulator's true flow over the sprayed strips gives it
-    on average, and within 10 % over most of their length. Where the vehicle lags the
-    plan in a bend (12 % slower for 0.4 s) the flow, which follows the plan, is off by
-    as much: 90 % of the length within 10 % here (measured 0.88-0.90), not yet the 95 %
-    that issue 16 asks (closed-loop flow from the vehicle's own speed would be next)."""
+    the ground speed the controller model predicts); the simulator's true flow over the
+    sprayed strips gives it on average, and within 10 % over 95 % of their length (issue
+    16's figure; measured 0.96-0.98, where a flow for the planned speed gave 0.88-0.90: the
+    vehicle lags the plan in bends, 12 % slower for 0.4 s)."""
     mission = tmp_path / "dose.yaml"
     text = SMALL.read_text().replace(
         "spray: {flow_l_min: 1.6}", "spray: {rate_l_ha: 20, flow_mode: speed, max_flow_l_min: 5}"
@@ -379,7 +378,7 @@ def test_a_dose_in_l_ha_is_what_lands_on_the_strips_on_average(tmp_path: Path) -
     assert main(["dry-run", str(mission), "--out", str(out), "--speedup", "8", "--no-plot"]) == 0
     applied = json.loads((out / "asflown.json").read_text())["application_rate"]
     assert applied["dose_l_ha"] == 20.0
-    assert applied["share_within_10_percent"] >= 0.85
+    assert applied["share_within_10_percent"] >= 0.95
     assert applied["mean_l_ha"] == pytest.approx(20.0, rel=0.03)
     planned = json.loads((out / "report.json").read_text())["application_rate"]
     assert planned["share_within_10_percent"] >= 0.95

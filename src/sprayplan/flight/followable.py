@@ -8,8 +8,10 @@ true track for the autopilot flown; where it (with the estimate's error on top) 
 :data:`AROUND_S` of those moments are stretched (by the square root of the excess, times
 :data:`SLOWDOWN`: the error grows about as the accelerations, the square of the speed) and
 the trajectory is planned again, for at most :data:`ROUNDS` rounds. Slower rather than
-hope: the report states the prediction that remains. Mission flights are flown by the
-autopilot's own navigation and are left as they are.
+hope: the report states the prediction that remains. A speed-following flow is then
+commanded for the speed the model predicts (the vehicle is slower than the plan for a
+moment in bends; a flow for the plan's speed over-doses there). Mission flights are flown
+by the autopilot's own navigation and are left as they are.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import numpy as np
 from sprayplan.flight.follow_model import (
     CONTROLLERS,
     NOISE_MAX_SIGMAS,
+    predict_track,
     predicted_errors,
     with_noise,
 )
@@ -85,4 +88,8 @@ def followable_path(
         schedule = build_schedule(spec, path)
         times, dist = predicted_errors(schedule, model)
     worst, p95 = with_noise(dist, model)
+    if spec.spray.flow_mode == "speed":  # the flow for the speed the vehicle will fly
+        t, ne = predict_track(schedule, model)
+        speed = np.hypot(*np.gradient(ne, t, axis=0).T)
+        schedule = build_schedule(spec, path, (t, speed))
     return path, schedule, Prediction(autopilot, worst, p95, int((slow > 1).sum()), rounds)

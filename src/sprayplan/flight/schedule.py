@@ -8,11 +8,12 @@ local NED frame about the origin (north = local y, east = local x, down = -altit
 they reproduce the trajectory exactly at their times.
 
 **Spray.** The nozzle must spray over SPRAY pieces and nowhere else. Liquid reaches the
-ground ``latency_s`` after a command, so every change is commanded that much earlier.
-With ``flow_mode: speed`` the commanded fraction follows ground speed (a fraction of the
-spray speed, capped at 1, for the speed half-way through each hold), so the application
-rate (L/ha = flow / (speed x 2R)) stays steady through slow-downs; updates are issued only
-on a change of at least :data:`FLOW_STEP` of the fraction and at most
+ground ``latency_s`` after a command, so every change is commanded that much earlier. With
+``flow_mode: speed`` the commanded fraction follows ground speed (a fraction of the spray
+speed, capped at 1, for the speed half-way through each hold: offboard, the speed the
+controller model predicts the vehicle flies, which lags the plan's in bends), so the
+application rate (L/ha = flow / (speed x 2R)) stays steady through slow-downs; updates are
+issued only on a change of at least :data:`FLOW_STEP` of the fraction and at most
 :data:`FLOW_UPDATE_HZ` times a second.
 """
 
@@ -124,7 +125,17 @@ def spray_intervals(path: FlightPath) -> FloatArray:
     return np.asarray(out, dtype=np.float64).reshape(-1, 2)
 
 
-def build_schedule(spec: MissionSpec, path: FlightPath) -> FlightSchedule:
+#: A ground-speed history: (times in schedule seconds, speeds in m/s).
+SpeedHistory = tuple[FloatArray, FloatArray]
+
+
+def build_schedule(
+    spec: MissionSpec, path: FlightPath, vehicle_speed: SpeedHistory | None = None
+) -> FlightSchedule:
+    """The setpoints and spray commands of ``path``; with ``vehicle_speed`` (the speed the
+    controller model predicts the vehicle flies, offboard) a speed-following flow is
+    commanded for that speed rather than the planned one, where the vehicle lags the plan
+    in a bend."""
     v = spec.vehicle
     alt = v.spray_altitude_m
     t_to = _takeoff(alt, v.max_speed_m_s, v.max_accel_m_s2)
@@ -154,7 +165,7 @@ def build_schedule(spec: MissionSpec, path: FlightPath) -> FlightSchedule:
     intervals = spray_intervals(path) + t_to
     yaw = _yaw_deg(t, pos, vel, intervals, v.max_yaw_rate_deg_s)
     lead = spec.spray.latency_s
-    commands, fraction = _spray_commands(spec, path, t, intervals, lead, t_to)
+    commands, fraction = _spray_commands(spec, path, t, intervals, lead, t_to, vehicle_speed)
     return FlightSchedule(t, pos, vel, acc, yaw, fraction, commands, t_to, intervals)
 
 
@@ -216,8 +227,10 @@ def _spray_commands(
     intervals: FloatArray,
     lead_s: float,
     t_to: float,
+    vehicle_speed: SpeedHistory | None = None,
 ) -> tuple[tuple[SprayCommand, ...], FloatArray]:
-    """Commands (early by the latency) and the commanded fraction at every setpoint time."""
+    """Commands (early by the latency) and the commanded fraction at every setpoint time;
+    a speed-following flow follows ``vehicle_speed`` when given, else the plan's."""
     commands: list[SprayCommand] = []
     speed_mode = spec.spray.flow_mode == "speed"
     for on, off in intervals:
@@ -228,8 +241,11 @@ def _spray_commands(
             last = -1.0
             for when in np.arange(on, off, step):
                 # the speed half-way through the hold: the flow is right on average over it
-                mid = min(when + 0.5 * step, off) - t_to
-                speed = float(np.hypot(*path.trajectory.evaluate(mid, 1)))
+                mid = min(when + 0.5 * step, off)
+                if vehicle_speed is not None:
+                    speed = float(np.interp(mid, *vehicle_speed))
+                else:
+                    speed = float(np.hypot(*path.trajectory.evaluate(mid - t_to, 1)))
                 frac = min(1.0, max(MIN_FLOW_FRACTION, speed / spec.vehicle.spray_speed_m_s))
                 if abs(frac - last) >= FLOW_STEP * frac:
                     commands.append(SprayCommand(when - lead_s, round(frac, 3)))
