@@ -40,6 +40,7 @@ from shapely.geometry import Polygon
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "src"))
 
+from sprayplan.flight.footprint_report import liquid_l  # noqa: E402
 from sprayplan.flight.geofence import plan_fence  # noqa: E402
 from sprayplan.mission import MissionSpec, load_mission  # noqa: E402
 from sprayplan.mission.model import Area  # noqa: E402
@@ -207,6 +208,10 @@ def scene(seed: int, size_m: float, field_vertices: int, clusters: int, points: 
         no_spray_zones=(),
         infected_points_m=pts[keep],
         home_m=(float(centre[0]), float(centre[1])),
+        # one flight whatever it takes (the sortie benchmark sets a tank and a battery)
+        vehicle=dataclasses.replace(
+            template.vehicle, tank_l=None, battery_wh=None, hover_power_w=None
+        ),
         warnings=(),
     )
 
@@ -273,6 +278,31 @@ def bench_fence_100ha(runs: int) -> Record:
         ratio=med / base,
         note=f"{len(plan.route.legs)} legs, {len(fence.zones)} zones, {fence.vertices} points; "
         "target within 20 % of the planning",
+    )
+
+
+def bench_sorties(runs: int) -> Record:
+    """A field of several tanks planned as sorties, against planning it as one flight (the
+    same field, trajectory and checks included, in the same run)."""
+    one = scene(1, 300.0, 50, 20, 2000)
+    single = plan_mission(one)
+    liquid = liquid_l(single.spec, single.schedule)
+    assert liquid is not None
+    tanks = dataclasses.replace(
+        one, vehicle=dataclasses.replace(one.vehicle, tank_l=round(liquid / 4.5, 2))
+    )
+    base = statistics.median(timed(lambda: plan_mission(one), runs))
+    t = timed(lambda: plan_mission(tanks), runs)
+    med = statistics.median(t)
+    sorties = plan_mission(tanks).sorties
+    return measured(
+        "plan_sorties_300m_field_4_5_tanks",
+        t,
+        target_s=1.5 * base,
+        met=med <= 1.5 * base,
+        baseline="planning the same field as one flight",
+        ratio=med / base,
+        note=f"{len(sorties)} sorties of at most {tanks.vehicle.tank_l} L; target 1.5x",
     )
 
 
@@ -646,6 +676,7 @@ BENCHMARKS: dict[str, Callable[[int], Record]] = {
     "plan_50_vertex_field_6_obstacles_20_clusters": bench_plan_50_vertices,
     "plan_100ha_100k_points": bench_plan_100ha,
     "fence_100ha_100k_points": bench_fence_100ha,
+    "plan_sorties_300m_field_4_5_tanks": bench_sorties,
     "trajectory_unconstrained_1000_pieces": bench_unconstrained_1000,
     "trajectory_lawnmower_1000_pieces": bench_lawnmower_1000,
     "trajectory_lawnmower_10000_pieces": bench_lawnmower_10000,

@@ -25,14 +25,12 @@ from dataclasses import dataclass
 from typing import Literal
 
 from sprayplan.errors import PlanningError
-from sprayplan.flight.energy import energy_use
 from sprayplan.flight.followable import Prediction, followable_path
 from sprayplan.flight.footprint_report import (
     FootprintFigures,
     away_from_home_s,
     check_footprint,
     footprint_figures,
-    liquid_l,
 )
 from sprayplan.flight.geofence import Geofence, plan_fence
 from sprayplan.flight.mavlink_items import MissionPlan, mission_items
@@ -40,6 +38,7 @@ from sprayplan.flight.mission_flight import MissionPrediction, predict_mission
 from sprayplan.flight.path import FlightPath, check_flight_path
 from sprayplan.flight.resume import LogProgress, first_unfinished, resume_from
 from sprayplan.flight.schedule import FlightSchedule, spray_intervals
+from sprayplan.flight.sorties import Sortie, needs_sorties, plan_sorties
 from sprayplan.mission.model import MissionSpec
 from sprayplan.planning.coverage import CoveragePlan, PlanChecks, check_plan, plan_coverage
 
@@ -75,6 +74,9 @@ class Plan:
     mission_flight: MissionPrediction | None = None
     #: what the autopilot keeps the vehicle in (None with ``flight.fence_action: off``)
     fence: Geofence | None = None
+    #: the flights from home and back a field larger than one tank or battery needs
+    #: (:mod:`sprayplan.flight.sorties`); empty: one flight
+    sorties: tuple[Sortie, ...] = ()
 
     @property
     def planned_flight_time_s(self) -> float:
@@ -154,8 +156,7 @@ def plan_mission(
         away_from_home_s(path.trajectory, coverage.route),
     )
     check_footprint(figures)
-    _check_tank(spec, schedule)
-    _check_energy(spec, schedule)
+    sorties = plan_sorties(coverage, schedule) if needs_sorties(spec, schedule) else ()
     mission, problem = _mission_items(coverage)
     return Plan(
         spec,
@@ -169,36 +170,7 @@ def plan_mission(
         prediction,
         mission_flight=_mission_flight(spec, mission),
         fence=plan_fence(spec, coverage.route.legs),
-    )
-
-
-def _check_tank(spec: MissionSpec, schedule: FlightSchedule) -> None:
-    """A plan that sprays more than the tank holds would run dry mid-strip: refused."""
-    liquid, tank = liquid_l(spec, schedule), spec.vehicle.tank_l
-    if liquid is None or tank is None:
-        return
-    if liquid > tank:
-        raise PlanningError(
-            f"the plan sprays {liquid:.1f} L and the tank holds {tank:g} L "
-            f"(vehicle.tank_l); lower the dose, or split the field into missions that "
-            f"need at most {tank:g} L each",
-            stage="liquid",
-        )
-
-
-def _check_energy(spec: MissionSpec, schedule: FlightSchedule) -> None:
-    """A plan that needs more than the battery gives above its reserve would land short of
-    it, or not land at all: refused."""
-    use = energy_use(spec, schedule)
-    if use is None or use.fits:
-        return
-    v = spec.vehicle
-    raise PlanningError(
-        f"the flight needs {use.energy_wh:.0f} Wh and the battery gives {use.usable_wh:.0f} Wh "
-        f"above its {v.reserve_percent:g} % reserve (vehicle.battery_wh {v.battery_wh:g}, "
-        f"hover_power_w {v.hover_power_w:g}); use a larger battery, or split the field into "
-        f"missions of at most {100 * use.usable_wh / use.energy_wh:.0f} % of this one",
-        stage="energy",
+        sorties=sorties,
     )
 
 

@@ -130,19 +130,29 @@ def test_planning_error_is_one_line_and_exit_1(
     assert not (tmp_path / "out" / "plan.json").exists()
 
 
-def test_a_plan_that_sprays_more_than_the_tank_holds_is_refused_with_both_figures(
+def test_a_field_larger_than_the_tank_is_planned_as_sorties_and_not_flown_yet(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    """The demo sprays 3.4 L: with a 2 L tank it is two sorties, each within the tank
+    (report.json, plan.json, the summary); ``dry-run`` refuses it in one line, since
+    sortie flights are not flown yet. A tank smaller than one strip needs is refused."""
     demo = (MISSIONS / "demo.yaml").read_text()
     assert "  tank_l: 10.0\n" in demo
     small = tmp_path / "small-tank.yaml"
     small.write_text(demo.replace("  tank_l: 10.0\n", "  tank_l: 2\n"))
-    assert main(["plan", str(small), "--out", str(tmp_path / "small")]) == 1
+    assert main(["plan", str(small), "--out", str(tmp_path / "small"), "--no-plot"]) == 0
+    assert "sortie 2" in capsys.readouterr().out
+    report = json.loads((tmp_path / "small" / "report.json").read_text())
+    sorties = report["sorties"]
+    assert len(sorties) == 2 and all(s["liquid_l"] <= 2.0 for s in sorties)
+    assert sum(s["liquid_l"] for s in sorties) == pytest.approx(report["liquid_l"], rel=0.01)
+    plan = json.loads((tmp_path / "small" / "plan.json").read_text())
+    assert [s["spray_legs"] for s in plan["sorties"]] == [s["spray_legs"] for s in sorties]
+    assert main(["dry-run", str(small), "--out", str(tmp_path / "fly"), "--no-plot"]) == 1
     (line,) = capsys.readouterr().err.strip().splitlines()
-    sprays = float(line.split("the plan sprays ")[1].split(" L")[0])
-    assert sprays > 2.0 and "the tank holds 2 L (vehicle.tank_l)" in line
-    big = tmp_path / "big-tank.yaml"
-    big.write_text(demo.replace("  tank_l: 10.0\n", f"  tank_l: {sprays + 0.2:.1f}\n"))
-    assert main(["plan", str(big), "--out", str(tmp_path / "big"), "--no-plot"]) == 0
-    report = json.loads((tmp_path / "big" / "report.json").read_text())
-    assert report["liquid_l"] == pytest.approx(sprays, abs=0.05)
+    assert "this field needs 2 sorties" in line and "does not fly sorties yet" in line
+    tiny = tmp_path / "tiny-tank.yaml"
+    tiny.write_text(demo.replace("  tank_l: 10.0\n", "  tank_l: 0.05\n"))
+    assert main(["plan", str(tiny), "--out", str(tmp_path / "tiny")]) == 1
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert "alone needs more than a sortie can give" in line and "tank holds 0.05 L" in line

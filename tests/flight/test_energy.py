@@ -61,13 +61,15 @@ def test_the_liquids_weight_costs_while_it_is_on_board_and_falls_as_it_is_spraye
     assert on_board[0] == pytest.approx(0.212, abs=0.01) and on_board[-1] == 0.0
 
 
-def test_a_plan_the_battery_cannot_fly_above_its_reserve_is_refused_with_both_figures() -> None:
-    spec = with_battery(SMALL, battery_wh=12.0, hover_power_w=600.0)  # needs about 12 Wh
+def test_a_battery_too_small_for_any_sortie_is_refused_with_both_figures() -> None:
+    """The flight takes about 12 Wh: a 12 Wh battery splits it into sorties
+    (:mod:`tests.flight.test_sorties`); one of 2 Wh cannot fly a single strip and back."""
+    assert plan_mission(with_battery(SMALL, battery_wh=12.0, hover_power_w=600.0)).sorties
     with pytest.raises(PlanningError) as caught:
-        plan_mission(spec)
+        plan_mission(with_battery(SMALL, battery_wh=2.0, hover_power_w=600.0))
     text = str(caught.value)
-    assert caught.value.stage == "energy"
-    assert "Wh" in text and "20 % reserve" in text and "vehicle.battery_wh 12" in text
+    assert caught.value.stage == "sorties"
+    assert "spray leg 1 alone" in text and "the battery gives 1.6 Wh above its 20 % reserve" in text
 
 
 def test_a_take_off_on_a_battery_short_of_the_flight_and_its_reserve_is_refused(

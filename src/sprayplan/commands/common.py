@@ -16,7 +16,7 @@ from typing import TypeVar
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-from sprayplan.errors import MissionError
+from sprayplan.errors import MissionError, PlanningError
 from sprayplan.mission import MissionSpec, load_mission
 from sprayplan.output.plan_folder import WrittenPlan, plan_sha256, read_plan_source, write_plan
 from sprayplan.pipeline import STAGES, Autopilot, FlightMode, Plan, plan_mission, resume_plan
@@ -158,7 +158,17 @@ def add_resume_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def to_fly(prepared: Prepared, resume: Path | None) -> Plan:
-    """The plan to fly: the whole plan, or the one that continues the flight in ``resume``."""
+    """The plan to fly: the whole plan, or the one that continues the flight in ``resume``.
+    A plan of several sorties is not flown yet: one line says so and what to do."""
+    sorties = prepared.plan.sorties
+    if sorties:
+        spec = prepared.plan.spec
+        raise PlanningError(
+            f"this field needs {len(sorties)} sorties (one tank of {spec.vehicle.tank_l} L or "
+            "one battery does not fly it); sprayplan plans them (see report.json sorties) but "
+            "does not fly sorties yet: split the field into missions that fit one sortie",
+            stage="sorties",
+        )
     if resume is None:
         return prepared.plan
     return resume_plan(prepared.plan, read_progress(resume), prepared.written.sha256)

@@ -99,8 +99,27 @@ def summary_table(report: dict[str, Any], out: Path) -> Table:
             else f"{fence['zones']} zones, {fence['points']} points; {fence['action']} on a breach",
         ),
     )
+    sorties = report.get("sorties") or []
+    at = len(rows) - 2
+    if sorties:
+        rows.insert(at, ("sorties", f"{len(sorties)}, from home and back (refill between)"))
+    for k, s in enumerate(sorties):
+        battery = (
+            f", lands with {s['battery_left_percent']:.0f} %"
+            if s["battery_left_percent"] is not None
+            else ""
+        )
+        liquid = f"{s['liquid_l']:.1f} L, " if s["liquid_l"] is not None else ""
+        first, last = s["spray_legs"]
+        rows.insert(
+            at + 1 + k,
+            (
+                f"  sortie {s['sortie']}",
+                f"legs {first}-{last}: {liquid}{s['flight_time_s']:.0f} s{battery}",
+            ),
+        )
     energy = report.get("energy")
-    if energy is not None:
+    if energy is not None and not sorties:
         rows.insert(
             -2,
             (

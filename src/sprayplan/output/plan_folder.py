@@ -42,7 +42,9 @@ class WrittenPlan:
 
 def plan_json_bytes(plan: Plan) -> bytes:
     """plan.json exactly as written (byte-stable for the same plan)."""
-    return json_bytes(plan_document(plan.coverage, plan.path, plan.schedule, plan.fence))
+    return json_bytes(
+        plan_document(plan.coverage, plan.path, plan.schedule, plan.fence, plan.sorties)
+    )
 
 
 def plan_sha256(plan: Plan) -> str:

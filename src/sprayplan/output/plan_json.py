@@ -19,8 +19,10 @@ from shapely.geometry.base import BaseGeometry
 from sprayplan.flight.geofence import Geofence
 from sprayplan.flight.path import FlightPath
 from sprayplan.flight.schedule import CSV_HEADER, FlightSchedule
+from sprayplan.flight.sorties import Sortie
 from sprayplan.geometry.corridor import corridor_reach_m
 from sprayplan.planning.coverage import CoveragePlan
+from sprayplan.planning.route import Route
 from sprayplan.rounding import num, xy
 from sprayplan.version import __version__
 
@@ -74,11 +76,44 @@ def setpoints_document(schedule: FlightSchedule, rate_hz: float) -> dict[str, An
     }
 
 
+def legs_document(route: Route) -> list[dict[str, Any]]:
+    """The legs of a route, in flying order."""
+    return [
+        {
+            "index": k,
+            "kind": leg.kind,
+            "piece": leg.piece,
+            "strip": leg.strip,
+            "start_m": xy([leg.start_m])[0],
+            "end_m": xy([leg.end_m])[0],
+            "length_m": num(leg.length_m),
+            "corridor_m": xy(leg.corridor_m),
+            **({"join": True} if leg.join else {}),  # home to open ground, and back
+        }
+        for k, leg in enumerate(route.legs)
+    ]
+
+
+def sorties_document(sorties: tuple[Sortie, ...]) -> list[dict[str, Any]]:
+    """Each sortie: the plan's spray legs it flies, its liquid and time, its own legs."""
+    return [
+        {
+            "sortie": s.index,
+            "spray_legs": [s.first_leg, s.last_leg],
+            "liquid_l": num(s.liquid_l) if s.liquid_l is not None else None,
+            "flight_time_s": num(s.schedule.duration_s),
+            "legs": legs_document(s.coverage.route),
+        }
+        for s in sorties
+    ]
+
+
 def plan_document(
     plan: CoveragePlan,
     path: FlightPath | None = None,
     schedule: FlightSchedule | None = None,
     fence: Geofence | None = None,
+    sorties: tuple[Sortie, ...] = (),
 ) -> dict[str, Any]:
     spec = plan.spec
     v = spec.vehicle
@@ -131,20 +166,7 @@ def plan_document(
             for p in plan.pieces
         ],
         "piece_order": [r.piece for r in plan.route.pieces],
-        "legs": [
-            {
-                "index": k,
-                "kind": leg.kind,
-                "piece": leg.piece,
-                "strip": leg.strip,
-                "start_m": xy([leg.start_m])[0],
-                "end_m": xy([leg.end_m])[0],
-                "length_m": num(leg.length_m),
-                "corridor_m": xy(leg.corridor_m),
-                **({"join": True} if leg.join else {}),  # home to open ground, and back
-            }
-            for k, leg in enumerate(plan.route.legs)
-        ],
+        "legs": legs_document(plan.route),
         "unsprayable": [
             {
                 "reason": u.reason,
@@ -164,6 +186,7 @@ def plan_document(
             }
             for z in (fence.zones if fence is not None else ())
         ],
+        "sorties": sorties_document(sorties),
         "trajectory": trajectory_document(path) if path is not None else None,
         "setpoints": (
             setpoints_document(schedule, plan.spec.planning.setpoint_rate_hz)

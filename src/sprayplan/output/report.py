@@ -161,6 +161,18 @@ def plan_report(plan: Plan) -> dict[str, Any]:
     flight["mission_flight"] = mission_flight(plan)
     flight["geofence"] = geofence_summary(plan)
     flight["energy"] = energy_summary(plan)
+    flight["sorties"] = [
+        {
+            "sortie": s.index,
+            "spray_legs": [s.first_leg, s.last_leg],
+            "liquid_l": s.liquid_l,
+            "flight_time_s": s.schedule.duration_s,
+            "energy_wh": s.energy.energy_wh if s.energy is not None else None,
+            "battery_left_percent": s.energy.left_percent if s.energy is not None else None,
+            "spray_length_m": s.coverage.route.length_m("SPRAY"),
+        }
+        for s in plan.sorties
+    ]
     return report_document(plan.coverage, plan.checks, plan.path, flight)
 
 

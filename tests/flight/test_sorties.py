@@ -1,0 +1,114 @@
+"""Sorties: a field larger than one tank or one battery split at strip ends into flights
+from home and back, each its own checked trajectory, together spraying what the single
+flight would."""
+
+from __future__ import annotations
+
+import dataclasses
+from functools import cache
+
+import numpy as np
+import pytest
+import shapely
+
+from sprayplan.errors import PlanningError
+from sprayplan.flight.footprint_report import liquid_l, track_footprint, track_pieces
+from sprayplan.flight.schedule import spray_intervals
+from sprayplan.mission import MissionSpec, load_mission
+from sprayplan.pipeline import Plan, plan_mission
+from tests.conftest import MISSIONS
+
+DEMO = load_mission(MISSIONS / "demo.yaml")
+
+
+def with_vehicle(**vehicle: float) -> MissionSpec:
+    return dataclasses.replace(DEMO, vehicle=dataclasses.replace(DEMO.vehicle, **vehicle))
+
+
+@cache
+def single() -> Plan:
+    return plan_mission(DEMO)
+
+
+@cache
+def by_tank() -> Plan:
+    liquid = liquid_l(single().spec, single().schedule)
+    assert liquid is not None
+    return plan_mission(with_vehicle(tank_l=round(liquid / 2.6, 2)))  # 2.6 tanks
+
+
+def test_a_field_of_2_6_tanks_is_three_sorties_each_within_its_tank() -> None:
+    plan = by_tank()
+    tank = plan.spec.vehicle.tank_l
+    assert tank is not None and len(plan.sorties) == 3
+    assert all(s.liquid_l is not None and s.liquid_l <= tank for s in plan.sorties)
+    # every spray leg once, in order
+    legs = [k for s in plan.sorties for k in range(s.first_leg, s.last_leg + 1)]
+    assert legs == list(range(1, len(single().schedule.spray_intervals_s) + 1))
+    # each from home and back
+    home = np.asarray(plan.spec.home_m)
+    for s in plan.sorties:
+        ends = s.path.trajectory.evaluate(np.array([0.0, s.path.trajectory.duration_s]))
+        assert np.allclose(ends, home, atol=1e-6)
+
+
+def test_the_sorties_together_spray_what_the_single_flight_does() -> None:
+    plan, one = by_tank(), single()
+    liquid = liquid_l(one.spec, one.schedule)
+    assert liquid is not None
+    assert sum(s.liquid_l or 0.0 for s in plan.sorties) == pytest.approx(liquid, rel=0.01)
+    sprayed_m = sum(s.coverage.route.length_m("SPRAY") for s in plan.sorties)
+    assert sprayed_m == pytest.approx(one.coverage.route.length_m("SPRAY"), rel=1e-9)
+    # the union of their footprints covers the target as the single flight's does
+    spec = plan.spec
+    r = spec.vehicle.spray_radius_m - spec.vehicle.tracking_tolerance_m
+    lines = [
+        line
+        for s in plan.sorties
+        for line in track_pieces(
+            s.path.trajectory, spray_intervals(s.path), spec.vehicle.max_speed_m_s
+        )
+    ]
+    covered = track_footprint(lines, r)
+    target = plan.coverage.sprayable
+    assert shapely.difference(target, covered).area <= 1e-6 * target.area
+    # and nothing twice: where the footprints of different sorties overlap, the single
+    # flight's strips overlap just as much (neighbouring strips always do a little); the
+    # cut adds less than 1 % of the sprayed area
+    vmax = spec.vehicle.max_speed_m_s
+    parts = [
+        track_footprint(track_pieces(s.path.trajectory, spray_intervals(s.path), vmax), r)
+        for s in plan.sorties
+    ]
+    runs = spray_intervals(one.path)
+    same_groups = [
+        track_footprint(
+            track_pieces(one.path.trajectory, runs[s.first_leg - 1 : s.last_leg], vmax), r
+        )
+        for s in plan.sorties
+    ]
+
+    def overlap(groups: list[shapely.Geometry]) -> float:
+        return float(sum(g.area for g in groups) - shapely.union_all(groups).area)
+
+    assert overlap(parts) - overlap(same_groups) <= 0.01 * covered.area
+
+
+def test_a_battery_short_of_the_whole_field_splits_it_above_its_reserve() -> None:
+    plan = plan_mission(with_vehicle(battery_wh=260.0))  # the single flight takes 308 Wh
+    assert len(plan.sorties) >= 2
+    for s in plan.sorties:
+        assert s.energy is not None and s.energy.fits
+        assert s.energy.left_percent >= plan.spec.vehicle.reserve_percent
+
+
+def test_a_strip_longer_than_a_tank_is_refused_naming_it() -> None:
+    with pytest.raises(PlanningError) as caught:
+        plan_mission(with_vehicle(tank_l=0.05))
+    assert caught.value.stage == "sorties"
+    assert "spray leg 1 alone needs more than a sortie can give" in str(caught.value)
+    assert "the tank holds 0.05 L" in str(caught.value)
+
+
+def test_one_tank_one_battery_is_one_flight() -> None:
+    assert single().sorties == ()
