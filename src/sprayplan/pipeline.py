@@ -169,8 +169,28 @@ def plan_mission(
         problem,
         prediction,
         mission_flight=_mission_flight(spec, mission),
-        fence=plan_fence(spec, coverage.route.legs),
+        # one fence for every sortie: it is kept on the vehicle between them
+        fence=plan_fence(
+            spec, [*coverage.route.legs, *(leg for s in sorties for leg in s.coverage.route.legs)]
+        ),
         sorties=sorties,
+    )
+
+
+def sortie_plan(plan: Plan, sortie: Sortie) -> Plan:
+    """One sortie of ``plan`` as a plan to fly (its own route, trajectory, schedule and
+    mission items; the plan's fence, which covers every sortie)."""
+    mission, problem = _mission_items(sortie.coverage)
+    return dataclasses.replace(
+        plan,
+        coverage=sortie.coverage,
+        path=sortie.path,
+        schedule=sortie.schedule,
+        mission=mission,
+        mission_problem=problem,
+        first_leg=sortie.first_leg,
+        mission_flight=_mission_flight(plan.spec, mission),
+        sorties=(),
     )
 
 

@@ -396,3 +396,36 @@ def test_a_tank_that_runs_dry_mid_flight_is_a_shortfall_of_the_dry_run(tmp_path:
     assert any("coverage" in s for s in result["shortfalls"])
     events = json.loads((out / "flight" / "events.json").read_text())
     assert any(e.get("text") == "Sprayer: tank empty" for e in events)
+
+
+@pytest.mark.timeout(180)
+def test_a_field_of_two_tanks_and_more_is_dry_run_as_three_sorties_with_refills(
+    tmp_path: Path,
+) -> None:
+    """The small mission sprays 0.212 L: with a tank of 0.103 L it is flown as 3 sorties
+    (split at strip ends: strips 1-3, 4, 5), the simulator refilled and given a charged
+    battery between them; scored from its truth over the whole mission, each landing
+    above the battery's reserve."""
+    mission = tmp_path / "tanks.yaml"
+    text = SMALL.read_text().replace(
+        "vehicle: {spray_radius_m: 3.0}",
+        "vehicle: {spray_radius_m: 3.0, tank_l: 0.103, battery_wh: 30, hover_power_w: 600}",
+    )
+    assert "tank_l" in text
+    mission.write_text(text)
+    out = tmp_path / "run"
+    args = ["dry-run", str(mission), "--out", str(out), "--speedup", "8", "--no-plot"]
+    assert main(args) == 0
+    result = json.loads((out / "asflown.json").read_text())
+    assert result["asflown_coverage_ratio"] >= 0.995 and result["shortfalls"] == []
+    assert result["spray_on_over_transit_s"] <= MAX_SPRAY_OFF_TARGET_S
+    landed = [s["battery_left_percent"] for s in result["sorties"]]
+    assert len(landed) == 3 and min(landed) >= 20.0
+    report = json.loads((out / "report.json").read_text())
+    assert [s["spray_legs"] for s in report["sorties"]] == [[1, 3], [4, 4], [5, 5]]
+    for k, folder in enumerate(["flight", "flight-2", "flight-3"]):
+        events = json.loads((out / folder / "events.json").read_text())
+        kinds = [e["event"] for e in events]
+        assert "disarmed" in kinds or "stream_done" in kinds, folder
+        plan_event = next(e for e in events if e["event"] == "plan")
+        assert plan_event["first_leg"] == report["sorties"][k]["spray_legs"][0]

@@ -157,16 +157,19 @@ def add_resume_argument(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def to_fly(prepared: Prepared, resume: Path | None) -> Plan:
+def to_fly(prepared: Prepared, resume: Path | None, flies_sorties: bool = False) -> Plan:
     """The plan to fly: the whole plan, or the one that continues the flight in ``resume``.
-    A plan of several sorties is not flown yet: one line says so and what to do."""
+    A plan of several sorties is flown only by a caller that ``flies_sorties`` (the dry
+    run), and not resumed yet: one line says so and what to do."""
     sorties = prepared.plan.sorties
-    if sorties:
+    if sorties and (not flies_sorties or resume is not None):
         spec = prepared.plan.spec
+        what = "resume sorties" if flies_sorties else "fly sorties on a vehicle"
         raise PlanningError(
             f"this field needs {len(sorties)} sorties (one tank of {spec.vehicle.tank_l} L or "
-            "one battery does not fly it); sprayplan plans them (see report.json sorties) but "
-            "does not fly sorties yet: split the field into missions that fit one sortie",
+            f"one battery does not fly it); sprayplan plans them (see report.json sorties) "
+            f"and dry-runs them, but does not {what} yet: split the field into missions "
+            "that fit one sortie",
             stage="sorties",
         )
     if resume is None:

@@ -9,6 +9,12 @@ on, overspray, no-spray intrusion, cross-track error, flight time against the pl
 resumed run writes ``truth-N.csv`` and ``asflown-N.json`` beside its ``flight-N`` log,
 keeping the interrupted run's). The simulator is stopped and the files are written on
 every exit path, Ctrl-C included.
+
+A plan of several sorties (:mod:`sprayplan.flight.sorties`) is flown sortie by sortie
+against the same simulator, each with its own log (``flight``, ``flight-2``, ...): between
+two, the operator's turnaround is the simulator's (its tank filled, a charged battery in),
+and the status says what to load. The score is the whole mission's, from the truth of all
+of them, with the battery each sortie landed with.
 """
 
 from __future__ import annotations
@@ -36,7 +42,7 @@ from sprayplan.commands.sim import parse_faults
 from sprayplan.errors import VehicleError
 from sprayplan.files import write_bytes_atomic, write_json_atomic
 from sprayplan.flight.asflown import score, shortfalls, truth_in_mission_frame
-from sprayplan.pipeline import Plan
+from sprayplan.pipeline import Plan, sortie_plan
 from sprayplan.rounding import clean
 from sprayplan.vehicle.log import FlightLog, log_folder
 from sprayplan.vehicle.mavsdk_link import connected
@@ -91,34 +97,50 @@ def run(args: argparse.Namespace) -> int:
     console = Console(stderr=True)
     faults = parse_faults(args.faults)
     ready = prepare(args.mission, out, autopilot=args.flavor, mode=args.mode, plot=not args.no_plot)
-    plan = to_fly(ready, args.resume)
+    plan = to_fly(ready, args.resume, flies_sorties=True)
+    flights = [sortie_plan(plan, s) for s in plan.sorties] or [plan]
     spec = plan.spec
     flavor = spec.flight.autopilot
     port = free_udp_port()
     sim = SimAutopilot(
         config_for(spec, flavor, faults, args.speedup), udp_link(f"udpout:127.0.0.1:{port}")
     )
+    planned_s = sum(f.planned_flight_time_s for f in flights)
     console.print(
         f"dry run: {spec.name} on the simulated {flavor} autopilot at {args.speedup:g}x "
-        f"(planned flight {plan.planned_flight_time_s:.0f} s"
+        f"(planned flight {planned_s:.0f} s"
+        + (f" in {len(flights)} sorties" if plan.sorties else "")
         + (f", from spray leg {plan.first_leg})" if plan.first_leg > 1 else ")"),
         highlight=False,
     )
-    folder = log_folder(out)
     # a resumed run keeps the interrupted run's score: flight-2 writes truth-2.csv and
     # asflown-2.json (a fresh run replaces them, as the quick start expects)
-    suffix = folder.name.removeprefix("flight") if args.resume is not None else ""
+    suffix = log_folder(out).name.removeprefix("flight") if args.resume is not None else ""
+    landed: list[float] = []  # the battery (%) each sortie landed with
     try:
-        with saying_where("flight log", folder), running(sim, args.speedup):
-            flight = fly_against(sim, port, plan, folder, args.speedup, ready.written.sha256)
-            asyncio.run(stoppable(flight))
+        with running(sim, args.speedup):
+            for k, flight_plan in enumerate(flights):
+                if k:
+                    console.print(
+                        f"sortie {k} of {len(flights)} done: refill "
+                        f"{plan.sorties[k].liquid_l or 0:.1f} L for sortie {k + 1} and swap "
+                        "the battery (the simulator does both)",
+                        highlight=False,
+                    )
+                    sim.refill()
+                folder = log_folder(out)
+                sha = ready.written.sha256
+                with saying_where("flight log", folder):
+                    flight = fly_against(sim, port, flight_plan, folder, args.speedup, sha)
+                    asyncio.run(stoppable(flight))
+                landed.append(100.0 * sim.battery)
     except VehicleError:
         with contextlib.suppress(Exception):  # never in the way of the abort's own message
-            _score(plan, sim, out, suffix)  # what the aborted flight did
+            _score(plan, flights, sim, out, suffix, landed)  # what the aborted flight did
         raise
     finally:
         sim.write_truth(out / f"truth{suffix}.csv")
-    truth, result, short = _score(plan, sim, out, suffix)
+    truth, result, short = _score(plan, flights, sim, out, suffix, landed)
     if not args.no_plot:
         from sprayplan.output.plot import asflown_figure_png
 
@@ -137,12 +159,30 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _score(
-    plan: Plan, sim: SimAutopilot, out: Path, suffix: str
+    plan: Plan,
+    flights: list[Plan],
+    sim: SimAutopilot,
+    out: Path,
+    suffix: str,
+    landed: list[float] | None = None,
 ) -> tuple[FloatArray, dict[str, Any], list[str]]:
-    """The truth in the mission frame, its score and shortfalls (written to asflown.json)."""
+    """The truth in the mission frame, its score and shortfalls (written to asflown.json);
+    for sorties, the battery each landed with (under the reserve is a shortfall)."""
     truth = truth_in_mission_frame(sim.truth_array(), plan.spec.home_m)
-    result = score(plan.coverage, plan.path, plan.schedule, truth, plan.planned_flight_time_s)
+    paths = [f.path for f in flights]
+    planned_s = sum(f.planned_flight_time_s for f in flights)
+    result = score(plan.coverage, paths, plan.schedule, truth, planned_s)
     short = shortfalls(result, whole_target=plan.first_leg == 1)
+    if plan.sorties:
+        reserve = plan.spec.vehicle.reserve_percent
+        result["sorties"] = [
+            {"sortie": k + 1, "battery_left_percent": left} for k, left in enumerate(landed or [])
+        ]
+        short += [
+            f"sortie {k + 1} landed with {left:.0f} % of its battery (reserve {reserve:g} %)"
+            for k, left in enumerate(landed or [])
+            if left < reserve
+        ]
     write_json_atomic(out / f"asflown{suffix}.json", clean({**result, "shortfalls": short}))
     return truth, result, short
 

@@ -11,6 +11,7 @@ and how long the spray was on away from every spray leg.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -82,14 +83,16 @@ def shortfalls(result: dict[str, Any], whole_target: bool = True) -> list[str]:
 
 def score(
     plan: CoveragePlan,
-    path: FlightPath,
+    path: FlightPath | Sequence[FlightPath],
     schedule: FlightSchedule,
     truth: FloatArray,
     planned_flight_time_s: float | None = None,
 ) -> dict[str, Any]:
     """The flight's truth scored against the plan: coverage, overspray, no-spray
     intrusion, cross-track, time (against ``planned_flight_time_s``, by default the
-    schedule's: a mission flight passes its autopilot's predicted time)."""
+    schedule's: a mission flight passes its autopilot's predicted time). Sorties give
+    their paths in flying order: each runs from home back to home, so their track is one
+    polyline."""
     spec = plan.spec
     v = spec.vehicle
     xy = truth[:, [2, 1]]  # east, north = local ENU x, y
@@ -102,9 +105,16 @@ def score(
     intrusion = (
         float(footprint.intersection(shapely.union_all(zones)).area) if zones and lines else 0.0
     )
-    traj = path.trajectory
-    planned = traj.evaluate(
-        np.linspace(0.0, traj.duration_s, max(2, math.ceil(traj.duration_s * 50)))
+    paths = [path] if isinstance(path, FlightPath) else list(path)
+    planned = np.vstack(
+        [
+            p.trajectory.evaluate(
+                np.linspace(
+                    0.0, p.trajectory.duration_s, max(2, math.ceil(p.trajectory.duration_s * 50))
+                )
+            )
+            for p in paths
+        ]
     )
     airborne = truth[:, 3] < -0.5 * v.spray_altitude_m
     cross = float(np.max(distance_to(planned, xy[airborne]))) if airborne.any() else 0.0

@@ -158,6 +158,12 @@ class SimState:
         if value != self.spray_events[-1].value:
             self.spray_events.append(SprayEvent(self.t_s, value))
 
+    def refill(self) -> None:
+        """The operator's turnaround on the ground: the tank filled again, a charged
+        battery in."""
+        self.liquid_l = self.config.tank_l
+        self.battery = 1.0
+
     def drain(self, dt: float) -> None:
         """One step of the tank (the pump's flow) and the battery (the power it feeds, the
         liquid's weight included; only in the air)."""
