@@ -152,7 +152,7 @@ def test_a_field_larger_than_the_tank_is_planned_as_sorties_and_not_flown_on_a_v
     (line,) = capsys.readouterr().err.strip().splitlines()
     assert "this field needs 2 sorties" in line and "not fly sorties on a vehicle yet" in line
     tiny = tmp_path / "tiny-tank.yaml"
-    tiny.write_text(demo.replace("  tank_l: 10.0\n", "  tank_l: 0.05\n"))
+    tiny.write_text(demo.replace("  tank_l: 10.0\n", "  tank_l: 0.005\n"))
     assert main(["plan", str(tiny), "--out", str(tmp_path / "tiny")]) == 1
     (line,) = capsys.readouterr().err.strip().splitlines()
-    assert "alone needs more than a sortie can give" in line and "tank holds 0.05 L" in line
+    assert "alone needs more than a sortie can give" in line and "tank holds 0.005 L" in line

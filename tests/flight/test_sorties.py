@@ -42,9 +42,15 @@ def test_a_field_of_2_6_tanks_is_three_sorties_each_within_its_tank() -> None:
     tank = plan.spec.vehicle.tank_l
     assert tank is not None and len(plan.sorties) == 3
     assert all(s.liquid_l is not None and s.liquid_l <= tank for s in plan.sorties)
-    # every spray leg once, in order
-    legs = [k for s in plan.sorties for k in range(s.first_leg, s.last_leg + 1)]
-    assert legs == list(range(1, len(single().schedule.spray_intervals_s) + 1))
+    # every spray leg, in order; a strip cut where a tank ran out is the last of one
+    # sortie and the first of the next
+    for a, b in zip(plan.sorties, plan.sorties[1:], strict=False):
+        assert b.first_leg in (a.last_leg, a.last_leg + 1)
+    assert plan.sorties[0].first_leg == 1
+    assert plan.sorties[-1].last_leg == len(single().schedule.spray_intervals_s)
+    assert any(
+        b.first_leg == a.last_leg for a, b in zip(plan.sorties, plan.sorties[1:], strict=False)
+    )
     # each from home and back
     home = np.asarray(plan.spec.home_m)
     for s in plan.sorties:
@@ -102,12 +108,12 @@ def test_a_battery_short_of_the_whole_field_splits_it_above_its_reserve() -> Non
         assert s.energy.left_percent >= plan.spec.vehicle.reserve_percent
 
 
-def test_a_strip_longer_than_a_tank_is_refused_naming_it() -> None:
+def test_a_tank_too_small_for_2_m_of_strip_is_refused_naming_the_strip() -> None:
     with pytest.raises(PlanningError) as caught:
-        plan_mission(with_vehicle(tank_l=0.05))
+        plan_mission(with_vehicle(tank_l=0.005))
     assert caught.value.stage == "sorties"
     assert "spray leg 1 alone needs more than a sortie can give" in str(caught.value)
-    assert "the tank holds 0.05 L" in str(caught.value)
+    assert "the tank holds 0.005 L" in str(caught.value)
 
 
 def test_one_tank_one_battery_is_one_flight() -> None:

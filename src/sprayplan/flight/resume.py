@@ -112,7 +112,7 @@ def spray_strips(route: Route) -> list[int]:
         same = (
             prev is not None
             and prev.kind == "SPRAY"
-            and (prev.piece, prev.strip) == (leg.piece, leg.strip)
+            and (prev.piece, prev.strip, prev.part) == (leg.piece, leg.strip, leg.part)
         )
         if leg.kind == "SPRAY" and not same:
             firsts.append(r)

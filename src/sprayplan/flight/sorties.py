@@ -2,19 +2,25 @@
 
 When the single flight would spray more than ``vehicle.tank_l`` or take more than the
 battery gives above ``vehicle.reserve_percent`` (:mod:`sprayplan.flight.energy`), the
-route is split at strip ends into sorties, in flying order: each leaves home by the join
-legs, takes the obstacle-free transit (the plan's own visibility graph of the transit
-space) to its first strip, flies the plan's legs from there to the end of its last strip,
-and returns the same way home. Each is its own trajectory, planned and checked like any
+route is split into sorties, in flying order: each leaves home by the join legs, takes
+the obstacle-free transit (the plan's own visibility graph of the transit space) to its
+first strip, flies the plan's legs from there to the end of its last strip, and returns
+the same way home. Each is its own trajectory, planned and checked like any
 flight (corridors, limits, followability), so no sortie takes a way the plan never
 checked. Strips keep their numbers across sorties (spray leg k of the plan is spray leg k
 of whichever sortie flies it), as a resumed flight keeps them.
 
 The split is greedy, which is what minimises the sorties for a route in a fixed order:
-each sortie takes as many strips as fit its tank, then gives back strips from its end
-until its own trajectory (the way home included) fits the battery above the reserve.
-Each sortie is loaded with what it sprays. A sortie ends at a strip's end: a strip is not
-cut in the middle (a strip longer than a tank is refused, naming it).
+each sortie takes as many whole strips as fit its tank and then the next strip up to where
+the tank runs out: the strip is **cut** there, on its own line (:data:`CUT_MARGIN` short
+of the estimate, moved back by what the sortie's own schedule says it overran, at most
+:data:`CUT_TRIES` times), and the next sortie comes in along the strip's line (a lead-in
+over the part already sprayed, spray off) and sprays from the cut on. Both parts end at
+the cut point, so the dose a strip gets is the same as uncut: a disc swept to the cut and
+one swept from it add up to the one swept through. A sortie that does not fit the battery
+above its reserve gives back strips from its end. Each sortie is loaded with what it
+sprays. A part is never shorter than :data:`MIN_CUT_M`: a tank that cannot spray that much
+is refused, naming the strip.
 """
 
 from __future__ import annotations
@@ -65,43 +71,129 @@ def needs_sorties(spec: MissionSpec, schedule: FlightSchedule) -> bool:
     )
 
 
+#: A strip is cut between sorties only where both parts are at least this long (m).
+MIN_CUT_M = 2.0
+#: A cut is placed for this share of what the tank has left: the liquid of a part is
+#: estimated by its share of the strip's length, the sortie's own schedule is the check.
+CUT_MARGIN = 0.95
+#: Cuts tried per sortie, each moved back by how much the last one's liquid was over.
+CUT_TRIES = 3
+
+
 def plan_sorties(plan: CoveragePlan, schedule: FlightSchedule) -> tuple[Sortie, ...]:
     """The sorties of ``plan`` whose single flight is ``schedule`` (see the module
     docstring); a PlanningError when a single strip needs more than a tank or a battery."""
     spec = plan.spec
-    firsts = spray_strips(plan.route)
     per_leg = _liquid_per_leg(spec, schedule)
-    if len(firsts) != len(per_leg):
+    if len(spray_strips(plan.route)) != len(per_leg):
         raise PlanningError(
-            f"{len(per_leg)} spray runs for {len(firsts)} strips: sorties need one run per "
-            "strip; please report this mission",
+            f"{len(per_leg)} spray runs for {len(spray_strips(plan.route))} strips: sorties "
+            "need one run per strip; please report this mission",
             stage="sorties",
         )
-    graph = TransitGraph(plan.targets.transit_space)
     tank = spec.vehicle.tank_l
+    graph = TransitGraph(plan.targets.transit_space)
+    # per run of the route as it is cut: the plan's spray-leg number, the liquid (L)
+    parts = [(k + 1, q) for k, q in enumerate(per_leg)]
     sorties: list[Sortie] = []
-    k = 0  # the next spray leg to fly (0-based)
-    while k < len(firsts):
+    k = 0  # the next run to fly (0-based)
+    while k < len(parts):
         last = k
         if tank is not None:
-            while last + 1 < len(firsts) and sum(per_leg[k : last + 2]) <= tank:
+            while last + 1 < len(parts) and sum(q for _, q in parts[k : last + 2]) <= tank:
                 last += 1
-        while True:
-            sortie = _sortie(plan, graph, firsts, k, last, len(sorties) + 1)
-            fits_tank = tank is None or sortie.liquid_l is None or sortie.liquid_l <= tank
-            fits_battery = sortie.energy is None or sortie.energy.fits
-            if fits_tank and fits_battery:
-                break
-            if last == k:
+        sortie = None
+        if tank is not None:  # where the tank runs out in a strip, the strip is cut there
+            alone = parts[k][1] > tank
+            run = k if alone else last + 1
+            left = tank - (0.0 if alone else sum(q for _, q in parts[k : last + 1]))
+            for _ in range(CUT_TRIES if run < len(parts) else 0):
+                cut = _cut(plan, run, parts, left)
+                if cut is None:
+                    break
+                trial = _sortie(cut[0], graph, k, run, len(sorties) + 1, cut[1])
+                if _fits(trial, tank):
+                    plan, parts, sortie, last = cut[0], cut[1], trial, run
+                    break
+                if trial.liquid_l is None or trial.liquid_l <= tank:
+                    break  # the battery, not the tank: fewer strips instead
+                left *= tank / trial.liquid_l  # the estimate was short: cut that much sooner
+        while sortie is None:
+            trial = _sortie(plan, graph, k, last, len(sorties) + 1, parts)
+            if _fits(trial, tank):
+                sortie = trial
+            elif last == k:
                 raise PlanningError(
-                    f"spray leg {k + 1} alone needs more than a sortie can give "
-                    f"({_shortfall(sortie, tank)}); use a larger tank or battery",
+                    f"spray leg {parts[k][0]} alone needs more than a sortie can give "
+                    f"({_shortfall(trial, tank)}); use a larger tank or battery",
                     stage="sorties",
                 )
-            last -= 1
+            else:
+                last -= 1
         sorties.append(sortie)
         k = last + 1
     return tuple(sorties)
+
+
+def _fits(sortie: Sortie, tank: float | None) -> bool:
+    fits_tank = tank is None or sortie.liquid_l is None or sortie.liquid_l <= tank
+    return fits_tank and (sortie.energy is None or sortie.energy.fits)
+
+
+def _cut(
+    plan: CoveragePlan, run: int, parts: list[tuple[int, float]], left_l: float
+) -> tuple[CoveragePlan, list[tuple[int, float]]] | None:
+    """The plan with run ``run`` cut where ``left_l`` of liquid runs out along it (by its
+    length, :data:`CUT_MARGIN` short), and the runs as they are then; None where a part
+    would be shorter than :data:`MIN_CUT_M`."""
+    legs = list(plan.route.legs)
+    r0 = spray_strips(plan.route)[run]
+    r1 = r0
+    while (
+        r1 + 1 < len(legs) and legs[r1 + 1].kind == "SPRAY" and _same_strip(legs[r1 + 1], legs[r0])
+    ):
+        r1 += 1
+    strip = legs[r0 : r1 + 1]
+    number, liquid = parts[run]
+    length = sum(leg.length_m for leg in strip)
+    at_m = CUT_MARGIN * max(0.0, left_l) / liquid * length
+    if at_m < MIN_CUT_M or length - at_m < MIN_CUT_M:
+        return None
+    first, second = _split(strip, at_m, plan.spec.vehicle.corridor_half_width_m, strip[0].part)
+    route = Route(
+        plan.route.home_m, (*legs[:r0], *first, *second, *legs[r1 + 1 :]), plan.route.pieces
+    )
+    share = at_m / length
+    cut_parts = [
+        *parts[:run],
+        (number, liquid * share),
+        (number, liquid * (1 - share)),
+        *parts[run + 1 :],
+    ]
+    return replace(plan, route=route), cut_parts
+
+
+def _same_strip(a: Leg, b: Leg) -> bool:
+    return (a.piece, a.strip, a.part) == (b.piece, b.strip, b.part)
+
+
+def _split(strip: list[Leg], at_m: float, c: float, part: int) -> tuple[list[Leg], list[Leg]]:
+    """A strip's SPRAY legs cut ``at_m`` along them: the part before and the part after
+    (``part`` + 1), the leg the cut falls in split in two on its own line."""
+    done = 0.0
+    for n, leg in enumerate(strip):
+        if done + leg.length_m >= at_m - 1e-6 and done + leg.length_m <= at_m + 1e-6:
+            rest = [replace(other, part=part + 1) for other in strip[n + 1 :]]
+            return list(strip[: n + 1]), rest  # on a bend: the legs as they are
+        if done + leg.length_m > at_m:
+            u = (leg.end_m - leg.start_m) / leg.length_m
+            p = leg.start_m + u * (at_m - done)
+            before = replace(leg, end_m=p, corridor_m=corridor(leg.start_m, p, c))
+            later = replace(leg, start_m=p, corridor_m=corridor(p, leg.end_m, c), part=part + 1)
+            rest = [replace(other, part=part + 1) for other in strip[n + 1 :]]
+            return [*strip[:n], before], [later, *rest]
+        done += leg.length_m
+    return list(strip), []
 
 
 def _shortfall(sortie: Sortie, tank: float | None) -> str:
@@ -130,31 +222,45 @@ def _liquid_per_leg(spec: MissionSpec, schedule: FlightSchedule) -> list[float]:
 
 
 def _sortie(
-    plan: CoveragePlan, graph: TransitGraph, firsts: list[int], k: int, last: int, index: int
+    plan: CoveragePlan,
+    graph: TransitGraph,
+    k: int,
+    last: int,
+    index: int,
+    parts: list[tuple[int, float]],
 ) -> Sortie:
-    """Spray legs ``k`` to ``last`` (0-based) as one flight from home and back."""
+    """Runs ``k`` to ``last`` (0-based) as one flight from home and back."""
     legs = plan.route.legs
+    firsts = spray_strips(plan.route)
     start = firsts[k]
+    lead_in: list[Leg] = []
+    c = plan.spec.vehicle.corridor_half_width_m
     if start > 0 and legs[start - 1].lead_in:  # the strip is entered along its line
         start -= 1
+    elif legs[start].part > 0:  # the rest of a cut strip, entered along its line too
+        before = legs[start - 1]
+        u = (before.end_m - before.start_m) / before.length_m
+        q = legs[start].start_m - u * min(plan.spec.planning.lead_in_m, before.length_m)
+        p = legs[start].start_m
+        lead_in = [Leg("TRANSIT", q, p, corridor(q, p, c), before.piece, -1, lead_in=True)]
     end = len(legs)
     if last + 1 < len(firsts):  # after the last SPRAY leg of that strip
         end = firsts[last] + 1
         while (
             end < len(legs)
             and legs[end].kind == "SPRAY"
-            and legs[end].strip == legs[firsts[last]].strip
-            and legs[end].piece == legs[firsts[last]].piece
+            and _same_strip(legs[end], legs[firsts[last]])
         ):
             end += 1
-    c = plan.spec.vehicle.corridor_half_width_m
     join = plan.route.join_m
+    number = parts[k][0]
     body: list[Leg] = list(join_legs(join, c)) if k > 0 else []
     if k > 0:
-        body += _transit(graph, join[-1], legs[start].start_m, c, k + 1)
+        entry = lead_in[0].start_m if lead_in else legs[start].start_m
+        body += [*_transit(graph, join[-1], entry, c, number), *lead_in]
     body += legs[start if k > 0 else 0 : end]
     if end < len(legs):
-        body += _transit(graph, legs[end - 1].end_m, join[-1], c, last + 1)
+        body += _transit(graph, legs[end - 1].end_m, join[-1], c, parts[last][0])
         body += join_legs(join[::-1], c)
     route = Route(join[0], tuple(body), plan.route.pieces)
     flown = replace(plan, route=route)
@@ -168,7 +274,7 @@ def _sortie(
         )
     spec = plan.spec
     return Sortie(
-        index, k + 1, last + 1, flown, path, schedule, liquid_l(spec, schedule),
+        index, parts[k][0], parts[last][0], flown, path, schedule, liquid_l(spec, schedule),
         energy_use(spec, schedule),
     )  # fmt: skip
 

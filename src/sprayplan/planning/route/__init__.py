@@ -63,6 +63,9 @@ class Leg:
     strip: int  # the strip it sprays; -1 for transits
     lead_in: bool = False  # a TRANSIT straight into a strip (flown at spray speed)
     join: bool = False  # a TRANSIT between home and the transit space (see home_join)
+    #: the parts of a strip cut between sorties (0 up to the first cut, then 1, ...):
+    #: each sprayed in its own run (see sprayplan.flight.sorties)
+    part: int = 0
 
     @property
     def length_m(self) -> float:
