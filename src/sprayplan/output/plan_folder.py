@@ -109,7 +109,8 @@ def _write_files(plan: Plan, out_dir: Path, plot: bool) -> WrittenPlan:
         from sprayplan.output.plot import plan_figure_png, profile_figure_png
 
         write_bytes_atomic(
-            out_dir / "plan.png", plan_figure_png(plan.coverage, plan.path, plan.fence)
+            out_dir / "plan.png",
+            plan_figure_png(plan.coverage, plan.path, plan.fence, plan.sorties),
         )
         write_bytes_atomic(out_dir / "profile.png", profile_figure_png(spec, plan.schedule))
     return WrittenPlan(out_dir, sha, report)

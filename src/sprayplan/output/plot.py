@@ -24,6 +24,7 @@ from sprayplan.flight.footprint_report import track_footprint, track_pieces
 from sprayplan.flight.geofence import Geofence
 from sprayplan.flight.path import FlightPath
 from sprayplan.flight.schedule import FlightSchedule, spray_intervals
+from sprayplan.flight.sorties import Sortie
 from sprayplan.mission.model import MissionSpec
 from sprayplan.planning.coverage import CoveragePlan
 
@@ -50,8 +51,16 @@ def _patch(ax: Axes, geom: BaseGeometry, **style: object) -> None:
         ax.add_patch(PathPatch(MplPath(verts, codes), **style))
 
 
+#: Sortie colours, in flying order (repeated past ten).
+SORTIE_COLOURS = ("#1b5e20", "#0d47a1", "#b71c1c", "#4a148c", "#e65100", "#006064", "#827717",
+                  "#3e2723", "#880e4f", "#263238")  # fmt: skip
+
+
 def plan_figure_png(
-    plan: CoveragePlan, path: FlightPath | None = None, fence: Geofence | None = None
+    plan: CoveragePlan,
+    path: FlightPath | None = None,
+    fence: Geofence | None = None,
+    sorties: tuple[Sortie, ...] = (),
 ) -> bytes:
     spec = plan.spec
     fig, ax = plt.subplots(figsize=(10, 8), dpi=110)
@@ -99,8 +108,23 @@ def plan_figure_png(
         xy = traj.evaluate(t).reshape(traj.piece_count, len(tau), 2)
         spray_lines = LineCollection(list(xy[path.spray]), colors="#1b5e20", linewidths=1.6)
         transit_lines = LineCollection(list(xy[~path.spray]), colors="#7d7d7d", linewidths=0.8)
-        ax.add_collection(transit_lines)
-        ax.add_collection(spray_lines)
+        if not sorties:
+            ax.add_collection(transit_lines)
+            ax.add_collection(spray_lines)
+    for s in sorties:  # each sortie's own trajectory, in its colour
+        traj = s.path.trajectory
+        tau = np.linspace(0.0, 1.0, 24)
+        t = (traj.start_s[:, None] + tau[None, :] * traj.durations_s[:, None]).ravel()
+        xy = traj.evaluate(t).reshape(traj.piece_count, len(tau), 2)
+        colour = SORTIE_COLOURS[(s.index - 1) % len(SORTIE_COLOURS)]
+        ax.add_collection(
+            LineCollection(list(xy[~s.path.spray]), colors=colour, linewidths=0.5, alpha=0.6)
+        )
+        sprayed = LineCollection(list(xy[s.path.spray]), colors=colour, linewidths=1.8)
+        sprayed.set_label(f"sortie {s.index}: legs {s.first_leg}-{s.last_leg}")
+        ax.add_collection(sprayed)
+    if sorties:
+        ax.legend(loc="upper right", fontsize=8)
     pts = spec.infected_points_m
     if len(pts) and len(pts) <= 20_000:
         ax.scatter(pts[:, 0], pts[:, 1], s=3, color="#c62828", zorder=5, linewidths=0)
