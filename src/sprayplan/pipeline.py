@@ -22,7 +22,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 from sprayplan.errors import PlanningError
 from sprayplan.flight.followable import Prediction, followable_path
@@ -180,17 +180,32 @@ def plan_mission(
 def sortie_plan(plan: Plan, sortie: Sortie) -> Plan:
     """One sortie of ``plan`` as a plan to fly (its own route, trajectory, schedule and
     mission items; the plan's fence, which covers every sortie)."""
-    mission, problem = _mission_items(sortie.coverage)
+    return _flown_as(
+        plan, sortie.coverage, sortie.path, sortie.schedule, sortie.first_leg, sorties=()
+    )
+
+
+def _flown_as(
+    plan: Plan,
+    coverage: CoveragePlan,
+    path: FlightPath,
+    schedule: FlightSchedule,
+    first_leg: int,
+    **more: Any,
+) -> Plan:
+    """``plan`` flying another route of its own (a sortie, a resumed flight): that route's
+    trajectory, schedule and mission items."""
+    mission, problem = _mission_items(coverage)
     return dataclasses.replace(
         plan,
-        coverage=sortie.coverage,
-        path=sortie.path,
-        schedule=sortie.schedule,
+        coverage=coverage,
+        path=path,
+        schedule=schedule,
         mission=mission,
         mission_problem=problem,
-        first_leg=sortie.first_leg,
+        first_leg=first_leg,
         mission_flight=_mission_flight(plan.spec, mission),
-        sorties=(),
+        **more,
     )
 
 
@@ -225,15 +240,11 @@ def resume_plan(plan: Plan, progress: LogProgress, plan_sha256: str) -> Plan:
     """
     first_leg = first_unfinished(progress, plan_sha256)
     resumed = resume_from(plan.coverage, plan.path, plan.schedule, first_leg)
-    mission, problem = _mission_items(resumed.plan)
-    return dataclasses.replace(
+    return _flown_as(
         plan,
-        coverage=resumed.plan,
-        path=resumed.path,
-        schedule=resumed.schedule,
-        mission=mission,
-        mission_problem=problem,
-        first_leg=first_leg,
-        mission_flight=_mission_flight(plan.spec, mission),
+        resumed.plan,
+        resumed.path,
+        resumed.schedule,
+        first_leg,
         fence=plan_fence(plan.spec, resumed.plan.route.legs),
     )
