@@ -46,7 +46,8 @@ from sprayplan.planning.transit import TransitGraph
 
 @dataclass(frozen=True, slots=True, eq=False)
 class Sortie:
-    """One flight from home and back: its spray legs (numbered as in the whole plan)."""
+    """One flight from home and back: its spray legs, numbered as in the whole plan (a strip
+    cut where a tank ran out is the last of one sortie and the first of the next)."""
 
     index: int  # 1-based, in flying order
     first_leg: int
@@ -56,10 +57,6 @@ class Sortie:
     schedule: FlightSchedule
     liquid_l: float | None
     energy: EnergyUse | None
-
-    @property
-    def legs(self) -> int:
-        return self.last_leg - self.first_leg + 1
 
 
 def needs_sorties(spec: MissionSpec, schedule: FlightSchedule) -> bool:
