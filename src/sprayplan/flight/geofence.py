@@ -129,23 +129,18 @@ def plan_fence(spec: MissionSpec, legs: tuple[Leg, ...] | list[Leg]) -> Geofence
         return None
     e = spec.vehicle.tracking_tolerance_m
     flown = flown_set(spec, legs)
+    vehicle = flown.buffer(e + FENCE_GAP_M, join_style="mitre")
+    inclusion = _one_polygon(shapely.union_all([spec.field, vehicle]))
+    zones = [FenceZone("inclusion", "field", _ring(inclusion), 0.0)]
+    budget = MAX_VERTICES - len(zones[0].polygon_m)
+    per_obstacle = max(4, budget // max(1, len(spec.obstacles)))
     keep = spec.planning.obstacle_clearance_m
-    exclusions = []
     for obstacle in spec.obstacles:
         reach = float(flown.distance(obstacle.polygon)) - e - FENCE_GAP_M
         grow = float(np.clip(reach, 0.0, keep))
-        exclusions.append((obstacle.name, obstacle.polygon, grow))
-    vehicle = flown.buffer(e + FENCE_GAP_M, join_style="mitre")
-    inclusion = _one_polygon(shapely.union_all([spec.field, vehicle]))
-    budget = MAX_VERTICES - len(inclusion.exterior.coords) + 1
-    zones = [FenceZone("inclusion", "field", _ring(inclusion), 0.0)]
-    per_obstacle = max(4, budget // max(1, len(exclusions)))
-    for name, polygon, grow in exclusions:
-        zones.append(
-            FenceZone("exclusion", name, _ring(_exclusion(polygon, grow, per_obstacle)), grow)
-        )
-    fence = Geofence(tuple(zones), 0.0)
-    return Geofence(fence.zones, _clearance(fence, flown, e))
+        ring = _ring(_exclusion(obstacle.polygon, grow, per_obstacle))
+        zones.append(FenceZone("exclusion", obstacle.name, ring, grow))
+    return Geofence(tuple(zones), _clearance(zones, flown, e))
 
 
 def _one_polygon(geometry: BaseGeometry) -> Polygon:
@@ -191,10 +186,10 @@ def _ring(polygon: Polygon) -> FloatArray:
     return np.asarray(orient(polygon, 1.0).exterior.coords, dtype=float)[:-1]
 
 
-def _clearance(fence: Geofence, flown: BaseGeometry, e: float) -> float:
-    """Least distance between the fence's edges and the flown set grown by e."""
+def _clearance(zones: list[FenceZone], flown: BaseGeometry, e: float) -> float:
+    """Least distance between the zones' edges and the flown set grown by e."""
     least = np.inf
-    for zone in fence.zones:
+    for zone in zones:
         poly = Polygon(zone.polygon_m)
         if zone.inclusion:
             gap = float(flown.distance(poly.exterior)) - e

@@ -16,19 +16,18 @@ a resumed flight that is interrupted again can be resumed again from its own log
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
+from sprayplan.arrays import FloatArray
 from sprayplan.errors import MissionError, PlanningError
 from sprayplan.flight.followable import followable_path
 from sprayplan.flight.path import FlightPath, check_flight_path
 from sprayplan.flight.schedule import FlightSchedule
-from sprayplan.geometry.corridor import corridor
 from sprayplan.planning.coverage import CoveragePlan
-from sprayplan.planning.route import Leg, Route, join_legs
+from sprayplan.planning.route import Leg, Route, join_legs, path_legs
 from sprayplan.planning.transit import TransitGraph
 
 
@@ -79,17 +78,8 @@ def resume_from(
     join = plan.route.join_m
     start = legs[r].start_m
     graph = TransitGraph(plan.targets.transit_space)
-    via = graph.path(join[-1], start)
-    if via is None:  # the route got there, so the transit space connects them
-        raise PlanningError(
-            f"no obstacle-free path from home to spray leg {first_leg}", stage="resume"
-        )
     c = plan.spec.vehicle.corridor_half_width_m
-    transit = [
-        Leg("TRANSIT", a, b, corridor(a, b, c), -1, -1)
-        for a, b in itertools.pairwise(via)
-        if not np.array_equal(a, b)
-    ]
+    transit = transit_legs(graph, join[-1], start, c, first_leg, "resume")
     route = Route(join[0], (*join_legs(join, c), *transit, *legs[r:]), plan.route.pieces)
     resumed = replace(plan, route=route)
     new_path, new_schedule, _ = followable_path(resumed)
@@ -104,16 +94,36 @@ def resume_from(
     return Resumed(resumed, new_path, new_schedule, first_leg)
 
 
+def transit_legs(
+    graph: TransitGraph, a: FloatArray, b: FloatArray, c: float, leg: int, stage: str
+) -> list[Leg]:
+    """The obstacle-free transit between home and spray leg ``leg`` (from ``a`` to ``b``),
+    in the plan's visibility graph of the transit space."""
+    via = graph.path(a, b)
+    if via is None:  # the route got there, so the transit space connects them
+        raise PlanningError(f"no obstacle-free path between home and spray leg {leg}", stage=stage)
+    return path_legs(via, c)
+
+
+def same_strip(a: Leg, b: Leg) -> bool:
+    """Whether two legs spray the same strip (the same part of it, when it is cut)."""
+    return (a.piece, a.strip, a.part) == (b.piece, b.strip, b.part)
+
+
+def strip_end(legs: tuple[Leg, ...] | list[Leg], first: int) -> int:
+    """Index after the last SPRAY leg of the strip whose first leg is ``first``."""
+    end = first + 1
+    while end < len(legs) and legs[end].kind == "SPRAY" and same_strip(legs[end], legs[first]):
+        end += 1
+    return end
+
+
 def spray_strips(route: Route) -> list[int]:
     """Index of the first route leg of every spray strip, in flying order."""
     firsts = []
     for r, leg in enumerate(route.legs):
         prev = route.legs[r - 1] if r else None
-        same = (
-            prev is not None
-            and prev.kind == "SPRAY"
-            and (prev.piece, prev.strip, prev.part) == (leg.piece, leg.strip, leg.part)
-        )
+        same = prev is not None and prev.kind == "SPRAY" and same_strip(prev, leg)
         if leg.kind == "SPRAY" and not same:
             firsts.append(r)
     return firsts

@@ -25,7 +25,6 @@ is refused, naming the strip.
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -35,7 +34,7 @@ from sprayplan.flight.energy import EnergyUse, energy_use
 from sprayplan.flight.followable import followable_path
 from sprayplan.flight.footprint_report import liquid_l
 from sprayplan.flight.path import FlightPath, check_flight_path
-from sprayplan.flight.resume import spray_strips
+from sprayplan.flight.resume import spray_strips, strip_end, transit_legs
 from sprayplan.flight.schedule import FlightSchedule
 from sprayplan.geometry.corridor import corridor
 from sprayplan.mission.model import MissionSpec
@@ -145,11 +144,7 @@ def _cut(
     would be shorter than :data:`MIN_CUT_M`."""
     legs = list(plan.route.legs)
     r0 = spray_strips(plan.route)[run]
-    r1 = r0
-    while (
-        r1 + 1 < len(legs) and legs[r1 + 1].kind == "SPRAY" and _same_strip(legs[r1 + 1], legs[r0])
-    ):
-        r1 += 1
+    r1 = strip_end(legs, r0) - 1
     strip = legs[r0 : r1 + 1]
     number, liquid = parts[run]
     length = sum(leg.length_m for leg in strip)
@@ -168,10 +163,6 @@ def _cut(
         *parts[run + 1 :],
     ]
     return replace(plan, route=route), cut_parts
-
-
-def _same_strip(a: Leg, b: Leg) -> bool:
-    return (a.piece, a.strip, a.part) == (b.piece, b.strip, b.part)
 
 
 def _split(strip: list[Leg], at_m: float, c: float, part: int) -> tuple[list[Leg], list[Leg]]:
@@ -210,10 +201,10 @@ def _liquid_per_leg(spec: MissionSpec, schedule: FlightSchedule) -> list[float]:
     flow = spec.pump_flow_l_min or 0.0
     t, frac = schedule.t_s, schedule.spray
     lead = spec.spray.latency_s
+    dt = np.diff(t, append=t[-1])
     out = []
     for a, b in schedule.spray_intervals_s:
         inside = (t >= a - lead) & (t < b - lead)
-        dt = np.diff(t, append=t[-1])
         out.append(float(np.sum(frac[inside] * dt[inside])) * flow / 60.0)
     return out
 
@@ -240,24 +231,18 @@ def _sortie(
         q = legs[start].start_m - u * min(plan.spec.planning.lead_in_m, before.length_m)
         p = legs[start].start_m
         lead_in = [Leg("TRANSIT", q, p, corridor(q, p, c), before.piece, -1, lead_in=True)]
-    end = len(legs)
-    if last + 1 < len(firsts):  # after the last SPRAY leg of that strip
-        end = firsts[last] + 1
-        while (
-            end < len(legs)
-            and legs[end].kind == "SPRAY"
-            and _same_strip(legs[end], legs[firsts[last]])
-        ):
-            end += 1
+    # after the last SPRAY leg of the last strip (the last sortie flies the route's end)
+    end = strip_end(legs, firsts[last]) if last + 1 < len(firsts) else len(legs)
     join = plan.route.join_m
     number = parts[k][0]
     body: list[Leg] = list(join_legs(join, c)) if k > 0 else []
     if k > 0:
         entry = lead_in[0].start_m if lead_in else legs[start].start_m
-        body += [*_transit(graph, join[-1], entry, c, number), *lead_in]
+        way_in = transit_legs(graph, join[-1], entry, c, number, "sorties")
+        body += [*way_in, *lead_in]
     body += legs[start if k > 0 else 0 : end]
     if end < len(legs):
-        body += _transit(graph, legs[end - 1].end_m, join[-1], c, parts[last][0])
+        body += transit_legs(graph, legs[end - 1].end_m, join[-1], c, parts[last][0], "sorties")
         body += join_legs(join[::-1], c)
     route = Route(join[0], tuple(body), plan.route.pieces)
     flown = replace(plan, route=route)
@@ -274,16 +259,3 @@ def _sortie(
         index, parts[k][0], parts[last][0], flown, path, schedule, liquid_l(spec, schedule),
         energy_use(spec, schedule),
     )  # fmt: skip
-
-
-def _transit(graph: TransitGraph, a: np.ndarray, b: np.ndarray, c: float, leg: int) -> list[Leg]:
-    via = graph.path(a, b)
-    if via is None:  # the route got there, so the transit space connects them
-        raise PlanningError(
-            f"no obstacle-free path between home and spray leg {leg}", stage="sorties"
-        )
-    return [
-        Leg("TRANSIT", p, q, corridor(p, q, c), -1, -1)
-        for p, q in itertools.pairwise(via)
-        if not np.array_equal(p, q)
-    ]

@@ -203,9 +203,14 @@ def plan_route(
 
 def join_legs(path_m: FloatArray, corridor_half_width_m: float) -> list[Leg]:
     """TRANSIT legs along ``path_m`` marked as joining home and the transit space."""
+    return path_legs(path_m, corridor_half_width_m, join=True)
+
+
+def path_legs(path_m: FloatArray, corridor_half_width_m: float, join: bool = False) -> list[Leg]:
+    """TRANSIT legs between pieces along ``path_m`` (repeated points skipped)."""
     c = corridor_half_width_m
     return [
-        Leg("TRANSIT", a, b, corridor(a, b, c), -1, -1, join=True)
+        Leg("TRANSIT", a, b, corridor(a, b, c), -1, -1, join=join)
         for a, b in itertools.pairwise(path_m)
         if not np.array_equal(a, b)
     ]
