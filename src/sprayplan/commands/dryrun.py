@@ -164,7 +164,7 @@ def _score(
     sim: SimAutopilot,
     out: Path,
     suffix: str,
-    landed: list[float] | None = None,
+    landed: list[float],
 ) -> tuple[FloatArray, dict[str, Any], list[str]]:
     """The truth in the mission frame, its score and shortfalls (written to asflown.json);
     for sorties, the battery each landed with (under the reserve is a shortfall)."""
@@ -176,11 +176,11 @@ def _score(
     if plan.sorties:
         reserve = plan.spec.vehicle.reserve_percent
         result["sorties"] = [
-            {"sortie": k + 1, "battery_left_percent": left} for k, left in enumerate(landed or [])
+            {"sortie": k + 1, "battery_left_percent": left} for k, left in enumerate(landed)
         ]
         short += [
             f"sortie {k + 1} landed with {left:.0f} % of its battery (reserve {reserve:g} %)"
-            for k, left in enumerate(landed or [])
+            for k, left in enumerate(landed)
             if left < reserve
         ]
     write_json_atomic(out / f"asflown{suffix}.json", clean({**result, "shortfalls": short}))
