@@ -24,7 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from sprayplan.errors import PlanningError
+from sprayplan.errors import MissionError, PlanningError
 from sprayplan.flight.followable import Prediction, followable_path
 from sprayplan.flight.footprint_report import (
     FootprintFigures,
@@ -36,7 +36,13 @@ from sprayplan.flight.geofence import Geofence, plan_fence
 from sprayplan.flight.mavlink_items import MissionPlan, mission_items
 from sprayplan.flight.mission_flight import MissionPrediction, predict_mission
 from sprayplan.flight.path import FlightPath, check_flight_path
-from sprayplan.flight.resume import LogProgress, first_unfinished, resume_from
+from sprayplan.flight.resume import (
+    LogProgress,
+    all_done,
+    first_unfinished,
+    resume_from,
+    unfinished,
+)
 from sprayplan.flight.schedule import FlightSchedule, spray_intervals
 from sprayplan.flight.sorties import Sortie, needs_sorties, plan_sorties
 from sprayplan.mission.model import MissionSpec
@@ -77,6 +83,8 @@ class Plan:
     #: the flights from home and back a field larger than one tank or battery needs
     #: (:mod:`sprayplan.flight.sorties`); empty: one flight
     sorties: tuple[Sortie, ...] = ()
+    #: for one sortie's flight (:func:`flights_to_fly`): its number among the plan's sorties
+    sortie: int | None = None
 
     @property
     def planned_flight_time_s(self) -> float:
@@ -169,10 +177,7 @@ def plan_mission(
         problem,
         prediction,
         mission_flight=_mission_flight(spec, mission),
-        # one fence for every sortie: it is kept on the vehicle between them
-        fence=plan_fence(
-            spec, [*coverage.route.legs, *(leg for s in sorties for leg in s.coverage.route.legs)]
-        ),
+        fence=_fence_over(spec, coverage, *(s.coverage for s in sorties)),
         sorties=sorties,
     )
 
@@ -181,7 +186,13 @@ def sortie_plan(plan: Plan, sortie: Sortie) -> Plan:
     """One sortie of ``plan`` as a plan to fly (its own route, trajectory, schedule and
     mission items; the plan's fence, which covers every sortie)."""
     return _flown_as(
-        plan, sortie.coverage, sortie.path, sortie.schedule, sortie.first_leg, sorties=()
+        plan,
+        sortie.coverage,
+        sortie.path,
+        sortie.schedule,
+        sortie.first_leg,
+        sorties=(),
+        sortie=sortie.index,
     )
 
 
@@ -216,6 +227,11 @@ def _mission_flight(spec: MissionSpec, mission: MissionPlan | None) -> MissionPr
     return predict_mission(mission, spec.frame, spec.vehicle.spray_altitude_m, spec.home_m)
 
 
+def sortie_missions(plan: Plan) -> list[MissionPlan | None]:
+    """Each sortie's own mission items (None where they cannot be built, as for the plan)."""
+    return [_mission_items(s.coverage)[0] for s in plan.sorties]
+
+
 def _mission_items(coverage: CoveragePlan) -> tuple[MissionPlan | None, str | None]:
     """The mission items, or why there are none; fatal only when the mission is what flies."""
     try:
@@ -248,3 +264,63 @@ def resume_plan(plan: Plan, progress: LogProgress, plan_sha256: str) -> Plan:
         first_leg,
         fence=plan_fence(plan.spec, resumed.plan.route.legs),
     )
+
+
+def flights_to_fly(plan: Plan, progress: LogProgress | None, plan_sha256: str) -> list[Plan]:
+    """The flights, in order, that fly ``plan`` (it whole, or its sorties), or that
+    continue the flight logged in ``progress`` (``plan_sha256``: see :func:`resume_plan`).
+
+    A plan of sorties continues at the logged sortie's first unfinished leg (re-routed from
+    home, as :func:`resume_plan` does, or the sortie as planned when none of it was done),
+    then flies the sorties after it; a logged sortie flown to its end continues with the
+    next one.
+
+    Raises
+    ------
+    MissionError
+        When the log is of another plan, or every leg is already done.
+    PlanningError
+        When a re-routed flight fails its checks.
+    """
+    if not plan.sorties:
+        return [plan if progress is None else resume_plan(plan, progress, plan_sha256)]
+    if progress is None:
+        return [sortie_plan(plan, s) for s in plan.sorties]
+    left = unfinished(progress, plan_sha256)
+    if progress.sortie is None or not 1 <= progress.sortie <= len(plan.sorties):
+        raise MissionError.one(
+            progress.source,
+            "--resume",
+            "the log does not say which of this plan's sorties it flew; resume from the "
+            "log of a sortie (a flight folder of this plan's fly or dry-run)",
+        )
+    sortie = plan.sorties[progress.sortie - 1]
+    flights = [sortie_plan(plan, s) for s in plan.sorties[progress.sortie :]]
+    if not left:
+        if not flights:
+            raise all_done(progress)
+        return flights
+    if left[0] == sortie.first_leg:
+        return [sortie_plan(plan, sortie), *flights]
+    resumed = resume_from(
+        sortie.coverage, sortie.path, sortie.schedule, left[0] - sortie.first_leg + 1
+    )
+    rest = _flown_as(
+        plan,
+        resumed.plan,
+        resumed.path,
+        resumed.schedule,
+        left[0],
+        sorties=(),
+        sortie=sortie.index,
+        fence=_fence_over(
+            plan.spec, plan.coverage, *(s.coverage for s in plan.sorties), resumed.plan
+        ),
+    )
+    return [rest, *flights]
+
+
+def _fence_over(spec: MissionSpec, *flown: CoveragePlan) -> Geofence | None:
+    """One fence over every route of ``flown`` (kept on the vehicle from one sortie to the
+    next)."""
+    return plan_fence(spec, [leg for plan in flown for leg in plan.route.legs])

@@ -14,6 +14,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from sprayplan.cli import main
@@ -138,13 +139,13 @@ def test_twenty_percent_packet_loss_each_way_flies_to_the_end_and_logs_late_spra
 
 
 def loopback_sim(
-    spec: MissionSpec, flavor: str = "px4", faults: str = ""
+    spec: MissionSpec, flavor: str = "px4", faults: str = "", speedup: float = 1.0
 ) -> tuple[SimAutopilot, int]:
     """A simulator for ``spec`` sending to a free loopback port: (sim, port)."""
     from sprayplan.commands.sim import parse_faults
 
     port = free_udp_port()
-    config = config_for(spec, flavor, parse_faults(faults))  # type: ignore[arg-type]
+    config = config_for(spec, flavor, parse_faults(faults), speedup)  # type: ignore[arg-type]
     return SimAutopilot(config, udp_link(f"udpout:127.0.0.1:{port}")), port
 
 
@@ -398,21 +399,27 @@ def test_a_tank_that_runs_dry_mid_flight_is_a_shortfall_of_the_dry_run(tmp_path:
     assert any(e.get("text") == "Sprayer: tank empty" for e in events)
 
 
-@pytest.mark.timeout(180)
-def test_a_field_of_two_tanks_and_more_is_dry_run_as_three_sorties_with_refills(
-    tmp_path: Path,
-) -> None:
-    """The small mission sprays 0.212 L: with a tank of 0.103 L it is flown as 3 sorties
-    (split at strip ends: strips 1-3, 4, 5), the simulator refilled and given a charged
-    battery between them; scored from its truth over the whole mission, each landing
-    above the battery's reserve."""
-    mission = tmp_path / "tanks.yaml"
+def three_tanks(folder: Path) -> Path:
+    """The small mission (0.212 L) with a tank of 0.103 L and a 30 Wh battery: 3 sorties
+    (split at strip ends: strips 1-3, 4, 5)."""
+    mission = folder / "tanks.yaml"
     text = SMALL.read_text().replace(
         "vehicle: {spray_radius_m: 3.0}",
         "vehicle: {spray_radius_m: 3.0, tank_l: 0.103, battery_wh: 30, hover_power_w: 600}",
     )
     assert "tank_l" in text
     mission.write_text(text)
+    return mission
+
+
+@pytest.mark.timeout(180)
+def test_a_field_of_two_tanks_and_more_is_dry_run_as_three_sorties_with_refills(
+    tmp_path: Path,
+) -> None:
+    """Three sorties, the simulator refilled and given a charged battery between them;
+    scored from its truth over the whole mission, each landing above the battery's
+    reserve."""
+    mission = three_tanks(tmp_path)
     out = tmp_path / "run"
     args = ["dry-run", str(mission), "--out", str(out), "--speedup", "8", "--no-plot"]
     assert main(args) == 0
@@ -429,3 +436,130 @@ def test_a_field_of_two_tanks_and_more_is_dry_run_as_three_sorties_with_refills(
         assert "disarmed" in kinds or "stream_done" in kinds, folder
         plan_event = next(e for e in events if e["event"] == "plan")
         assert plan_event["first_leg"] == report["sorties"][k]["spray_legs"][0]
+
+
+@pytest.mark.timeout(240)
+def test_fly_flies_the_sorties_on_one_link_waiting_for_a_charged_battery_between_them(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``fly --yes`` of three sorties against a simulator whose ground crew refills and
+    swaps the battery 20 s after each landing: each sortie waits for the battery to read
+    charged, passes its own pre-flight check, and logs its legs under its number; the
+    simulator's truth covers the whole target."""
+    from sprayplan.flight.asflown import score, truth_in_mission_frame
+
+    mission = three_tanks(tmp_path)
+    spec = load_mission(mission)
+    sim, port = loopback_sim(spec, speedup=8)
+    sim.config.ground_crew_s = 20.0
+    out = tmp_path / "fly"
+    url = f"udpin://127.0.0.1:{port}"
+    with running(sim, speedup=8):
+        code = main(
+            ["fly", str(mission), "--connect", url, "--out", str(out), "--yes", "--speedup", "8"]
+        )
+    err = " ".join(capsys.readouterr().err.split())
+    assert code == 0, err
+    assert "refill 0.0 L for sortie 2 and swap the battery" not in err
+    assert "sortie 1 of 3 landed: refill" in err and "waiting for the battery" in err
+    plan = plan_mission(spec)
+    for k, folder in enumerate(["flight", "flight-2", "flight-3"]):
+        events = json.loads((out / folder / "events.json").read_text())
+        plan_event = next(e for e in events if e["event"] == "plan")
+        assert plan_event["sortie"] == k + 1
+        sortie = plan.sorties[k]
+        done = [e["leg"] for e in events if e["event"] == "leg_done"]
+        assert done == list(range(sortie.first_leg, sortie.last_leg + 1))
+        kinds = [e["event"] for e in events]
+        assert kinds.index("preflight_ok") < kinds.index("arm")
+        if k:  # took off only once the crew's battery read charged
+            charged = next(e for e in events if e["event"] == "charged")
+            assert charged["battery"] >= 95.0
+            assert kinds.index("charged") < kinds.index("arm")
+    truth = truth_in_mission_frame(sim.truth_array(), spec.home_m)
+    result = score(plan.coverage, [s.path for s in plan.sorties], plan.schedule, truth)
+    assert result["asflown_coverage_ratio"] >= 0.995
+    assert sim.statustexts.count("Ground crew: tank filled, battery swapped") >= 2
+
+
+@pytest.mark.timeout(240)
+def test_sorties_cut_short_resume_mid_sortie_then_fly_the_sorties_after_it(tmp_path: Path) -> None:
+    """GPS lost in sortie 1 after its first strip: the dry run stops there (no later
+    sortie flies); ``--resume`` of its log flies the rest of sortie 1 from strip 2, then
+    sorties 2 and 3, each logged under its number; the two runs' truth together cover the
+    whole target."""
+    from sprayplan.flight.asflown import score, truth_in_mission_frame
+
+    mission = three_tanks(tmp_path)
+    out = tmp_path / "run"
+    args = ["dry-run", str(mission), "--out", str(out), "--speedup", "8", "--no-plot"]
+    assert main([*args, "--faults", "gps_loss_at=24"]) == 1
+
+    def flown(folder: str) -> tuple[dict[str, Any], list[int]]:
+        events = json.loads((out / folder / "events.json").read_text())
+        plan_event = next(e for e in events if e["event"] == "plan")
+        return plan_event, [e["leg"] for e in events if e["event"] == "leg_done"]
+
+    first, done = flown("flight")
+    assert (first["sortie"], done) == (1, [1])
+    assert not (out / "flight-2").exists()
+    assert main([*args, "--resume", str(out / "flight")]) == 0
+    logged = [flown(f) for f in ("flight-2", "flight-3", "flight-4")]
+    assert [(p["sortie"], p["first_leg"], legs) for p, legs in logged] == [
+        (1, 2, [2, 3]),
+        (2, 4, [4]),
+        (3, 5, [5]),
+    ]
+    assert json.loads((out / "asflown-2.json").read_text())["shortfalls"] == []
+    spec = load_mission(mission)
+    plan = plan_mission(spec)
+    truths = [
+        np.loadtxt(out / name, delimiter=",", skiprows=1) for name in ("truth.csv", "truth-2.csv")
+    ]
+    truth = truth_in_mission_frame(np.vstack(truths), spec.home_m)
+    both = score(plan.coverage, [s.path for s in plan.sorties], plan.schedule, truth)
+    assert both["asflown_coverage_ratio"] >= 0.995
+
+
+def spray_ons(items: list[tuple[int, float]]) -> int:
+    """ArduPilot's DO_SPRAYER items (command, param1) that turn the pump on."""
+    return sum(1 for command, on in items if command == 216 and on == 1.0)
+
+
+@pytest.mark.timeout(90)
+def test_a_field_of_sorties_exports_and_uploads_each_sortie_by_its_number(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Each sortie has its own mission files (spraying its own strips, inside the plan's
+    fence) and no file flies the whole field; ``upload --sortie N`` uploads that sortie,
+    and without ``--sortie`` the upload is refused in one line."""
+    mission = three_tanks(tmp_path)
+    plan_dir = tmp_path / "plan"
+    assert main(["plan", str(mission), "--out", str(plan_dir), "--autopilot", "ardupilot"]) == 0
+    assert not (plan_dir / "mission.plan").exists()
+    assert not (plan_dir / "mission.waypoints").exists()
+    report = json.loads((plan_dir / "report.json").read_text())
+    fences = []
+    for k, sortie in enumerate(report["sorties"], start=1):
+        doc = json.loads((plan_dir / f"sortie-{k}.mission.plan").read_text())
+        items = [(i["command"], i["params"][0]) for i in doc["mission"]["items"]]
+        first, last = sortie["spray_legs"]
+        assert spray_ons(items) == last - first + 1
+        fences.append(doc["geoFence"])
+        wpl = (plan_dir / f"sortie-{k}.mission.waypoints").read_text().splitlines()
+        assert wpl[0] == "QGC WPL 110" and len(wpl) - 1 >= len(items)
+    assert fences[0] == fences[1] == fences[2] and fences[0]["polygons"]
+    spec = load_mission(mission)
+    sim, port = loopback_sim(spec, "ardupilot")
+    url = f"udpin://127.0.0.1:{port}"
+    with running(sim, join_s=5):
+        up = ["upload", str(mission), "--connect", url, "--autopilot", "ardupilot"]
+        assert main([*up, "--out", str(tmp_path / "up")]) == 2
+        refused = capsys.readouterr().err
+        assert "--sortie" in refused and "3 sorties" in refused
+        assert not sim.mission.items
+        assert main([*up, "--out", str(tmp_path / "up2"), "--sortie", "2"]) == 0
+    stored = [(item.command, item.param1) for item in sim.mission.items]
+    first, last = report["sorties"][1]["spray_legs"]
+    assert spray_ons(stored) == last - first + 1
+    assert "small-field sortie 2:" in " ".join(capsys.readouterr().err.split())

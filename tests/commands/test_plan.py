@@ -130,12 +130,12 @@ def test_planning_error_is_one_line_and_exit_1(
     assert not (tmp_path / "out" / "plan.json").exists()
 
 
-def test_a_field_larger_than_the_tank_is_planned_as_sorties_and_not_flown_on_a_vehicle_yet(
+def test_a_field_larger_than_the_tank_is_planned_as_sorties(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """The demo sprays 3.4 L: with a 2 L tank it is two sorties, each within the tank
-    (report.json, plan.json, the summary); ``fly`` refuses it in one line, since sorties
-    are not flown on a vehicle yet. A tank smaller than one strip needs is refused."""
+    (report.json, plan.json, the summary). A tank smaller than one strip needs is
+    refused."""
     demo = (MISSIONS / "demo.yaml").read_text()
     assert "  tank_l: 10.0\n" in demo
     small = tmp_path / "small-tank.yaml"
@@ -148,9 +148,6 @@ def test_a_field_larger_than_the_tank_is_planned_as_sorties_and_not_flown_on_a_v
     assert sum(s["liquid_l"] for s in sorties) == pytest.approx(report["liquid_l"], rel=0.01)
     plan = json.loads((tmp_path / "small" / "plan.json").read_text())
     assert [s["spray_legs"] for s in plan["sorties"]] == [s["spray_legs"] for s in sorties]
-    assert main(["fly", str(small), "--out", str(tmp_path / "fly"), "--yes"]) == 1
-    (line,) = capsys.readouterr().err.strip().splitlines()
-    assert "this field needs 2 sorties" in line and "not fly sorties on a vehicle yet" in line
     tiny = tmp_path / "tiny-tank.yaml"
     tiny.write_text(demo.replace("  tank_l: 10.0\n", "  tank_l: 0.005\n"))
     assert main(["plan", str(tiny), "--out", str(tmp_path / "tiny")]) == 1

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 from functools import cache
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -118,3 +119,52 @@ def test_a_tank_too_small_for_2_m_of_strip_is_refused_naming_the_strip() -> None
 
 def test_one_tank_one_battery_is_one_flight() -> None:
     assert single().sorties == ()
+
+
+def test_a_restart_continues_at_the_logged_sorties_first_unfinished_leg_then_the_rest(
+    tmp_path: Path,
+) -> None:
+    """A log names the sortie it flew and the legs it finished: a sortie flown to its end
+    continues with the next; one cut short continues at its first unfinished leg (from
+    home, re-routed), then the sorties after it; the last one done is refused."""
+    from sprayplan.errors import MissionError
+    from sprayplan.flight.resume import LogProgress
+    from sprayplan.pipeline import flights_to_fly
+    from tests.flight.test_geofence import assert_fence_holds
+
+    plan = by_tank()
+    s1, s2, s3 = plan.sorties
+    log = tmp_path / "events.json"
+
+    def logged(sortie: int, done: range, sha: str = "sha") -> LogProgress:
+        last = plan.sorties[sortie - 1].last_leg
+        return LogProgress(log, sha, last, frozenset(done), sortie)
+
+    whole = flights_to_fly(plan, None, "sha")
+    assert [f.sortie for f in whole] == [1, 2, 3]
+    assert [f.first_leg for f in whole] == [s1.first_leg, s2.first_leg, s3.first_leg]
+    after_first = flights_to_fly(plan, logged(1, range(1, s1.last_leg + 1)), "sha")
+    assert [(f.sortie, f.first_leg) for f in after_first] == [(2, s2.first_leg), (3, s3.first_leg)]
+    # sortie 2 cut short after two of its legs
+    assert s2.last_leg - s2.first_leg >= 3
+    cut = flights_to_fly(plan, logged(2, range(1, s2.first_leg + 2)), "sha")
+    assert [(f.sortie, f.first_leg) for f in cut] == [(2, s2.first_leg + 2), (3, s3.first_leg)]
+    rest = cut[0]
+    assert len(rest.schedule.spray_intervals_s) == s2.last_leg - (s2.first_leg + 2) + 1
+    home = np.asarray(plan.spec.home_m)
+    ends = rest.path.trajectory.evaluate(np.array([0.0, rest.path.trajectory.duration_s]))
+    assert np.allclose(ends, home, atol=1e-6)
+    # the fence kept on the vehicle holds the re-routed flight as well as every sortie
+    assert rest.fence is not None
+    flown = [
+        *rest.coverage.route.legs,
+        *(leg for s in plan.sorties for leg in s.coverage.route.legs),
+    ]
+    assert_fence_holds(plan.spec, rest.fence, flown)
+    for bad, why in [
+        (logged(3, range(1, s3.last_leg + 1)), "already done"),
+        (logged(2, range(1, 3), sha="other"), "different plan"),
+        (LogProgress(log, "sha", s1.last_leg, frozenset(), None), "which of this plan's"),
+    ]:
+        with pytest.raises(MissionError, match=why):
+            flights_to_fly(plan, bad, "sha")

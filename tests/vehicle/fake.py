@@ -248,8 +248,8 @@ class FakeVehicle:
             yield MissionProgress(current, total)
         await asyncio.Event().wait()  # the stream stays open
 
-    async def request_streams(self) -> None:
-        await self._command("request_streams")
+    async def request_streams(self, again: bool = False) -> None:
+        await self._command("request_streams", *(["again"] if again else []))
 
     # -- commands ------------------------------------------------------------------------
     async def set_takeoff_altitude(self, altitude_m: float) -> None:

@@ -16,10 +16,11 @@ from typing import TypeVar
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-from sprayplan.errors import MissionError, PlanningError
+from sprayplan.errors import MissionError
+from sprayplan.flight.footprint_report import liquid_l
 from sprayplan.mission import MissionSpec, load_mission
 from sprayplan.output.plan_folder import WrittenPlan, plan_sha256, read_plan_source, write_plan
-from sprayplan.pipeline import STAGES, Autopilot, FlightMode, Plan, plan_mission, resume_plan
+from sprayplan.pipeline import STAGES, Autopilot, FlightMode, Plan, flights_to_fly, plan_mission
 from sprayplan.vehicle.log import read_progress
 
 T = TypeVar("T")
@@ -101,13 +102,15 @@ async def stoppable(flight: Awaitable[T]) -> T:
 
 
 @contextlib.contextmanager
-def saying_where(what: str, folder: Path) -> Iterator[None]:
+def saying_where(what: str, folders: Path | list[Path]) -> Iterator[None]:
     """Print where ``what`` (a flight or an upload log) is, on every exit path: after a
-    failure it is the first place the operator looks."""
+    failure it is the first place the operator looks. ``folders`` may be a list that
+    grows meanwhile (a log per sortie)."""
     try:
         yield
     finally:
-        print(f"{what} in {folder}", file=sys.stderr)
+        for folder in folders if isinstance(folders, list) else [folders]:
+            print(f"{what} in {folder}", file=sys.stderr)
 
 
 def prepare(
@@ -157,24 +160,22 @@ def add_resume_argument(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def to_fly(prepared: Prepared, resume: Path | None, flies_sorties: bool = False) -> Plan:
-    """The plan to fly: the whole plan, or the one that continues the flight in ``resume``.
-    A plan of several sorties is flown only by a caller that ``flies_sorties`` (the dry
-    run), and not resumed yet: one line says so and what to do."""
-    sorties = prepared.plan.sorties
-    if sorties and (not flies_sorties or resume is not None):
-        spec = prepared.plan.spec
-        what = "resume sorties" if flies_sorties else "fly sorties on a vehicle"
-        raise PlanningError(
-            f"this field needs {len(sorties)} sorties (one tank of {spec.vehicle.tank_l} L or "
-            f"one battery does not fly it); sprayplan plans them (see report.json sorties) "
-            f"and dry-runs them, but does not {what} yet: split the field into missions "
-            "that fit one sortie",
-            stage="sorties",
-        )
-    if resume is None:
-        return prepared.plan
-    return resume_plan(prepared.plan, read_progress(resume), prepared.written.sha256)
+def to_fly(prepared: Prepared, resume: Path | None) -> list[Plan]:
+    """The flights to fly, in order: the plan, or its sorties, or those that continue the
+    flight logged in ``resume`` (see :func:`sprayplan.pipeline.flights_to_fly`)."""
+    progress = None if resume is None else read_progress(resume)
+    return flights_to_fly(prepared.plan, progress, prepared.written.sha256)
+
+
+def turnaround(plan: Plan, landed: Plan, next_flight: Plan) -> str:
+    """What the crew does between two sorties of ``plan``: the liquid the next one sprays
+    (the tank is filled with what it needs, not more) and a charged battery."""
+    liquid = liquid_l(plan.spec, next_flight.schedule)
+    load = "fill the tank" if liquid is None else f"refill {liquid:.1f} L"
+    return (
+        f"sortie {landed.sortie} of {len(plan.sorties)} landed: {load} for sortie "
+        f"{next_flight.sortie} and swap the battery"
+    )
 
 
 @contextlib.contextmanager

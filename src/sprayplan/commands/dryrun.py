@@ -37,12 +37,13 @@ from sprayplan.commands.common import (
     speedup,
     stoppable,
     to_fly,
+    turnaround,
 )
 from sprayplan.commands.sim import parse_faults
 from sprayplan.errors import VehicleError
 from sprayplan.files import write_bytes_atomic, write_json_atomic
 from sprayplan.flight.asflown import score, shortfalls, truth_in_mission_frame
-from sprayplan.pipeline import Plan, sortie_plan
+from sprayplan.pipeline import Plan
 from sprayplan.rounding import clean
 from sprayplan.vehicle.log import FlightLog, log_folder
 from sprayplan.vehicle.mavsdk_link import connected
@@ -87,6 +88,7 @@ async def fly_against(
                     first_leg=plan.first_leg,
                     status=status,
                     fence=plan.fence,
+                    sortie=plan.sortie,
                 )
     finally:
         log.finish()
@@ -97,8 +99,8 @@ def run(args: argparse.Namespace) -> int:
     console = Console(stderr=True)
     faults = parse_faults(args.faults)
     ready = prepare(args.mission, out, autopilot=args.flavor, mode=args.mode, plot=not args.no_plot)
-    plan = to_fly(ready, args.resume, flies_sorties=True)
-    flights = [sortie_plan(plan, s) for s in plan.sorties] or [plan]
+    plan = ready.plan
+    flights = to_fly(ready, args.resume)
     spec = plan.spec
     flavor = spec.flight.autopilot
     port = free_udp_port()
@@ -109,8 +111,8 @@ def run(args: argparse.Namespace) -> int:
     console.print(
         f"dry run: {spec.name} on the simulated {flavor} autopilot at {args.speedup:g}x "
         f"(planned flight {planned_s:.0f} s"
-        + (f" in {len(flights)} sorties" if plan.sorties else "")
-        + (f", from spray leg {plan.first_leg})" if plan.first_leg > 1 else ")"),
+        + (f" in {len(flights)} sorties" if len(flights) > 1 else "")
+        + (f", from spray leg {flights[0].first_leg})" if flights[0].first_leg > 1 else ")"),
         highlight=False,
     )
     # a resumed run keeps the interrupted run's score: flight-2 writes truth-2.csv and
@@ -121,12 +123,8 @@ def run(args: argparse.Namespace) -> int:
         with running(sim, args.speedup):
             for k, flight_plan in enumerate(flights):
                 if k:
-                    console.print(
-                        f"sortie {k} of {len(flights)} done: refill "
-                        f"{plan.sorties[k].liquid_l or 0:.1f} L for sortie {k + 1} and swap "
-                        "the battery (the simulator does both)",
-                        highlight=False,
-                    )
+                    text = turnaround(plan, flights[k - 1], flight_plan)
+                    console.print(f"{text} (the simulator does both)", highlight=False)
                     sim.refill()
                 folder = log_folder(out)
                 sha = ready.written.sha256
@@ -172,15 +170,17 @@ def _score(
     paths = [f.path for f in flights]
     planned_s = sum(f.planned_flight_time_s for f in flights)
     result = score(plan.coverage, paths, plan.schedule, truth, planned_s)
-    short = shortfalls(result, whole_target=plan.first_leg == 1)
+    whole = flights[0].first_leg == 1 and flights[0].sortie in (None, 1)
+    short = shortfalls(result, whole_target=whole)
     if plan.sorties:
         reserve = plan.spec.vehicle.reserve_percent
         result["sorties"] = [
-            {"sortie": k + 1, "battery_left_percent": left} for k, left in enumerate(landed)
+            {"sortie": f.sortie, "battery_left_percent": left}
+            for f, left in zip(flights, landed, strict=False)
         ]
         short += [
-            f"sortie {k + 1} landed with {left:.0f} % of its battery (reserve {reserve:g} %)"
-            for k, left in enumerate(landed)
+            f"sortie {f.sortie} landed with {left:.0f} % of its battery (reserve {reserve:g} %)"
+            for f, left in zip(flights, landed, strict=False)
             if left < reserve
         ]
     write_json_atomic(out / f"asflown{suffix}.json", clean({**result, "shortfalls": short}))

@@ -5,6 +5,16 @@ status line, shows the pre-flight summary and asks for confirmation unless ``--y
 flies offboard or as an uploaded mission (``--mode``, default ``flight.mode``) with the
 code the dry run uses. The flight log goes to ``DIR/flight`` on every exit path; Ctrl-C
 turns the spray off first, then holds and lands.
+
+A plan of several sorties (:mod:`sprayplan.flight.sorties`) is flown sortie by sortie on
+one connection, each with its own log (``flight``, ``flight-2``, ...). After each landing
+the status says what the crew loads ("refill 1.3 L for sortie 2 and swap the battery, then
+press Enter"); with ``--yes`` the next take-off waits until the battery reads
+:data:`CHARGED_PERCENT` instead. Before every take-off the health checks run again and the
+battery must hold that sortie's energy plus the reserve (a swap may have rebooted the
+autopilot: ArduPilot is asked for its telemetry again). ``q`` at the prompt stops between
+sorties, exit 1, naming the ``--resume`` that continues with the next sortie; ``--resume``
+of any sortie's log continues at its first unfinished leg, then flies the sorties after it.
 """
 
 from __future__ import annotations
@@ -25,9 +35,12 @@ from sprayplan.commands.common import (
     speedup,
     stoppable,
     to_fly,
+    turnaround,
 )
 from sprayplan.errors import VehicleError
 from sprayplan.flight.asflown import MAX_SPRAY_OFF_TARGET_S
+from sprayplan.flight.footprint_report import liquid_l
+from sprayplan.pipeline import Plan
 from sprayplan.vehicle.acks import late_spray_off_s, until_acked
 from sprayplan.vehicle.clock import VehicleClock, follow_clock
 from sprayplan.vehicle.interface import CommandTimeoutError, Vehicle, first
@@ -67,80 +80,89 @@ def run(args: argparse.Namespace) -> int:
     out: Path = args.out or Path("out") / f"{args.mission.stem}-flight"
     console = Console(stderr=True)
     ready = prepare_flight(args.mission, out / "plan", args.autopilot, args.mode)
-    plan = to_fly(ready, args.resume)
-    spec, schedule = plan.spec, plan.schedule
-    report = ready.written.report
+    plan = ready.plan
+    flights = to_fly(ready, args.resume)
+    spec = plan.spec
     if args.resume is not None:
-        total = plan.first_leg - 1 + len(schedule.spray_intervals_s)
+        start = flights[0]
+        total = len(plan.schedule.spray_intervals_s)
+        left_s = sum(f.planned_flight_time_s for f in flights)
         console.print(
-            f"resuming from spray leg {plan.first_leg} of {total} "
-            f"({plan.planned_flight_time_s:.0f} s left to fly)",
+            f"resuming from spray leg {start.first_leg} of {total}"
+            + (f" (sortie {start.sortie} of {len(plan.sorties)})" if start.sortie else "")
+            + f" ({left_s:.0f} s left to fly)",
             highlight=False,
         )
     mode = spec.flight.mode
     url = args.connect or spec.flight.connection
-    mission = plan.mission if mode == "mission" else None
+    ardupilot = spec.flight.autopilot == "ardupilot"
 
     def say(text: str) -> None:
         console.print(text, highlight=False)
 
-    async def go() -> FlightLog:
-        log = FlightLog(folder, speedup=args.speedup)
+    folders: list[Path] = []
+    logs: list[FlightLog] = []
+
+    def new_log() -> FlightLog:
+        folders.append(log_folder(out))
+        logs.append(FlightLog(folders[-1], speedup=args.speedup))
+        return logs[-1]
+
+    async def go() -> bool:
+        """Fly every flight in order; False when the operator stopped before one."""
+        log = new_log()
         stack = contextlib.AsyncExitStack()
         try:
             say(f"connecting to {url} ...")
             async with connected(url) as vehicle:
-                if spec.flight.autopilot == "ardupilot":  # it streams nothing until asked
-                    try:
-                        await until_acked("telemetry rates", vehicle.request_streams, log)
-                    except CommandTimeoutError as exc:
-                        raise VehicleError(
-                            f"the vehicle did not answer the telemetry requests ({exc}); "
-                            "check the link",
-                            step="telemetry rates",
-                            result="TIMEOUT",
-                        ) from exc
-                say("waiting for the vehicle:")
-                await report_health(vehicle, say)
-                battery = first(vehicle.battery_percent())
-                battery_percent = await within(10, "battery state from the vehicle", battery)
-                say(
-                    f"{spec.name}: {report['target_area_m2']:.0f} m² to spray, flight "
-                    f"{plan.planned_flight_time_s:.0f} s ({mode}), liquid "
-                    f"{report['liquid_l'] or 0:.1f} L, battery {battery_percent:.0f} %"
-                )
-                if not args.yes:
-                    answer = await asyncio.get_running_loop().run_in_executor(
-                        None, lambda: input("arm and fly? [y/N] ")
-                    )
-                    if answer.strip().lower() not in ("y", "yes"):
-                        log.event("cancelled_by_operator")
-                        say("not flown")
-                        return log
-                clock = await _vehicle_clock(vehicle, args.speedup, stack)
-                with live_status() as status:
-                    await fly_plan(
-                        vehicle,
-                        spec,
-                        schedule,
-                        mission,
-                        log,
-                        speedup=args.speedup,
-                        vehicle_clock=clock,
-                        plan_sha256=ready.written.sha256,
-                        first_leg=plan.first_leg,
-                        status=status,
-                        fence=plan.fence,
-                    )
+                clock = None
+                for k, flight in enumerate(flights):
+                    if k:
+                        log = new_log()
+                        text = turnaround(plan, flights[k - 1], flight)
+                        if not await _turned_around(vehicle, text, args.yes, say, log, ardupilot):
+                            return False
+                    if ardupilot:  # it streams nothing until asked (again after a reboot)
+                        await _telemetry_rates(vehicle, log, again=k > 0)
+                    say("waiting for the vehicle:")
+                    await report_health(vehicle, say)
+                    battery = first(vehicle.battery_percent())
+                    battery_percent = await within(10, "battery state from the vehicle", battery)
+                    say(_summary(plan, flight, battery_percent))
+                    if not args.yes and k == 0:
+                        answer = await asyncio.get_running_loop().run_in_executor(
+                            None, lambda: input("arm and fly? [y/N] ")
+                        )
+                        if answer.strip().lower() not in ("y", "yes"):
+                            log.event("cancelled_by_operator")
+                            say("not flown")
+                            return True
+                    if clock is None:
+                        clock = await _vehicle_clock(vehicle, args.speedup, stack)
+                    with live_status() as status:
+                        await fly_plan(
+                            vehicle,
+                            spec,
+                            flight.schedule,
+                            flight.mission if mode == "mission" else None,
+                            log,
+                            speedup=args.speedup,
+                            vehicle_clock=clock,
+                            plan_sha256=ready.written.sha256,
+                            first_leg=flight.first_leg,
+                            status=status,
+                            fence=flight.fence,
+                            sortie=flight.sortie,
+                        )
         finally:
             await stack.aclose()
-            log.finish()
-        return log
+            for each in logs:
+                each.finish()
+        return True
 
-    folder = log_folder(out)
-    with saying_where("flight log", folder):
-        log = asyncio.run(stoppable(go()))
-    late_s = late_spray_off_s(log.events)
+    with saying_where("flight log", folders):
+        finished = asyncio.run(stoppable(go()))
+    late_s = sum(late_spray_off_s(each.events) for each in logs)
     if late_s > MAX_SPRAY_OFF_TARGET_S:
         console.print(
             f"sprayplan: error: the flight ended, but spray-off commands were acknowledged up "
@@ -149,7 +171,75 @@ def run(args: argparse.Namespace) -> int:
             highlight=False,
         )
         return 1
+    if not finished:
+        console.print(
+            f"sprayplan: stopped between sorties: the sorties flown are logged; continue with "
+            f"sprayplan fly {args.mission} --resume {folders[-2]}",
+            highlight=False,
+        )
+        return 1
     return 0
+
+
+def _summary(plan: Plan, flight: Plan, battery_percent: float) -> str:
+    """The line shown before a take-off: what this flight sprays, how long, what it needs."""
+    spec = plan.spec
+    liquid = liquid_l(spec, flight.schedule)
+    which = (
+        f" sortie {flight.sortie} of {len(plan.sorties)} (spray legs {flight.first_leg}-"
+        f"{flight.first_leg + len(flight.schedule.spray_intervals_s) - 1})"
+        if flight.sortie
+        else f" ({plan.coverage.sprayable.area:.0f} m² to spray)"
+    )
+    return (
+        f"{spec.name}{which}: flight {flight.planned_flight_time_s:.0f} s "
+        f"({spec.flight.mode}), liquid {liquid or 0:.1f} L, battery {battery_percent:.0f} %"
+    )
+
+
+#: ``--yes`` takes off for the next sortie once the battery reads this much: a charged one
+#: is in (a crew that swapped it, or the simulator's ``--ground-crew``).
+CHARGED_PERCENT = 95.0
+
+
+async def _turned_around(
+    vehicle: Vehicle,
+    text: str,
+    yes: bool,
+    say: Callable[[str], None],
+    log: FlightLog,
+    ardupilot: bool,
+) -> bool:
+    """The crew's turnaround between two sorties: the operator presses Enter (or stops:
+    False), or with ``yes`` the battery reads :data:`CHARGED_PERCENT`."""
+    log.event("turnaround", text=text)
+    if not yes:
+        answer = await asyncio.get_running_loop().run_in_executor(
+            None, lambda: input(f"{text}, then press Enter (q to stop) ")
+        )
+        if answer.strip().lower() in ("q", "quit", "n", "no", "stop"):
+            log.event("cancelled_by_operator")
+            return False
+        return True
+    say(f"{text}: waiting for the battery to read {CHARGED_PERCENT:g} % (--yes) ...")
+    async for percent in vehicle.battery_percent():
+        if percent >= CHARGED_PERCENT:
+            log.event("charged", battery=round(percent, 1))
+            return True
+        if ardupilot:  # a swap reboots the autopilot, which then streams nothing until asked
+            await _telemetry_rates(vehicle, log, again=True)
+    raise VehicleError("the battery state stopped coming from the vehicle; check the link")
+
+
+async def _telemetry_rates(vehicle: Vehicle, log: FlightLog, again: bool) -> None:
+    try:
+        await until_acked("telemetry rates", lambda: vehicle.request_streams(again=again), log)
+    except CommandTimeoutError as exc:
+        raise VehicleError(
+            f"the vehicle did not answer the telemetry requests ({exc}); check the link",
+            step="telemetry rates",
+            result="TIMEOUT",
+        ) from exc
 
 
 async def _vehicle_clock(

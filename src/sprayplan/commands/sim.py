@@ -42,6 +42,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--noise", type=float, default=0.0, help="position-estimate noise, 1 sigma (m)"
     )
     parser.add_argument(
+        "--ground-crew",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="simulator seconds after each landing (disarmed) until the crew has filled the "
+        "tank and swapped the battery, as between sorties (default 60)",
+    )
+    parser.add_argument(
         "--allow-sysid",
         type=int,
         action="append",
@@ -104,6 +112,7 @@ def run(args: argparse.Namespace) -> int:
         dynamics=dynamics,
         params=speedup_params(args.speedup, flavour_params(args.flavor)),
         allowed_sysids=tuple(args.allow_sysid),
+        ground_crew_s=args.ground_crew,
     )
     sim = SimAutopilot(config, udp_link(args.mavlink))
     print(f"sprayplan sim: {args.flavor} autopilot sending to {args.mavlink}", file=sys.stderr)

@@ -16,6 +16,8 @@ from pathlib import Path
 from rich.console import Console
 
 from sprayplan.commands.common import prepare_flight, saying_where, stoppable
+from sprayplan.errors import MissionError, Problem
+from sprayplan.pipeline import Plan, sortie_plan
 from sprayplan.vehicle.log import FlightLog, log_folder
 from sprayplan.vehicle.mavsdk_link import connected
 from sprayplan.vehicle.mission_mode import upload_only
@@ -30,12 +32,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--connect", default=None, help="MAVSDK URL (default: flight.connection)")
     parser.add_argument("--out", type=Path, default=None, help="default: out/<mission>-upload")
     parser.add_argument("--autopilot", choices=("px4", "ardupilot"), default=None)
+    parser.add_argument(
+        "--sortie",
+        type=int,
+        default=None,
+        metavar="N",
+        help="for a field of several sorties: upload sortie N (its sortie-N.mission.plan)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     out: Path = args.out or Path("out") / f"{args.mission.stem}-upload"
     ready = prepare_flight(args.mission, out / "plan", args.autopilot, "mission")
-    plan = ready.plan
+    plan = _which(ready.plan, args.sortie)
     spec = plan.spec
     mission = plan.mission
     assert mission is not None  # a mission-mode plan has its items, or planning raised
@@ -45,7 +54,8 @@ def run(args: argparse.Namespace) -> int:
 
     async def go() -> int:
         log = FlightLog(folder)
-        log.event("plan", sha256=ready.written.sha256, upload_only=True)
+        sortie = {} if plan.sortie is None else {"sortie": plan.sortie}
+        log.event("plan", sha256=ready.written.sha256, upload_only=True, **sortie)
         try:
             console.print(f"connecting to {url} ...", highlight=False)
             async with connected(url) as vehicle:
@@ -60,9 +70,28 @@ def run(args: argparse.Namespace) -> int:
         if plan.fence is not None
         else ""
     )
+    which = "" if plan.sortie is None else f" sortie {plan.sortie}"
     console.print(
-        f"{spec.name}: {count} items{fenced} uploaded to the {spec.flight.autopilot} autopilot "
-        "and verified item by item; start the mission from the ground station",
+        f"{spec.name}{which}: {count} items{fenced} uploaded to the "
+        f"{spec.flight.autopilot} autopilot and verified item by item; start the mission "
+        "from the ground station",
         highlight=False,
     )
     return 0
+
+
+def _which(plan: Plan, sortie: int | None) -> Plan:
+    """The flight to upload: the plan, or its sortie ``sortie`` (which a plan of several
+    sorties needs: its whole would run the tank or the battery dry)."""
+    count = len(plan.sorties)
+    if sortie is None and not count:
+        return plan
+    if sortie is None or not 1 <= sortie <= count:
+        what = (
+            f"this field is flown as {count} sorties: give --sortie N (1 to {count}) to "
+            "upload one, or fly them all with sprayplan fly"
+            if count
+            else "this field is flown in one flight: leave --sortie out"
+        )
+        raise MissionError([Problem(None, None, "--sortie", what)])
+    return sortie_plan(plan, plan.sorties[sortie - 1])

@@ -37,23 +37,36 @@ class LogProgress:
 
     source: Path  # the log it was read from (for messages)
     plan_sha256: str | None
-    legs: int  # spray legs in the plan flown
+    legs: int  # spray legs in the plan flown (of a sortie: the number of its last)
     done: frozenset[int]  # leg numbers flown to their end
+    sortie: int | None = None  # the sortie flown (1-based), for a plan of sorties
 
 
-def first_unfinished(progress: LogProgress, sha256: str) -> int:
-    """The leg to continue from; MissionError if the log is of another plan or complete."""
-    log = progress.source
+def unfinished(progress: LogProgress, sha256: str) -> list[int]:
+    """The legs of the logged flight not flown to their end; MissionError if the log is of
+    another plan than the one whose plan.json has fingerprint ``sha256``."""
     if progress.plan_sha256 != sha256:
         raise MissionError.one(
-            log,
+            progress.source,
             "--resume",
             "the log is of a different plan than this mission gives now (the mission "
             "or sprayplan changed since); resume with the mission as it was flown",
         )
-    left = [k for k in range(1, progress.legs + 1) if k not in progress.done]
+    return [k for k in range(1, progress.legs + 1) if k not in progress.done]
+
+
+def all_done(progress: LogProgress) -> MissionError:
+    """The error of resuming a flight that has nothing left to fly."""
+    return MissionError.one(
+        progress.source, "--resume", "every spray leg of that flight is already done"
+    )
+
+
+def first_unfinished(progress: LogProgress, sha256: str) -> int:
+    """The leg to continue from; MissionError if the log is of another plan or complete."""
+    left = unfinished(progress, sha256)
     if not left:
-        raise MissionError.one(log, "--resume", "every spray leg of that flight is already done")
+        raise all_done(progress)
     return left[0]
 
 

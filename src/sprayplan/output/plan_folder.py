@@ -28,7 +28,7 @@ from sprayplan.output.mission_files import qgc_plan, wpl_text
 from sprayplan.output.plan_json import plan_document
 from sprayplan.output.report import plan_report
 from sprayplan.output.setpoints_csv import write_setpoints_csv
-from sprayplan.pipeline import Plan
+from sprayplan.pipeline import Plan, sortie_missions
 
 
 @dataclass(frozen=True, slots=True)
@@ -100,9 +100,18 @@ def _write_files(plan: Plan, out_dir: Path, plot: bool) -> WrittenPlan:
     write_json_atomic(out_dir / "source.json", {"mission": source, "plan_sha256": sha})
     write_json_atomic(out_dir / "plan.geojson", plan_geojson(plan.coverage, plan.path, plan.fence))
     write_setpoints_csv(plan.schedule, out_dir / "setpoints.csv")
-    if plan.mission is not None:
-        write_json_atomic(out_dir / "mission.plan", qgc_plan(spec, plan.mission, plan.fence))
-        write_text_atomic(out_dir / "mission.waypoints", wpl_text(plan.mission))
+    # a field of several sorties has a mission per sortie, and none for the whole: flown
+    # whole, it would run the tank or the battery dry
+    missions = (
+        {f"sortie-{k}.": m for k, m in enumerate(sortie_missions(plan), start=1)}
+        if plan.sorties
+        else {"": plan.mission}
+    )
+    for prefix, mission in missions.items():
+        if mission is not None:
+            plan_file = out_dir / f"{prefix}mission.plan"
+            write_json_atomic(plan_file, qgc_plan(spec, mission, plan.fence))
+            write_text_atomic(out_dir / f"{prefix}mission.waypoints", wpl_text(mission))
     report = plan_report(plan)
     write_json_atomic(out_dir / "report.json", report)
     if plot:

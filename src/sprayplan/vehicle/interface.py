@@ -150,8 +150,9 @@ class Vehicle(Protocol):
     def boot_times(self) -> AsyncIterator[float]:
         """The vehicle's time since boot (s), as its position messages are stamped."""
 
-    async def request_streams(self) -> None:
-        """Ask for the telemetry a flight needs (ArduPilot streams nothing until asked)."""
+    async def request_streams(self, again: bool = False) -> None:
+        """Ask for the telemetry a flight needs (ArduPilot streams nothing until asked);
+        ``again`` after the vehicle may have rebooted (a battery swapped between sorties)."""
 
     async def get_param(self, name: str) -> float | None:
         """A parameter's value, or None when the vehicle has no such parameter."""

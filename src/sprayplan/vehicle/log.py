@@ -203,8 +203,13 @@ def read_progress(log: Path) -> LogProgress:
             raise MissionError.one(
                 events_file, "--resume", "the log does not say which plan it flew"
             )
+        sortie = plan.get("sortie")
         return LogProgress(
-            events_file, plan.get("sha256"), int(plan.get("legs", 0)), frozenset(done)
+            events_file,
+            plan.get("sha256"),
+            int(plan.get("legs", 0)),
+            frozenset(done),
+            None if sortie is None else int(sortie),
         )
     except (ValueError, TypeError, KeyError, AttributeError) as exc:
         raise MissionError.one(

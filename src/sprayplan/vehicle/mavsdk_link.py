@@ -194,9 +194,10 @@ class MavsdkVehicle:
         # one cycle: the servo at pwm for half the cycle time, then at its trim
         await self._command_long(DO_REPEAT_SERVO, float(servo), float(pwm), 1.0, 2.0 * hold_s)
 
-    async def request_streams(self) -> None:
-        """Once per connection: ``fly`` asks before its health checks, the flight again."""
-        if self._streams_requested:
+    async def request_streams(self, again: bool = False) -> None:
+        """Once per connection (``fly`` asks before its health checks, the flight again),
+        unless asked ``again``: an autopilot rebooted by a battery swap forgot the rates."""
+        if self._streams_requested and not again:
             return
         for name, hz in STREAM_RATES_HZ.items():
             await _acked(getattr(self._tel, f"set_rate_{name}")(hz))

@@ -29,6 +29,7 @@ async def fly_plan(
     first_leg: int = 1,
     status: Callable[[str], None] | None = None,
     fence: Geofence | None,
+    sortie: int | None = None,
 ) -> None:
     """Upload and fly ``mission`` when given, else stream ``schedule`` offboard.
 
@@ -47,6 +48,8 @@ async def fly_plan(
         For a simulator faster than real time: its speed-up, and its own clock.
     first_leg
         The number of the schedule's first spray leg (> 1 for a resumed flight).
+    sortie
+        For one sortie of a plan of several, its number (logged, for ``--resume``).
     fence
         The plan's fence, installed on the autopilot before arming (None: none, as
         ``flight.fence_action: off`` says).
@@ -65,6 +68,7 @@ async def fly_plan(
         sha256=plan_sha256,
         legs=first_leg - 1 + len(schedule.spray_intervals_s),
         first_leg=first_leg,
+        **({} if sortie is None else {"sortie": sortie}),
     )
     use = energy_use(spec, schedule)
     needs = PlanNeeds(fence, use.needed_percent if use is not None else None)

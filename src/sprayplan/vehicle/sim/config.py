@@ -162,6 +162,9 @@ class SimConfig:
     allowed_sysids: tuple[int, ...] = ()
     #: the mission service's wait before asking for an item again (sim s)
     mission_request_s: float = MISSION_REQUEST_S
+    #: the crew's turnaround (sim s) after a flight, landed and disarmed: then the tank is
+    #: full and a charged battery in (None: no crew; the dry run turns around itself)
+    ground_crew_s: float | None = None
 
     @property
     def body(self) -> DynamicsConfig:

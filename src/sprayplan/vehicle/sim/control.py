@@ -116,6 +116,7 @@ def control(sim: SimState) -> None:
     _auto_disarm(sim)
     _battery_fault(sim)
     _gcs_failsafe(sim)
+    _ground_crew(sim)
 
 
 def _auto_disarm(sim: SimState) -> None:
@@ -139,6 +140,22 @@ def _battery_fault(sim: SimState) -> None:
         sim.say("Low battery: returning", mav.MAV_SEVERITY_CRITICAL)
         if sim.armed and not sim.landed:
             sim.set_mode(PX4_RTL)
+
+
+def _ground_crew(sim: SimState) -> None:
+    """The crew between two sorties (``ground_crew_s``): once the vehicle is down and
+    disarmed after spending liquid or battery, they fill the tank and swap the battery."""
+    wait = sim.config.ground_crew_s
+    spent = sim.battery < 1.0 or sim.liquid_l != sim.config.tank_l
+    if wait is None or sim.armed or not sim.landed or not spent:
+        sim.crew_since = None
+        return
+    if sim.crew_since is None:
+        sim.crew_since = sim.t_s
+    elif sim.t_s - sim.crew_since >= wait:
+        sim.refill()
+        sim.crew_since = None
+        sim.say("Ground crew: tank filled, battery swapped", mav.MAV_SEVERITY_INFO)
 
 
 def _gcs_failsafe(sim: SimState) -> None:

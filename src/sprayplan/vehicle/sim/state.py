@@ -71,6 +71,7 @@ class SimState:
         self.battery = 1.0
         self.liquid_l = config.tank_l  # on board; None: never runs dry
         self.landed_since: float | None = None
+        self.crew_since: float | None = None  # when the ground crew started a turnaround
         self.flown = False  # since arming (which disarm delay applies)
         self.mission = MissionStore(drop_items=set(config.faults.drop_mission_items))
         self.fence_store = MissionStore(mav.MAV_MISSION_TYPE_FENCE)
