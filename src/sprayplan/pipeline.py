@@ -37,6 +37,7 @@ from sprayplan.flight.mavlink_items import MissionPlan, mission_items
 from sprayplan.flight.mission_flight import MissionPrediction, predict_mission
 from sprayplan.flight.path import FlightPath, check_flight_path
 from sprayplan.flight.resume import (
+    CarriedFrom,
     LogProgress,
     all_done,
     first_unfinished,
@@ -44,7 +45,7 @@ from sprayplan.flight.resume import (
     unfinished,
 )
 from sprayplan.flight.schedule import FlightSchedule, spray_intervals
-from sprayplan.flight.sorties import Sortie, needs_sorties, plan_sorties
+from sprayplan.flight.sorties import Sortie, carried_sorties, needs_sorties, plan_sorties
 from sprayplan.mission.model import MissionSpec
 from sprayplan.planning.coverage import CoveragePlan, PlanChecks, check_plan, plan_coverage
 
@@ -85,6 +86,8 @@ class Plan:
     sorties: tuple[Sortie, ...] = ()
     #: for one sortie's flight (:func:`flights_to_fly`): its number among the plan's sorties
     sortie: int | None = None
+    #: for a sortie carried on after a tank ran dry: where from (logged, for ``--resume``)
+    carried: CarriedFrom | None = None
 
     @property
     def planned_flight_time_s(self) -> float:
@@ -273,7 +276,9 @@ def flights_to_fly(plan: Plan, progress: LogProgress | None, plan_sha256: str) -
     A plan of sorties continues at the logged sortie's first unfinished leg (re-routed from
     home, as :func:`resume_plan` does, or the sortie as planned when none of it was done),
     then flies the sorties after it; a logged sortie flown to its end continues with the
-    next one.
+    next one. A flight whose tank ran dry continues with the rest of the plan from where
+    its spray stopped, as new sorties (:func:`sprayplan.flight.sorties.carried_sorties`)
+    numbered on from it; a log of one of those is resumed among them.
 
     Raises
     ------
@@ -282,26 +287,31 @@ def flights_to_fly(plan: Plan, progress: LogProgress | None, plan_sha256: str) -
     PlanningError
         When a re-routed flight fails its checks.
     """
-    if not plan.sorties:
-        return [plan if progress is None else resume_plan(plan, progress, plan_sha256)]
     if progress is None:
-        return [sortie_plan(plan, s) for s in plan.sorties]
+        return [sortie_plan(plan, s) for s in plan.sorties] or [plan]
     left = unfinished(progress, plan_sha256)
-    if progress.sortie is None or not 1 <= progress.sortie <= len(plan.sorties):
+    if progress.dry is not None:
+        leg, stopped_xy_m = progress.dry
+        finished = leg in progress.done  # it ran dry in the transit after that leg
+        origin = (leg + 1, None) if finished else (leg, stopped_xy_m)
+        return _sortie_flights(plan, (*origin, (progress.sortie or 1) + 1), 1) or _done(progress)
+    if progress.carried is None and not plan.sorties:
+        return [resume_plan(plan, progress, plan_sha256)]
+    sorties = _sorties_of(plan, progress.carried)
+    logged = [s for s in sorties if s.index == progress.sortie]
+    if not logged:
         raise MissionError.one(
             progress.source,
             "--resume",
             "the log does not say which of this plan's sorties it flew; resume from the "
             "log of a sortie (a flight folder of this plan's fly or dry-run)",
         )
-    sortie = plan.sorties[progress.sortie - 1]
-    flights = [sortie_plan(plan, s) for s in plan.sorties[progress.sortie :]]
+    (sortie,) = logged
+    flights = _sortie_flights(plan, progress.carried, sortie.index + 1)
     if not left:
-        if not flights:
-            raise all_done(progress)
-        return flights
+        return flights or _done(progress)
     if left[0] == sortie.first_leg:
-        return [sortie_plan(plan, sortie), *flights]
+        return [*_sortie_flights(plan, progress.carried, sortie.index, sortie.index), *flights]
     resumed = resume_from(
         sortie.coverage, sortie.path, sortie.schedule, left[0] - sortie.first_leg + 1
     )
@@ -313,11 +323,47 @@ def flights_to_fly(plan: Plan, progress: LogProgress | None, plan_sha256: str) -
         left[0],
         sorties=(),
         sortie=sortie.index,
-        fence=_fence_over(
-            plan.spec, plan.coverage, *(s.coverage for s in plan.sorties), resumed.plan
-        ),
+        carried=progress.carried,
+        fence=_fence_over(plan.spec, *(s.coverage for s in sorties), resumed.plan),
     )
     return [rest, *flights]
+
+
+def _done(progress: LogProgress) -> list[Plan]:
+    raise all_done(progress)
+
+
+def _sorties_of(plan: Plan, carried: CarriedFrom | None) -> tuple[Sortie, ...]:
+    """The plan's sorties, or those carried on from where a tank ran dry."""
+    if carried is None:
+        return plan.sorties
+    leg, stopped_xy_m, first_index = carried
+    return carried_sorties(plan.coverage, plan.schedule, leg, stopped_xy_m, first_index)
+
+
+def _sortie_flights(
+    plan: Plan, carried: CarriedFrom | None, first: int, last: int | None = None
+) -> list[Plan]:
+    """Sorties ``first`` to ``last`` (by number; None: to the end) as flights."""
+    sorties = _sorties_of(plan, carried)
+    chosen = [s for s in sorties if s.index >= first and (last is None or s.index <= last)]
+    if carried is None:
+        return [sortie_plan(plan, s) for s in chosen]
+    fence = _fence_over(plan.spec, *(s.coverage for s in sorties))
+    return [
+        _flown_as(
+            plan,
+            s.coverage,
+            s.path,
+            s.schedule,
+            s.first_leg,
+            sorties=(),
+            sortie=s.index,
+            carried=carried,
+            fence=fence,
+        )
+        for s in chosen
+    ]
 
 
 def _fence_over(spec: MissionSpec, *flown: CoveragePlan) -> Geofence | None:

@@ -563,3 +563,80 @@ def test_a_field_of_sorties_exports_and_uploads_each_sortie_by_its_number(
     first, last = report["sorties"][1]["spray_legs"]
     assert spray_ons(stored) == last - first + 1
     assert "small-field sortie 2:" in " ".join(capsys.readouterr().err.split())
+
+
+def flights_in(truth: np.ndarray) -> list[np.ndarray]:
+    """The truth rows of each flight (airborne stretches, in order)."""
+    up = truth[:, 3] < -0.5
+    edges = np.flatnonzero(np.diff(np.r_[0, up.astype(int), 0]))
+    return [truth[a:b] for a, b in zip(edges[0::2], edges[1::2], strict=True)]
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize(
+    ("mode", "flavor", "loaded_l"), [("offboard", "px4", 0.08), ("mission", "ardupilot", 0.03)]
+)
+def test_a_tank_that_runs_dry_mid_sortie_ends_its_spraying_and_carries_the_rest_on(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], mode: str, flavor: str, loaded_l: float
+) -> None:
+    """Three sorties planned for a 0.103 L tank, but less loaded each time, with a level
+    sensor: each sortie that runs dry turns the spray off there, flies home dry on its
+    checked trajectory (mission mode: the autopilot's items, the spray turned off again
+    after each spray-on item), and the rest of the plan is carried into the next sortie
+    from where its spray stopped. ArduPilot's sprayer follows the ground speed, which is
+    low on the small field's short strips in mission mode: it sprays 0.15 L of the 0.21 L
+    planned, so less is loaded there. Over the whole mission: the target covered, the liquid the
+    planned sorties' and a little where each carry re-enters, every landing above the
+    reserve."""
+    from sprayplan.flight.asflown import score, truth_in_mission_frame
+
+    mission = three_tanks(tmp_path)
+    text = mission.read_text().replace(
+        "spray: {flow_l_min: 1.6}", "spray: {flow_l_min: 1.6, tank_level_battery: 1}"
+    )
+    assert "tank_level_battery" in text
+    mission.write_text(text)
+    out = tmp_path / "run"
+    args = ["dry-run", str(mission), "--out", str(out), "--speedup", "8", "--no-plot"]
+    faults = f"tank_l={loaded_l}"
+    assert main([*args, "--faults", faults, "--mode", mode, "--flavor", flavor]) == 0
+    err = " ".join(capsys.readouterr().err.split())
+    assert "the tank ran dry on spray leg" in err and "carried into" in err
+    result = json.loads((out / "asflown.json").read_text())
+    assert result["asflown_coverage_ratio"] >= 0.995 and result["shortfalls"] == []
+    assert result["spray_on_over_transit_s"] <= MAX_SPRAY_OFF_TARGET_S
+    assert min(s["battery_left_percent"] for s in result["sorties"]) >= 20.0
+    folders = sorted(out.glob("flight*"), key=lambda f: int(f.name.partition("-")[2] or 1))
+    assert len(folders) >= 3
+    dry = 0
+    for folder in folders:
+        events = json.loads((folder / "events.json").read_text())
+        kinds = [e["event"] for e in events]
+        if "tank_empty" not in kinds:
+            continue
+        dry += 1
+        at = kinds.index("tank_empty")
+        # the spray off at once, no leg counted done after it, the flight home as planned
+        sprays = [e for e in events[at:] if e["event"] == "spray"]
+        assert sprays and sprays[0]["fraction"] == 0.0
+        finished = "stream_done" if mode == "offboard" else "mission_done"
+        assert "leg_done" not in kinds[at:] and finished in kinds[at:]
+    assert dry >= 2
+    spec = load_mission(mission)
+    rows = np.loadtxt(out / "truth.csv", delimiter=",", skiprows=1)
+    truth = truth_in_mission_frame(rows, spec.home_m)
+    assert len(flights_in(truth)) == len(folders)
+    plan = plan_mission(spec)
+    whole = score(plan.coverage, [s.path for s in plan.sorties], plan.schedule, truth)
+    assert whole["asflown_coverage_ratio"] >= 0.995
+    # sprayed twice: each carried sortie enters its cut spray off and sprays on from where
+    # the spray stopped, a little before (the level sensor's readings): the liquid put
+    # down is the planned sorties' and at most 0.5 s of flow (2 m of strip) per carry
+    # (measured: 0.235 L, for 0.220 L planned and 2 carries)
+    if mode == "mission":
+        return  # the liquid follows ArduPilot's speed-following pump, not the plan's flow
+    flow = spec.pump_flow_l_min or 0.0
+    planned_l = sum(s.liquid_l or 0.0 for s in plan.sorties)
+    dt = np.diff(rows[:, 0], append=rows[-1, 0])
+    flown_l = float(np.sum(rows[:, 7] * dt)) * flow / 60.0
+    assert planned_l * 0.98 <= flown_l <= planned_l + dry * 0.5 * flow / 60.0, (flown_l, planned_l)

@@ -113,6 +113,9 @@ class FakeVehicle:
     disarm_at_item: int | None = None
     disarm_at_s: float | None = None  # loop time of a forced disarm in the air
     battery: float = 90.0  # percent
+    tank: float | None = None  # the tank's level (%), where a sensor reports it
+    tank_battery: int = 1  # the battery monitor that reports it
+    tank_dry_at_s: float | None = None
     #: loop time until which a held servo stays at its value (a dead man's switch)
     held_until: float | None = None
     mission: list[RawItem] = field(default_factory=list)
@@ -201,6 +204,14 @@ class FakeVehicle:
                 if self.mode == "LAND":
                     asyncio.get_running_loop().call_later(3.0, self._landed)
             yield self.mode
+
+    async def tank_percent(self, battery_id: int) -> AsyncIterator[float]:
+        """The tank's level, if this vehicle has a sensor as ``battery_id``: ``tank`` (%),
+        falling to 0 at ``tank_dry_at_s``."""
+        async for _ in self._every(2.0):
+            if self.tank is not None and battery_id == self.tank_battery:
+                dry = self.tank_dry_at_s is not None and self.now() >= self.tank_dry_at_s
+                yield 0.0 if dry else self.tank
 
     async def battery_percent(self) -> AsyncIterator[float]:
         async for _ in self._every(1.0):

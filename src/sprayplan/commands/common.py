@@ -21,7 +21,7 @@ from sprayplan.flight.footprint_report import liquid_l
 from sprayplan.mission import MissionSpec, load_mission
 from sprayplan.output.plan_folder import WrittenPlan, plan_sha256, read_plan_source, write_plan
 from sprayplan.pipeline import STAGES, Autopilot, FlightMode, Plan, flights_to_fly, plan_mission
-from sprayplan.vehicle.log import read_progress
+from sprayplan.vehicle.log import FlightLog, progress_of, read_progress
 
 T = TypeVar("T")
 
@@ -167,14 +167,35 @@ def to_fly(prepared: Prepared, resume: Path | None) -> list[Plan]:
     return flights_to_fly(prepared.plan, progress, prepared.written.sha256)
 
 
+def carried_on(
+    prepared: Prepared, flights: list[Plan], k: int, log: FlightLog, say: Callable[[str], None]
+) -> list[Plan]:
+    """The flights after flight ``k`` of ``flights`` (logged in ``log``): as they were, or
+    when its tank ran dry, the rest of the plan carried on from where its spray stopped
+    (:func:`sprayplan.pipeline.flights_to_fly`), said in one line."""
+    dry = next((e for e in log.events if e.get("event") == "tank_empty"), None)
+    if dry is None:
+        return flights
+    progress = progress_of(log.events, log.folder / "events.json")
+    try:
+        rest = flights_to_fly(prepared.plan, progress, prepared.written.sha256)
+    except MissionError:  # it ran dry after its last leg: nothing is left
+        rest = []
+    say(
+        f"the tank ran dry on spray leg {dry['leg']}: the spray went off there, and the "
+        + (f"rest is carried into {len(rest)} more sortie(s)" if rest else "rest was done")
+    )
+    return [*flights[: k + 1], *rest]
+
+
 def turnaround(plan: Plan, landed: Plan, next_flight: Plan) -> str:
     """What the crew does between two sorties of ``plan``: the liquid the next one sprays
     (the tank is filled with what it needs, not more) and a charged battery."""
     liquid = liquid_l(plan.spec, next_flight.schedule)
     load = "fill the tank" if liquid is None else f"refill {liquid:.1f} L"
     return (
-        f"sortie {landed.sortie} of {len(plan.sorties)} landed: {load} for sortie "
-        f"{next_flight.sortie} and swap the battery"
+        f"sortie {landed.sortie or 1} landed: {load} for sortie {next_flight.sortie} and swap "
+        "the battery"
     )
 
 

@@ -31,6 +31,7 @@ from rich.table import Table
 from sprayplan.arrays import FloatArray
 from sprayplan.commands.common import (
     add_resume_argument,
+    carried_on,
     live_status,
     prepare,
     saying_where,
@@ -68,11 +69,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 async def fly_against(
-    sim: SimAutopilot, port: int, plan: Plan, folder: Path, speedup: float, plan_sha256: str
+    sim: SimAutopilot, port: int, plan: Plan, log: FlightLog, speedup: float, plan_sha256: str
 ) -> None:
-    """Fly ``plan`` through MAVSDK against ``sim`` (sending to ``port``); the log goes to
-    ``folder``, whatever happens."""
-    log = FlightLog(folder, speedup=speedup)
+    """Fly ``plan`` through MAVSDK against ``sim`` (sending to ``port``); the log is
+    finished whatever happens."""
     try:
         async with connected(f"udpin://127.0.0.1:{port}", timeout_s=15) as vehicle:
             with live_status() as status:
@@ -89,6 +89,7 @@ async def fly_against(
                     status=status,
                     fence=plan.fence,
                     sortie=plan.sortie,
+                    carried=plan.carried,
                 )
     finally:
         log.finish()
@@ -119,19 +120,26 @@ def run(args: argparse.Namespace) -> int:
     # asflown-2.json (a fresh run replaces them, as the quick start expects)
     suffix = log_folder(out).name.removeprefix("flight") if args.resume is not None else ""
     landed: list[float] = []  # the battery (%) each sortie landed with
+
+    def say(text: str) -> None:
+        console.print(text, highlight=False)
+
     try:
         with running(sim, args.speedup):
-            for k, flight_plan in enumerate(flights):
+            k = 0
+            while k < len(flights):
                 if k:
-                    text = turnaround(plan, flights[k - 1], flight_plan)
+                    text = turnaround(plan, flights[k - 1], flights[k])
                     console.print(f"{text} (the simulator does both)", highlight=False)
                     sim.refill()
-                folder = log_folder(out)
+                log = FlightLog(log_folder(out), speedup=args.speedup)
                 sha = ready.written.sha256
-                with saying_where("flight log", folder):
-                    flight = fly_against(sim, port, flight_plan, folder, args.speedup, sha)
+                with saying_where("flight log", log.folder):
+                    flight = fly_against(sim, port, flights[k], log, args.speedup, sha)
                     asyncio.run(stoppable(flight))
                 landed.append(100.0 * sim.battery)
+                flights = carried_on(ready, flights, k, log, say)
+                k += 1
     except VehicleError:
         with contextlib.suppress(Exception):  # never in the way of the abort's own message
             _score(plan, flights, sim, out, suffix, landed)  # what the aborted flight did

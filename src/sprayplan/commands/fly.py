@@ -29,6 +29,7 @@ from rich.console import Console
 
 from sprayplan.commands.common import (
     add_resume_argument,
+    carried_on,
     live_status,
     prepare_flight,
     saying_where,
@@ -116,7 +117,9 @@ def run(args: argparse.Namespace) -> int:
             say(f"connecting to {url} ...")
             async with connected(url) as vehicle:
                 clock = None
-                for k, flight in enumerate(flights):
+                k = 0
+                while k < len(flights):
+                    flight = flights[k]
                     if k:
                         log = new_log()
                         text = turnaround(plan, flights[k - 1], flight)
@@ -153,7 +156,10 @@ def run(args: argparse.Namespace) -> int:
                             status=status,
                             fence=flight.fence,
                             sortie=flight.sortie,
+                            carried=flight.carried,
                         )
+                    flights[:] = carried_on(ready, flights, k, log, say)
+                    k += 1
         finally:
             await stack.aclose()
             for each in logs:

@@ -30,6 +30,10 @@ from sprayplan.planning.coverage import CoveragePlan
 from sprayplan.planning.route import Leg, Route, join_legs, path_legs
 from sprayplan.planning.transit import TransitGraph
 
+#: Where sorties carried on after a tank ran dry start: the spray leg, where the spray
+#: stopped along it (mission x, y in m; None: its start), and the first sortie's number.
+CarriedFrom = tuple[int, tuple[float, float] | None, int]
+
 
 @dataclass(frozen=True, slots=True)
 class LogProgress:
@@ -40,6 +44,11 @@ class LogProgress:
     legs: int  # spray legs in the plan flown (of a sortie: the number of its last)
     done: frozenset[int]  # leg numbers flown to their end
     sortie: int | None = None  # the sortie flown (1-based), for a plan of sorties
+    #: where the tank ran dry: the spray leg flown then and where the spray stopped
+    #: (mission x east, y north, m; None: before it began); from there on it flew dry
+    dry: tuple[int, tuple[float, float] | None] | None = None
+    #: for a flight of the sorties carried on after a tank ran dry: where they start
+    carried: CarriedFrom | None = None
 
 
 def unfinished(progress: LogProgress, sha256: str) -> list[int]:

@@ -28,6 +28,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
+from shapely import LineString, Point
 
 from sprayplan.errors import PlanningError
 from sprayplan.flight.energy import EnergyUse, energy_use
@@ -87,12 +88,53 @@ def plan_sorties(plan: CoveragePlan, schedule: FlightSchedule) -> tuple[Sortie, 
             "need one run per strip; please report this mission",
             stage="sorties",
         )
-    tank = spec.vehicle.tank_l
-    graph = TransitGraph(plan.targets.transit_space)
     # per run of the route as it is cut: the plan's spray-leg number, the liquid (L)
     parts = [(k + 1, q) for k, q in enumerate(per_leg)]
+    return _greedy(plan, parts, 0, 1)
+
+
+def carried_sorties(
+    plan: CoveragePlan,
+    schedule: FlightSchedule,
+    leg: int,
+    stopped_xy_m: tuple[float, float] | None,
+    first_index: int,
+) -> tuple[Sortie, ...]:
+    """The sorties that fly the rest of ``plan`` (whose single flight is ``schedule``)
+    after its tank ran dry on spray leg ``leg``: from ``stopped_xy_m``, where the spray
+    stopped along that leg (None: its start), in sorties numbered from ``first_index``.
+    The leg is cut there like a strip between two planned sorties, so what was sprayed
+    is not sprayed again (the next sortie comes in along the strip's line, spray off)."""
+    parts = [(k + 1, q) for k, q in enumerate(_liquid_per_leg(plan.spec, schedule))]
+    run = leg - 1
+    if stopped_xy_m is not None and run < len(parts):
+        strip = _strip(plan, run)
+        line = LineString([strip[0].start_m, *(x.end_m for x in strip)])
+        at_m = float(line.project(Point(stopped_xy_m)))
+        if at_m >= line.length - CARRY_CUT_M:
+            run += 1  # the strip was sprayed to its end
+        elif at_m > CARRY_CUT_M:
+            plan, parts = _cut_at(plan, run, parts, at_m)
+            run += 1
+    if run >= len(parts):
+        return ()
+    return _greedy(plan, parts, run, first_index)
+
+
+#: Where the spray stopped this near a strip's end (m), the strip is taken as not begun or
+#: as finished: a cut needs a part on each side.
+CARRY_CUT_M = 0.05
+
+
+def _greedy(
+    plan: CoveragePlan, parts: list[tuple[int, float]], k: int, first_index: int
+) -> tuple[Sortie, ...]:
+    """The sorties flying runs ``k`` on (0-based, of ``parts``), numbered from
+    ``first_index`` (see the module docstring)."""
+    spec = plan.spec
+    tank = spec.vehicle.tank_l
+    graph = TransitGraph(plan.targets.transit_space)
     sorties: list[Sortie] = []
-    k = 0  # the next run to fly (0-based)
     while k < len(parts):
         last = k
         if tank is not None:
@@ -107,7 +149,7 @@ def plan_sorties(plan: CoveragePlan, schedule: FlightSchedule) -> tuple[Sortie, 
                 cut = _cut(plan, run, parts, left)
                 if cut is None:
                     break
-                trial = _sortie(cut[0], graph, k, run, len(sorties) + 1, cut[1])
+                trial = _sortie(cut[0], graph, k, run, first_index + len(sorties), cut[1])
                 if _fits(trial, tank):
                     plan, parts, sortie, last = cut[0], cut[1], trial, run
                     break
@@ -115,7 +157,7 @@ def plan_sorties(plan: CoveragePlan, schedule: FlightSchedule) -> tuple[Sortie, 
                     break  # the battery, not the tank: fewer strips instead
                 left *= tank / trial.liquid_l  # the estimate was short: cut that much sooner
         while sortie is None:
-            trial = _sortie(plan, graph, k, last, len(sorties) + 1, parts)
+            trial = _sortie(plan, graph, k, last, first_index + len(sorties), parts)
             if _fits(trial, tank):
                 sortie = trial
             elif last == k:
@@ -142,15 +184,30 @@ def _cut(
     """The plan with run ``run`` cut where ``left_l`` of liquid runs out along it (by its
     length, :data:`CUT_MARGIN` short), and the runs as they are then; None where a part
     would be shorter than :data:`MIN_CUT_M`."""
-    legs = list(plan.route.legs)
-    r0 = spray_strips(plan.route)[run]
-    r1 = strip_end(legs, r0) - 1
-    strip = legs[r0 : r1 + 1]
-    number, liquid = parts[run]
-    length = sum(leg.length_m for leg in strip)
-    at_m = CUT_MARGIN * max(0.0, left_l) / liquid * length
+    length = sum(leg.length_m for leg in _strip(plan, run))
+    at_m = CUT_MARGIN * max(0.0, left_l) / parts[run][1] * length
     if at_m < MIN_CUT_M or length - at_m < MIN_CUT_M:
         return None
+    return _cut_at(plan, run, parts, at_m)
+
+
+def _strip(plan: CoveragePlan, run: int) -> list[Leg]:
+    """The SPRAY legs of run ``run`` (0-based) of the route."""
+    legs = plan.route.legs
+    r0 = spray_strips(plan.route)[run]
+    return list(legs[r0 : strip_end(legs, r0)])
+
+
+def _cut_at(
+    plan: CoveragePlan, run: int, parts: list[tuple[int, float]], at_m: float
+) -> tuple[CoveragePlan, list[tuple[int, float]]]:
+    """The plan with run ``run`` cut ``at_m`` along it, and the runs as they are then."""
+    legs = list(plan.route.legs)
+    r0 = spray_strips(plan.route)[run]
+    strip = _strip(plan, run)
+    r1 = r0 + len(strip) - 1
+    number, liquid = parts[run]
+    length = sum(leg.length_m for leg in strip)
     first, second = _split(strip, at_m, plan.spec.vehicle.corridor_half_width_m, strip[0].part)
     route = Route(
         plan.route.home_m, (*legs[:r0], *first, *second, *legs[r1 + 1 :]), plan.route.pieces

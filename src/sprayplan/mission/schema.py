@@ -185,6 +185,14 @@ class SprayConfig:
         le=100.0,
         description="The pump's largest flow (L/min); a dose that needs more is refused.",
     )
+    tank_level_battery: int | None = Field(
+        default=None,
+        ge=0,
+        le=254,
+        description="The battery monitor that reports the tank's level in percent (its "
+        "BATTERY_STATUS id; ArduPilot: BATTn_MONITOR of a fuel-level type is id n-1); a tank "
+        "that reads empty ends the sortie's spraying and its legs go to the next sortie.",
+    )
 
     def flow_for(self, sweep_half_width_m: float, speed_m_s: float) -> float | None:
         """The pump's full flow (L/min): flow_l_min, or the dose's at ``speed_m_s`` over

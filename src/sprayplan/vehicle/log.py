@@ -19,6 +19,7 @@ from sprayplan.arrays import FloatArray
 from sprayplan.errors import MissionError
 from sprayplan.files import read_json, write_json_atomic
 from sprayplan.flight.resume import LogProgress
+from sprayplan.mission.model import MissionSpec
 from sprayplan.rounding import clean
 from sprayplan.vehicle.frame_offset import FrameTracker
 from sprayplan.vehicle.interface import GlobalPosition, Vehicle
@@ -121,6 +122,17 @@ def now_s() -> float:
     return asyncio.get_running_loop().time()
 
 
+def mission_ne(spec: MissionSpec) -> Callable[[GlobalPosition], FloatArray]:
+    """A global position's north and east in the mission frame (for
+    :func:`record_telemetry`)."""
+
+    def convert(p: GlobalPosition) -> FloatArray:
+        east, north = spec.frame.to_local([[p.lon_deg, p.lat_deg]])[0]
+        return np.array([north, east])
+
+    return convert
+
+
 async def record_telemetry(
     vehicle: Vehicle,
     log: FlightLog,
@@ -193,25 +205,40 @@ def read_progress(log: Path) -> LogProgress:
     events_file = log / "events.json" if log.is_dir() else log
     what_to_do = "give the flight folder of a sprayplan fly or dry-run"
     events = read_json(events_file, "--resume", f"not a readable flight log; {what_to_do}")
+    return progress_of(events, events_file)
+
+
+def progress_of(events: Any, source: Path) -> LogProgress:
+    """What a flight's events (as ``events.json`` holds them) say was flown."""
+    what_to_do = "give the flight folder of a sprayplan fly or dry-run"
     try:
         plan = next((e for e in events if e.get("event") == "plan"), None)
+        if plan is None:
+            raise MissionError.one(source, "--resume", "the log does not say which plan it flew")
         done = {int(e["leg"]) for e in events if e.get("event") == "leg_done"}
         # a resumed flight started at its first unfinished leg: the ones before were done
         # (legs finish in order: any abort ends the flight)
-        done |= set(range(1, int(plan.get("first_leg", 1)) if plan else 1))
-        if plan is None:
-            raise MissionError.one(
-                events_file, "--resume", "the log does not say which plan it flew"
-            )
+        done |= set(range(1, int(plan.get("first_leg", 1))))
         sortie = plan.get("sortie")
+        dry = next((e for e in events if e.get("event") == "tank_empty"), None)
+        carried = plan.get("carried")
         return LogProgress(
-            events_file,
+            source,
             plan.get("sha256"),
             int(plan.get("legs", 0)),
             frozenset(done),
             None if sortie is None else int(sortie),
+            None if dry is None else (int(dry["leg"]), _xy(dry["stopped_xy_m"])),
+            None if carried is None else (int(carried[0]), _xy(carried[1]), int(carried[2])),
         )
-    except (ValueError, TypeError, KeyError, AttributeError) as exc:
+    except (ValueError, TypeError, KeyError, AttributeError, IndexError) as exc:
         raise MissionError.one(
-            events_file, "--resume", f"not a readable flight log ({exc}); {what_to_do}"
+            source, "--resume", f"not a readable flight log ({exc}); {what_to_do}"
         ) from exc
+
+
+def _xy(value: Any) -> tuple[float, float] | None:
+    if value is None:
+        return None
+    x, y = value
+    return float(x), float(y)

@@ -30,7 +30,15 @@ from sprayplan.vehicle.waits import bounded
 #: Telemetry rates (Hz) asked of an autopilot that streams nothing until asked (ArduPilot);
 #: the global position feeds the cross-track monitor and, with the local one, the frame
 #: offset (:mod:`sprayplan.vehicle.frame_offset`).
-STREAM_RATES_HZ = {"health": 1.0, "position": 10.0, "gps_info": 1.0, "position_velocity_ned": 10.0}
+STREAM_RATES_HZ = {
+    "health": 1.0,
+    "position": 10.0,
+    "gps_info": 1.0,
+    "position_velocity_ned": 10.0,
+    "battery": 1.0,  # BATTERY_STATUS: the flight battery, and a tank's level on another
+}
+#: The flight battery's monitor (a tank's level comes on another: spray.tank_level_battery).
+FLIGHT_BATTERY_ID = 0
 #: MAVSDK results that mean no acknowledgement came (rather than a refusal).
 UNACKNOWLEDGED = frozenset({"TIMEOUT", "NO_SYSTEM", "CONNECTION_ERROR"})
 
@@ -120,7 +128,13 @@ class MavsdkVehicle:
 
     async def battery_percent(self) -> AsyncIterator[float]:
         async for b in self._tel.subscribe_battery():
-            yield float(b.remaining_percent)
+            if int(b.id) == FLIGHT_BATTERY_ID:  # not a tank's level on another monitor
+                yield float(b.remaining_percent)
+
+    async def tank_percent(self, battery_id: int) -> AsyncIterator[float]:
+        async for b in self._tel.subscribe_battery():
+            if int(b.id) == battery_id:
+                yield float(b.remaining_percent)
 
     async def status_texts(self) -> AsyncIterator[StatusText]:
         async for s in self._tel.subscribe_status_text():

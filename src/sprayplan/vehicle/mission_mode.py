@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import asyncio
 import math
+from collections import deque
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 from sprayplan.errors import VehicleError
@@ -42,7 +44,7 @@ from sprayplan.vehicle.acks import (
 )
 from sprayplan.vehicle.fence_upload import install_fence
 from sprayplan.vehicle.interface import CommandTimeoutError, MissionProgress, RawItem, Vehicle
-from sprayplan.vehicle.log import FlightLog, now_s, record_telemetry, stopped
+from sprayplan.vehicle.log import FlightLog, mission_ne, now_s, record_telemetry, stopped
 from sprayplan.vehicle.mission_compare import differences
 from sprayplan.vehicle.preflight import PlanNeeds, check_vehicle, prepare_vehicle
 from sprayplan.vehicle.spray_output import SprayWiring
@@ -52,6 +54,13 @@ from sprayplan.vehicle.takeover import (
     taken_over,
     until_left,
     wait_handed_over,
+)
+from sprayplan.vehicle.tank import (
+    TANK_EMPTY_PERCENT,
+    check_tank,
+    dry_since,
+    follow_tank,
+    value_at,
 )
 from sprayplan.vehicle.waits import until_climbed, until_disarmed, within
 
@@ -88,15 +97,34 @@ def raw_items(mission: MissionPlan) -> list[RawItem]:
 
 def spray_off_items(items: list[RawItem], off_value: float, actuator: int) -> list[int]:
     """Sequence numbers of the items that turn the spray off: one per spray stretch."""
+    return _spray_items(items, off_value, actuator, 0.0)
+
+
+def spray_on_items(items: list[RawItem], on_value: float, actuator: int) -> list[int]:
+    """Sequence numbers of the items that turn the spray on (a flow: any value but off)."""
+    return _spray_items(items, on_value, actuator, 1.0)
+
+
+def _spray_items(items: list[RawItem], value: float, actuator: int, sprayer: float) -> list[int]:
     out = []
     for it in items:
-        if it.command == DO_SPRAYER and it.param1 == 0.0:
+        if it.command == DO_SPRAYER and it.param1 == sprayer:
             out.append(it.seq)
         elif it.command == DO_SET_ACTUATOR:
-            value = (it.param1, it.param2, it.param3, it.param4)[actuator - 1]
-            if not math.isnan(value) and value == off_value:
+            set_to = (it.param1, it.param2, it.param3, it.param4)[actuator - 1]
+            if not math.isnan(set_to) and set_to == value:
                 out.append(it.seq)
     return out
+
+
+@dataclass
+class _Progress:
+    """Where the mission is, shared by the progress follower and the tank's watch."""
+
+    current: int = 0  # the item being flown
+    legs_done: int = 0
+    dry: bool = False  # the tank ran dry: the spray kept off, no leg done after it
+    moved: asyncio.Event = field(default_factory=asyncio.Event)
 
 
 async def upload_verified(
@@ -165,10 +193,17 @@ async def fly_mission(
     is what the plan asks of the vehicle before it arms (its fence, its battery)."""
     ardupilot = mission.autopilot == "ardupilot"
     seen: dict[str, Any] = {}
-    recorder = asyncio.create_task(record_telemetry(vehicle, log, speedup, seen))
+    clock = lambda: now_s() * speedup  # noqa: E731
+    recorder = record_telemetry(vehicle, log, speedup, seen, clock, None, mission_ne(spec))
+    watchers = [asyncio.create_task(recorder)]
+    tank = spec.spray.tank_level_battery
+    if tank is not None:
+        watchers.append(asyncio.create_task(follow_tank(vehicle, tank, seen, clock)))
     items = raw_items(mission)
     wiring: SprayWiring | None = None
-    ends = spray_off_items(items, spec.spray.off_value, spec.spray.output_for(mission.autopilot))
+    actuator = spec.spray.output_for(mission.autopilot)
+    ends = spray_off_items(items, spec.spray.off_value, actuator)
+    state = _Progress()
     if legs is not None and len(ends) != legs:
         log.event("legs_unmatched", legs=legs, spray_off_items=len(ends))
         ends = []
@@ -180,6 +215,8 @@ async def fly_mission(
         # the last transfer, whatever its type (a fence uploaded after the mission made
         # its total the fence's point count, and the mission's end was never seen)
         wiring = await check_vehicle(vehicle, spec, log, needs)
+        if tank is not None:
+            await check_tank(vehicle, tank, log)
         await upload_verified(vehicle, items, log, mission.autopilot)
         if ardupilot:
             await _take_off_guided(vehicle, spec, seen, log)
@@ -189,12 +226,15 @@ async def fly_mission(
         await explained("the mission start", vehicle.start_mission, seen, log)
         started = True
         log.event("mission_start")
-        left_for = await _follow(vehicle, ends, first_leg, seen, log, progress)
+        if tank is not None:
+            ons = spray_on_items(items, spec.spray.on_value, actuator)
+            dry = _DryWatch(vehicle, wiring, log, seen, clock, state, ons, first_leg)
+            watchers.append(asyncio.create_task(dry.run()))
+        left_for = await _follow(vehicle, ends, first_leg, seen, log, progress, state)
         if left_for is not None:
             # the spray off before the autopilot's reason is waited for (the wind-down
             # repeats it until acknowledged)
             assert wiring is not None
-            clock = lambda: now_s() * speedup  # noqa: E731
             await spray_off_until_acked(vehicle, wiring, log, clock, was_on=True)
             reason = await autopilots_word(seen, speedup)
             raise taken_over(left_for, "during the mission", reason)
@@ -219,7 +259,6 @@ async def fly_mission(
         if wiring is None:
             log.event("spray_off_skipped", why="the spray output was never checked")
         else:
-            clock = lambda: now_s() * speedup  # noqa: E731
             await spray_off_until_acked(vehicle, wiring, log, clock, was_on=started and not done)
         if left_for is not None:  # the autopilot's or the pilot's now
             await wait_handed_over(vehicle, left_for, log, 300 / max(speedup, 1.0) + 30)
@@ -232,7 +271,7 @@ async def fly_mission(
                 log.event("abort_land")
             except Exception as exc:  # keep going to the landing
                 log.event("abort_land_failed", why=str(exc))
-        await stopped(recorder)
+        await stopped(*watchers)
 
 
 #: Wall seconds the mission progress may lag a mode change at the mission's end.
@@ -246,6 +285,7 @@ async def _follow(
     seen: dict[str, Any],
     log: FlightLog,
     progress: Callable[[str], None] | None,
+    state: _Progress,
 ) -> str | None:
     """Follow the progress to the end, logging the legs done; the mode the vehicle left
     MISSION for, if it did before the end (:mod:`sprayplan.vehicle.takeover`).
@@ -258,17 +298,22 @@ async def _follow(
 
     async def items() -> None:
         nonlocal at
-        legs_done = 0
         async for at in vehicle.mission_progress():
             log.event("progress", current=at.current, total=at.total)
-            while legs_done < len(ends) and at.current > ends[legs_done]:
-                log.event("leg_done", leg=first_leg + legs_done, item=ends[legs_done])
-                legs_done += 1
+            state.current = at.current
+            state.moved.set()
+            # a leg flown after the tank ran dry is not done (the next sortie sprays it)
+            while (
+                not state.dry and state.legs_done < len(ends) and at.current > ends[state.legs_done]
+            ):
+                log.event("leg_done", leg=first_leg + state.legs_done, item=ends[state.legs_done])
+                state.legs_done += 1
             if progress is not None:
+                done = first_leg - 1 + state.legs_done
                 progress(
                     f"item {at.current} of {at.total}  "
-                    f"legs done {first_leg - 1 + legs_done} of {first_leg - 1 + len(ends)}  "
-                    f"battery {seen.get('battery', '?')} %"
+                    f"legs done {done} of {first_leg - 1 + len(ends)}  "
+                    f"{'tank dry  ' if state.dry else ''}battery {seen.get('battery', '?')} %"
                 )
             if at.current >= at.total:
                 return
@@ -313,3 +358,55 @@ async def _take_off_guided(
     log.event("takeoff", altitude_m=alt)
     await explained("the take-off", vehicle.takeoff, seen, log)
     await within(60, f"climb to {alt:g} m after the take-off", until_climbed(vehicle, alt - 0.3))
+
+
+@dataclass
+class _DryWatch:
+    """Mission mode's part of :mod:`sprayplan.vehicle.tank`: when the tank reads empty,
+    the spray off and where it stopped logged; then, as the autopilot flies the rest of
+    its items, the spray turned off again after every spray-on item it passes (its pump
+    would run dry: there is nothing left to spray)."""
+
+    vehicle: Vehicle
+    wiring: SprayWiring | None
+    log: FlightLog
+    seen: dict[str, Any]
+    clock: Callable[[], float]
+    state: _Progress
+    ons: list[int]  # the spray-on items, one per leg
+    first_leg: int
+
+    async def run(self) -> None:
+        where: deque[tuple[float, Any]] = deque(maxlen=200)  # the vehicle, 10 s back
+        while self.seen.get("tank", 100.0) > TANK_EMPTY_PERCENT:
+            if "global_ne" in self.seen:
+                where.append((self.clock(), self.seen["global_ne"]))
+            await asyncio.sleep(0.05)
+        state = self.state
+        state.dry = True
+        k = state.legs_done
+        if k and k == len(self.ons):  # dry on the way home: the last leg is done
+            k -= 1
+        begun = k < state.legs_done or (k < len(self.ons) and state.current > self.ons[k])
+        stopped_xy_m = None
+        if begun and where:
+            north, east = value_at(where, dry_since(self.seen.get("tank_readings"), self.clock()))
+            stopped_xy_m = [round(float(east), 3), round(float(north), 3)]
+        self.log.event(
+            "tank_empty",
+            item=state.current,
+            level_percent=self.seen.get("tank"),
+            leg=self.first_leg + k,
+            stopped_xy_m=stopped_xy_m,
+        )
+        assert self.wiring is not None  # checked before the mission started
+        await spray_off_until_acked(self.vehicle, self.wiring, self.log, self.clock, was_on=True)
+        last = state.current
+        while True:
+            await state.moved.wait()
+            state.moved.clear()
+            if any(last < seq <= state.current for seq in self.ons):
+                await spray_off_until_acked(
+                    self.vehicle, self.wiring, self.log, self.clock, was_on=True
+                )
+            last = state.current

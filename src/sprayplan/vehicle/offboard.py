@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -66,8 +67,8 @@ from sprayplan.vehicle.acks import (
     until_acked,
 )
 from sprayplan.vehicle.frame_offset import FrameTracker
-from sprayplan.vehicle.interface import FIX_3D, GlobalPosition, Setpoint, Vehicle, first
-from sprayplan.vehicle.log import FlightLog, now_s, record_telemetry, stopped
+from sprayplan.vehicle.interface import FIX_3D, Setpoint, Vehicle, first
+from sprayplan.vehicle.log import FlightLog, mission_ne, now_s, record_telemetry, stopped
 from sprayplan.vehicle.preflight import PlanNeeds, check_vehicle, prepare_vehicle
 from sprayplan.vehicle.refly import Refly, Warp, plan_refly, warped_setpoint
 from sprayplan.vehicle.takeover import (
@@ -76,6 +77,13 @@ from sprayplan.vehicle.takeover import (
     hands_over,
     taken_over,
     wait_handed_over,
+)
+from sprayplan.vehicle.tank import (
+    TANK_EMPTY_PERCENT,
+    check_tank,
+    dry_since,
+    follow_tank,
+    value_at,
 )
 from sprayplan.vehicle.tracking import TrackingMonitor, cross_track_m
 from sprayplan.vehicle.waits import bounded, until_climbed, until_disarmed, within
@@ -98,6 +106,8 @@ TICK_EPSILON_S = 1e-6
 MODE_WAIT_S = 3.0
 #: Setpoints streamed before the switch to offboard.
 PRE_STREAM = 10
+#: Ticks of the stream remembered (where the plan was when: 10 s at 20 Hz).
+HISTORY = 200
 
 
 async def fly_offboard(
@@ -125,9 +135,12 @@ async def fly_offboard(
     clock = vehicle_clock or (lambda: now_s() * clock_speedup)
     run = _Run(vehicle, spec, schedule, log, clock, clock_speedup, ardupilot, first_leg)
     telemetry = record_telemetry(
-        vehicle, log, clock_speedup, run.seen, clock, run.frames, _mission_ne(spec)
+        vehicle, log, clock_speedup, run.seen, clock, run.frames, mission_ne(spec)
     )
     watchers = [asyncio.create_task(telemetry)]
+    tank = spec.spray.tank_level_battery
+    if tank is not None:
+        watchers.append(asyncio.create_task(follow_tank(vehicle, tank, run.seen, clock)))
     sender: asyncio.Task[None] | None = None
     flown = False
     try:
@@ -142,6 +155,8 @@ async def fly_offboard(
             vehicle, await check_vehicle(vehicle, spec, log, needs), log, clock_speedup
         )
         sender = asyncio.create_task(run.spray.run())
+        if tank is not None:
+            await check_tank(vehicle, tank, log)
         if ardupilot:  # it arms and takes off in GUIDED (its BRAKE, LOITER... may not arm)
             await explained("GUIDED mode", vehicle.enter_guided, run.seen, log)
         # the take-off altitude is set before arming: an autopilot disarms again when
@@ -204,6 +219,8 @@ class _Stream:
     warp_start: float = 0.0
     warp_tick: float = 0.0
     rate: float = 1.0  # plan seconds per flight second now
+    #: (clock time, setpoint) of the latest ticks: where the plan was when
+    history: deque[tuple[float, int]] = field(default_factory=lambda: deque(maxlen=HISTORY))
 
 
 @dataclass
@@ -228,6 +245,7 @@ class _Run:
     spray: SpraySender | None = None
     mode: ModeWatch = field(default_factory=lambda: ModeWatch("OFFBOARD"))
     link_lost: bool = False
+    dry: bool = False  # the tank ran dry: the rest is flown with the spray off
 
     @property
     def offset(self) -> np.ndarray:
@@ -268,6 +286,9 @@ class _Run:
             s, phase = self._tick_setpoint(stream)
             await self.vehicle.set_setpoint(self.last)  # type: ignore[arg-type]
             leg = self._legs_done(stream, s, phase)
+            stream.history.append((clock(), stream.k))
+            if not self.dry and self.seen.get("tank", 100.0) <= TANK_EMPTY_PERCENT:
+                self._ran_dry(stream, s, leg)
             age_s = await self._telemetry_age()
             if age_s > LINK_LOSS_S:
                 self._link_lost(s, leg)
@@ -336,10 +357,33 @@ class _Run:
     def _legs_done(self, stream: _Stream, s: float, phase: str) -> int:
         """Log the legs finished by plan time ``s``; the number of the leg being flown."""
         legs = self.schedule.spray_intervals_s
-        while stream.done < len(legs) and legs[stream.done, 1] <= s and phase == "plan":
+        while (
+            stream.done < len(legs)
+            and legs[stream.done, 1] <= s
+            and phase == "plan"
+            and not self.dry
+        ):
             self.log.event("leg_done", leg=self.first_leg + stream.done, plan_t_s=round(s, 2))
             stream.done += 1
         return self.first_leg + int(np.searchsorted(legs[:, 0], s, side="right")) - 1
+
+    def _ran_dry(self, stream: _Stream, s: float, leg: int) -> None:
+        """The tank reads empty: spray off, the rest flown dry, and where the spray stopped
+        logged (:mod:`sprayplan.vehicle.tank`) for the sortie that carries on."""
+        self.dry = True
+        self._spray_off_now()
+        self.spray_on = False
+        k = value_at(stream.history, dry_since(self.seen.get("tank_readings"), self.clock()))
+        north, east = self.schedule.position_ned_m[k, :2]
+        begun = leg >= self.first_leg
+        self.log.event(
+            "tank_empty",
+            plan_t_s=round(s, 2),
+            level_percent=self.seen.get("tank"),
+            leg=leg if begun else self.first_leg,
+            # x east, y north, as the plan's legs; not begun: the leg's start
+            stopped_xy_m=[round(float(east), 3), round(float(north), 3)] if begun else None,
+        )
 
     def _spray_off_now(self) -> None:
         """The spray off at once, before the autopilot's reason is waited for (the
@@ -403,7 +447,8 @@ class _Run:
         )
         return (
             f"{shown}  leg {max(leg, self.first_leg - 1)} of {self._last_leg}  "
-            f"spray {'on ' if self.spray_on else 'off'}  cross-track {error:.2f} m  "
+            f"spray {'dry' if self.dry else 'on ' if self.spray_on else 'off'}  "
+            f"cross-track {error:.2f} m  "
             f"battery {self.seen.get('battery', '?')} %"
         )
 
@@ -411,7 +456,7 @@ class _Run:
         """The spray commands due by plan time ``s`` (keyed to plan time; not while braking
         or backing up), handed to the spray sender; in a slower re-spray, with the flow
         following ground speed, at that share of their flow (the dose stays the plan's)."""
-        while phase in SPRAYING_PHASES and stream.next_cmd < len(stream.commands):
+        while phase in SPRAYING_PHASES and stream.next_cmd < len(stream.commands) and not self.dry:
             command = stream.commands[stream.next_cmd]
             if command.t_s > s:
                 break
@@ -604,16 +649,6 @@ async def _stream_hold(vehicle: Vehicle, last: Setpoint, spec: MissionSpec, spee
             await vehicle.set_setpoint(hold)
         tick = max(tick + period, now_s() - period)  # a late tick skips ahead
         await asyncio.sleep(max(0.0, tick - now_s()))
-
-
-def _mission_ne(spec: MissionSpec) -> Callable[[GlobalPosition], np.ndarray]:
-    """A global position's north and east in the mission frame."""
-
-    def convert(p: GlobalPosition) -> np.ndarray:
-        east, north = spec.frame.to_local([[p.lon_deg, p.lat_deg]])[0]
-        return np.array([north, east])
-
-    return convert
 
 
 async def _frame_offset(vehicle: Vehicle, spec: MissionSpec) -> np.ndarray:

@@ -7,6 +7,7 @@ from collections.abc import Callable
 from sprayplan.flight.energy import energy_use
 from sprayplan.flight.geofence import Geofence
 from sprayplan.flight.mavlink_items import MissionPlan
+from sprayplan.flight.resume import CarriedFrom
 from sprayplan.flight.schedule import FlightSchedule
 from sprayplan.mission.model import MissionSpec
 from sprayplan.vehicle.interface import Vehicle
@@ -30,6 +31,7 @@ async def fly_plan(
     status: Callable[[str], None] | None = None,
     fence: Geofence | None,
     sortie: int | None = None,
+    carried: CarriedFrom | None = None,
 ) -> None:
     """Upload and fly ``mission`` when given, else stream ``schedule`` offboard.
 
@@ -48,8 +50,9 @@ async def fly_plan(
         For a simulator faster than real time: its speed-up, and its own clock.
     first_leg
         The number of the schedule's first spray leg (> 1 for a resumed flight).
-    sortie
-        For one sortie of a plan of several, its number (logged, for ``--resume``).
+    sortie, carried
+        For one sortie of a plan of several, its number, and for one carried on after a
+        tank ran dry, where they start (both logged, for ``--resume``).
     fence
         The plan's fence, installed on the autopilot before arming (None: none, as
         ``flight.fence_action: off`` says).
@@ -69,6 +72,7 @@ async def fly_plan(
         legs=first_leg - 1 + len(schedule.spray_intervals_s),
         first_leg=first_leg,
         **({} if sortie is None else {"sortie": sortie}),
+        **({} if carried is None else {"carried": carried}),
     )
     use = energy_use(spec, schedule)
     needs = PlanNeeds(fence, use.needed_percent if use is not None else None)

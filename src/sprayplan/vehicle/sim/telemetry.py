@@ -130,10 +130,27 @@ def _extended_state(sim: SimState) -> Any:
 
 
 def _battery(sim: SimState) -> Any:
+    """The flight battery (monitor 0) and, with a tank loaded, its level as monitor
+    :data:`TANK_BATTERY_ID`, as ArduPilot reports a fuel-level monitor (remaining %)."""
     volts = [int(4000 + 200 * sim.battery)] * 4 + [65535] * 6
-    return mav.MAVLink_battery_status_message(
-        0, 0, 0, 2500, volts, 1000, -1, -1, int(sim.battery * 100)
-    )
+    out = [
+        mav.MAVLink_battery_status_message(
+            0, 0, 0, 2500, volts, 1000, -1, -1, int(sim.battery * 100)
+        )
+    ]
+    tank = sim.config.tank_l
+    if tank and sim.liquid_l is not None:
+        level = round(100.0 * sim.liquid_l / tank)
+        out.append(
+            mav.MAVLink_battery_status_message(
+                TANK_BATTERY_ID, 0, 0, 32767, [65535] * 10, -1, -1, -1, level
+            )
+        )
+    return out
+
+
+#: The simulator's tank-level monitor (``spray.tank_level_battery`` of a mission flown on it).
+TANK_BATTERY_ID = 1
 
 
 def _home_position(sim: SimState) -> Any:
@@ -182,7 +199,9 @@ ENCODERS: dict[str, Callable[[SimState], Any]] = {
 def send_by_name(sim: SimState, name: str) -> None:
     encoder = ENCODERS.get(name)
     if encoder is not None:
-        sim.send(encoder(sim))
+        sent = encoder(sim)
+        for message in sent if isinstance(sent, list) else [sent]:
+            sim.send(message)
 
 
 def send_by_id(sim: SimState, msg_id: int) -> None:
