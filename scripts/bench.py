@@ -306,6 +306,29 @@ def bench_sorties(runs: int) -> Record:
     )
 
 
+def bench_sorties_100ha(runs: int) -> Record:
+    """The 100 ha / 100 000-point field with a 20 L tank (16 sorties), planned as sorties
+    against planning it as one flight, in the same run (slow: ~10 min a round, so only
+    with --slow or --only)."""
+    one = scene(2, 1000.0, 50, 40, 100_000)
+    tanks = dataclasses.replace(one, vehicle=dataclasses.replace(one.vehicle, tank_l=20.0))
+    n = max(2, runs // 3)
+    base = statistics.median(timed(lambda: plan_mission(one), n))
+    planned: list[Any] = []
+    t = timed(lambda: planned.append(plan_mission(tanks)), n)
+    med = statistics.median(t)
+    sorties = planned[-1].sorties
+    return measured(
+        "plan_sorties_100ha_100k_points",
+        t,
+        target_s=1.5 * base,
+        met=med <= 1.5 * base,
+        baseline="planning the same field as one flight",
+        ratio=med / base,
+        note=f"{len(sorties)} sorties of at most 20 L; target 1.5x",
+    )
+
+
 def lawnmower(legs: int, length_m: float = 30.0, gap_m: float = 4.8) -> np.ndarray:
     """Back-and-forth legs with U-turns (two right angles each)."""
     pts = [(0.0, 0.0)]
@@ -677,6 +700,7 @@ BENCHMARKS: dict[str, Callable[[int], Record]] = {
     "plan_100ha_100k_points": bench_plan_100ha,
     "fence_100ha_100k_points": bench_fence_100ha,
     "plan_sorties_300m_field_4_5_tanks": bench_sorties,
+    "plan_sorties_100ha_100k_points": bench_sorties_100ha,
     "trajectory_unconstrained_1000_pieces": bench_unconstrained_1000,
     "trajectory_lawnmower_1000_pieces": bench_lawnmower_1000,
     "trajectory_lawnmower_10000_pieces": bench_lawnmower_10000,
@@ -688,6 +712,10 @@ BENCHMARKS: dict[str, Callable[[int], Record]] = {
     "offboard_stream_50hz_60s": bench_offboard_stream_50,
     "mission_upload_verify_500_items": bench_upload_500,
 }
+
+
+#: Run only with --slow or --only (tens of minutes).
+SLOW = frozenset({"plan_sorties_100ha_100k_points"})
 
 
 def _child(name: str, runs: int, queue: Any) -> None:
@@ -791,8 +819,9 @@ def main() -> int:
     parser.add_argument("--json", type=Path, default=ROOT / "bench.json")
     parser.add_argument("--compare", metavar="REV", help="also time REV's benchmarks (ratios)")
     parser.add_argument("--rounds", type=int, default=2, help="rounds of --compare")
+    parser.add_argument("--slow", action="store_true", help=f"also {', '.join(sorted(SLOW))}")
     args = parser.parse_args()
-    names = args.only or list(BENCHMARKS)
+    names = args.only or [n for n in BENCHMARKS if args.slow or n not in SLOW]
     records = [_run_isolated(name, args.runs) for name in names]
     print_table(records)
     data: Any = [asdict(r) for r in records]

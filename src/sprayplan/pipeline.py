@@ -167,7 +167,7 @@ def plan_mission(
         away_from_home_s(path.trajectory, coverage.route),
     )
     check_footprint(figures)
-    sorties = plan_sorties(coverage, schedule) if needs_sorties(spec, schedule) else ()
+    sorties = plan_sorties(coverage, path, schedule) if needs_sorties(spec, schedule) else ()
     mission, problem = _mission_items(coverage)
     return Plan(
         spec,
@@ -338,7 +338,7 @@ def _sorties_of(plan: Plan, carried: CarriedFrom | None) -> tuple[Sortie, ...]:
     if carried is None:
         return plan.sorties
     leg, stopped_xy_m, first_index = carried
-    return carried_sorties(plan.coverage, plan.schedule, leg, stopped_xy_m, first_index)
+    return carried_sorties(plan.coverage, plan.path, plan.schedule, leg, stopped_xy_m, first_index)
 
 
 def _sortie_flights(

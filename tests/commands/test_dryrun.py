@@ -461,7 +461,7 @@ def test_fly_flies_the_sorties_on_one_link_waiting_for_a_charged_battery_between
     err = " ".join(capsys.readouterr().err.split())
     assert code == 0, err
     assert "refill 0.0 L for sortie 2 and swap the battery" not in err
-    assert "sortie 1 of 3 landed: refill" in err and "waiting for the battery" in err
+    assert "sortie 1 landed: refill" in err and "waiting for the battery" in err
     plan = plan_mission(spec)
     for k, folder in enumerate(["flight", "flight-2", "flight-3"]):
         events = json.loads((out / folder / "events.json").read_text())

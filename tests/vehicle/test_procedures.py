@@ -665,3 +665,65 @@ def test_a_spray_command_whose_ack_is_lost_is_not_sent_again_once_it_is_stale(
     # no spray-on between the lost one and the next strip
     assert not [t for t in ons[1:] if t < first_lost + strip_s + 1.0 + 0.1]
     assert error is None  # a lost command is no reason to abort
+
+
+def _with_tank_sensor() -> MissionSpec:
+    spec = _planned()[0]
+    return dataclasses.replace(spec, spray=dataclasses.replace(spec.spray, tank_level_battery=1))
+
+
+@pytest.mark.parametrize(
+    ("tank", "says"),
+    [(None, "no tank level from battery monitor 1"), (1.0, "the tank reads 1 %: fill it")],
+)
+def test_a_tank_sensor_that_is_silent_or_reads_empty_stops_the_flight_before_arming(
+    tmp_path: Path, tank: float | None, says: str
+) -> None:
+    vehicle = FakeVehicle(_with_tank_sensor(), tank=tank)
+    events, error = fly(tmp_path, vehicle)
+    assert error is not None and says in str(error)
+    assert "arm" not in vehicle.names()
+
+
+def test_a_tank_that_reads_empty_mid_leg_turns_the_spray_off_and_flies_the_rest_dry(
+    tmp_path: Path,
+) -> None:
+    """Mid spray leg 4 the level falls to 0: the spray goes off within a tick, never on
+    again, the legs before are done and none after, the stream runs to its end (home by
+    the checked trajectory), and where the spray stopped lies on leg 4 at or before the
+    vehicle's position when the level read empty."""
+    spec = _with_tank_sensor()
+    empty_at = _mid_leg(3)
+    vehicle = FakeVehicle(spec, tank=60.0, tank_dry_at_s=empty_at)
+    events, error = fly(tmp_path, vehicle)
+    assert error is None
+    (dry,) = [e for e in events if e["event"] == "tank_empty"]
+    assert dry["leg"] == 4
+    assert [e["leg"] for e in events if e["event"] == "leg_done"] == [1, 2, 3]
+    order = kinds(events)
+    assert order.index("tank_empty") < order.index("stream_done") < order.index("end_land")
+    off = off_value(spec)
+    after = [(t, v) for t, v in vehicle.spray if t >= empty_at]
+    assert after and after[0][1] == off and all(v == off for _, v in after)
+    assert after[0][0] - empty_at <= 0.6  # the sensor's 2 Hz and a tick
+    # the stop point: where the setpoints were at the last reading above empty (within
+    # half a second of flight), never past where they were when it read empty
+    x, y = dry["stopped_xy_m"]
+    i = int(np.searchsorted([t for t, _ in vehicle.setpoints], empty_at))
+    setpoint = vehicle.setpoints[i][1]
+    north, east = setpoint.position_ned_m[:2]
+    vn, ve, _ = setpoint.velocity_ned_m_s
+    ahead_m = ((x - east) * ve + (y - north) * vn) / np.hypot(vn, ve)
+    assert -0.5 * np.hypot(vn, ve) - 0.1 <= ahead_m <= 0.0
+
+
+def test_dry_since_extrapolates_the_fall_and_never_passes_now() -> None:
+    from collections import deque
+
+    from sprayplan.vehicle.tank import DRY_MARGIN_S, dry_since
+
+    falling = deque([(10.0, 9.0), (11.0, 6.0)])  # 3 %/s: 0 % at 13 s
+    assert dry_since(falling, 20.0) == pytest.approx(13.0 - DRY_MARGIN_S)
+    assert dry_since(falling, 12.0) == 12.0
+    assert dry_since(deque([(10.0, 6.0), (11.0, 6.0)]), 20.0) == 11.0  # no visible fall
+    assert dry_since(deque(), 20.0) is None

@@ -90,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
         left_s = sum(f.planned_flight_time_s for f in flights)
         console.print(
             f"resuming from spray leg {start.first_leg} of {total}"
-            + (f" (sortie {start.sortie} of {len(plan.sorties)})" if start.sortie else "")
+            + (f" (sortie {start.sortie})" if start.sortie else "")
             + f" ({left_s:.0f} s left to fly)",
             highlight=False,
         )
@@ -192,7 +192,7 @@ def _summary(plan: Plan, flight: Plan, battery_percent: float) -> str:
     spec = plan.spec
     liquid = liquid_l(spec, flight.schedule)
     which = (
-        f" sortie {flight.sortie} of {len(plan.sorties)} (spray legs {flight.first_leg}-"
+        f" sortie {flight.sortie} (spray legs {flight.first_leg}-"
         f"{flight.first_leg + len(flight.schedule.spray_intervals_s) - 1})"
         if flight.sortie
         else f" ({plan.coverage.sprayable.area:.0f} m² to spray)"

@@ -49,12 +49,22 @@ class Prediction:
 
 
 def followable_path(
-    plan: CoveragePlan,
+    plan: CoveragePlan, like: tuple[CoveragePlan, FlightPath] | None = None
 ) -> tuple[FlightPath, FlightSchedule, Prediction | None]:
     """The flight path and schedule, slowed where needed (see the module docstring), and
-    the prediction (None for a mission flight)."""
+    the prediction (None for a mission flight).
+
+    ``like``: a plan sharing legs with this one (a sortie's or a resumed flight's route is
+    made of the whole plan's legs, the very objects) and its path: those legs start as
+    slowed as they were there, which mostly saves the rounds of finding it again; and the
+    rest-to-rest comparison, which only the whole plan's report gives, is left out."""
     spec = plan.spec
-    path = plan_flight_path(plan)
+    slow = np.ones(len(plan.route.legs))
+    if like is not None and spec.flight.mode == "offboard":
+        was = {id(leg): f for leg, f in zip(like[0].route.legs, like[1].leg_slowdown, strict=True)}
+        slow = np.array([was.get(id(leg), 1.0) for leg in plan.route.legs])
+    unwanted = None if like is None else float("nan")
+    path = plan_flight_path(plan, slow if (slow > 1).any() else None, unwanted)
     schedule = build_schedule(spec, path)
     if spec.flight.mode != "offboard":
         return path, schedule, None
@@ -64,7 +74,6 @@ def followable_path(
     limit = (
         TARGET_SHARE * spec.vehicle.tracking_tolerance_m - NOISE_MAX_SIGMAS * model.estimate_noise_m
     )
-    slow = np.ones(len(plan.route.legs))
     rounds = 0
     times, dist = predicted_errors(schedule, model)
     while rounds < ROUNDS and len(dist) and float(dist.max()) > limit:

@@ -34,6 +34,8 @@ class FlightPath:
     # pulsed for +-point_spray_half_s around the time the trajectory passes that point
     point_spray_s: FloatArray
     point_spray_half_s: float
+    #: (L,) the stretch of each route leg's time it was planned with (1: none)
+    leg_slowdown: FloatArray
 
     @property
     def saving_vs_stop(self) -> float:
@@ -48,7 +50,8 @@ def plan_flight_path(
 ) -> FlightPath:
     """The trajectory through the route's legs (``leg_slowdown``: see
     :func:`sprayplan.trajectory.min_snap`). ``stop_duration_s``: the rest-to-rest flight
-    time it is compared with, when already known (it does not depend on the slowdown)."""
+    time it is compared with, when already known (it does not depend on the slowdown;
+    NaN: not wanted, as for a sortie, whose report is the whole plan's)."""
     spec = plan.spec
     v = spec.vehicle
     legs = plan.route.legs
@@ -87,8 +90,9 @@ def plan_flight_path(
     # within the pulse the vehicle stays within the corridor reach of the point, where the
     # spray-leg space guarantees the footprint keeps out of every no-spray buffer
     half = min(0.5, corridor_reach_m(v.corridor_half_width_m) / v.max_speed_m_s)
+    slow = np.ones(len(legs)) if leg_slowdown is None else np.asarray(leg_slowdown, dtype=float)
     return FlightPath(
-        traj, report, mode, spray, stop_s, time.perf_counter() - t0, np.asarray(points), half
+        traj, report, mode, spray, stop_s, time.perf_counter() - t0, np.asarray(points), half, slow
     )
 
 

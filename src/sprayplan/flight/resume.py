@@ -104,7 +104,7 @@ def resume_from(
     transit = transit_legs(graph, join[-1], start, c, first_leg, "resume")
     route = Route(join[0], (*join_legs(join, c), *transit, *legs[r:]), plan.route.pieces)
     resumed = replace(plan, route=route)
-    new_path, new_schedule, _ = followable_path(resumed)
+    new_path, new_schedule, _ = followable_path(resumed, (plan, path))
     check_flight_path(resumed, new_path)
     expected = len(schedule.spray_intervals_s) - (first_leg - 1)
     if len(new_schedule.spray_intervals_s) != expected:

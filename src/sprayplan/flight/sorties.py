@@ -77,9 +77,12 @@ CUT_MARGIN = 0.95
 CUT_TRIES = 3
 
 
-def plan_sorties(plan: CoveragePlan, schedule: FlightSchedule) -> tuple[Sortie, ...]:
-    """The sorties of ``plan`` whose single flight is ``schedule`` (see the module
-    docstring); a PlanningError when a single strip needs more than a tank or a battery."""
+def plan_sorties(
+    plan: CoveragePlan, path: FlightPath, schedule: FlightSchedule
+) -> tuple[Sortie, ...]:
+    """The sorties of ``plan`` whose single flight is ``path`` and ``schedule`` (see the
+    module docstring); a PlanningError when a single strip needs more than a tank or a
+    battery."""
     spec = plan.spec
     per_leg = _liquid_per_leg(spec, schedule)
     if len(spray_strips(plan.route)) != len(per_leg):
@@ -90,23 +93,24 @@ def plan_sorties(plan: CoveragePlan, schedule: FlightSchedule) -> tuple[Sortie, 
         )
     # per run of the route as it is cut: the plan's spray-leg number, the liquid (L)
     parts = [(k + 1, q) for k, q in enumerate(per_leg)]
-    return _greedy(plan, parts, 0, 1)
+    return _greedy(plan, parts, 0, 1, (plan, path))
 
 
 def carried_sorties(
     plan: CoveragePlan,
+    path: FlightPath,
     schedule: FlightSchedule,
     leg: int,
     stopped_xy_m: tuple[float, float] | None,
     first_index: int,
 ) -> tuple[Sortie, ...]:
-    """The sorties that fly the rest of ``plan`` (whose single flight is ``schedule``)
+    """The sorties that fly the rest of ``plan`` (whose single flight is ``path``)
     after its tank ran dry on spray leg ``leg``: from ``stopped_xy_m``, where the spray
     stopped along that leg (None: its start), in sorties numbered from ``first_index``.
     The leg is cut there like a strip between two planned sorties, so what was sprayed
     is not sprayed again (the next sortie comes in along the strip's line, spray off)."""
     parts = [(k + 1, q) for k, q in enumerate(_liquid_per_leg(plan.spec, schedule))]
-    run = leg - 1
+    like, run = (plan, path), leg - 1
     if stopped_xy_m is not None and run < len(parts):
         strip = _strip(plan, run)
         line = LineString([strip[0].start_m, *(x.end_m for x in strip)])
@@ -118,7 +122,7 @@ def carried_sorties(
             run += 1
     if run >= len(parts):
         return ()
-    return _greedy(plan, parts, run, first_index)
+    return _greedy(plan, parts, run, first_index, like)
 
 
 #: Where the spray stopped this near a strip's end (m), the strip is taken as not begun or
@@ -127,14 +131,20 @@ CARRY_CUT_M = 0.05
 
 
 def _greedy(
-    plan: CoveragePlan, parts: list[tuple[int, float]], k: int, first_index: int
+    plan: CoveragePlan,
+    parts: list[tuple[int, float]],
+    k: int,
+    first_index: int,
+    like: tuple[CoveragePlan, FlightPath],
 ) -> tuple[Sortie, ...]:
     """The sorties flying runs ``k`` on (0-based, of ``parts``), numbered from
-    ``first_index`` (see the module docstring)."""
+    ``first_index`` (see the module docstring); ``like``: the single flight they share
+    legs with (:func:`sprayplan.flight.followable.followable_path`)."""
     spec = plan.spec
     tank = spec.vehicle.tank_l
     graph = TransitGraph(plan.targets.transit_space)
     sorties: list[Sortie] = []
+    overhead_l = 0.0  # what the last sortie sprayed over its runs' estimate
     while k < len(parts):
         last = k
         if tank is not None:
@@ -144,20 +154,24 @@ def _greedy(
         if tank is not None:  # where the tank runs out in a strip, the strip is cut there
             alone = parts[k][1] > tank
             run = k if alone else last + 1
-            left = tank - (0.0 if alone else sum(q for _, q in parts[k : last + 1]))
+            left = tank - (0.0 if alone else sum(q for _, q in parts[k : last + 1])) - overhead_l
             for _ in range(CUT_TRIES if run < len(parts) else 0):
                 cut = _cut(plan, run, parts, left)
                 if cut is None:
                     break
-                trial = _sortie(cut[0], graph, k, run, first_index + len(sorties), cut[1])
+                trial = _sortie(cut[0], graph, k, run, first_index + len(sorties), cut[1], like)
+                if trial.liquid_l is not None:
+                    estimate = sum(q for _, q in cut[1][k : run + 1])
+                    overhead_l = max(0.0, trial.liquid_l - estimate)
                 if _fits(trial, tank):
                     plan, parts, sortie, last = cut[0], cut[1], trial, run
                     break
                 if trial.liquid_l is None or trial.liquid_l <= tank:
                     break  # the battery, not the tank: fewer strips instead
-                left *= tank / trial.liquid_l  # the estimate was short: cut that much sooner
+                # the estimate was short: cut sooner by what it overran
+                left -= (trial.liquid_l - tank) / CUT_MARGIN
         while sortie is None:
-            trial = _sortie(plan, graph, k, last, first_index + len(sorties), parts)
+            trial = _sortie(plan, graph, k, last, first_index + len(sorties), parts, like)
             if _fits(trial, tank):
                 sortie = trial
             elif last == k:
@@ -273,6 +287,7 @@ def _sortie(
     last: int,
     index: int,
     parts: list[tuple[int, float]],
+    like: tuple[CoveragePlan, FlightPath],
 ) -> Sortie:
     """Runs ``k`` to ``last`` (0-based) as one flight from home and back."""
     legs = plan.route.legs
@@ -303,7 +318,7 @@ def _sortie(
         body += join_legs(join[::-1], c)
     route = Route(join[0], tuple(body), plan.route.pieces)
     flown = replace(plan, route=route)
-    path, schedule, _ = followable_path(flown)
+    path, schedule, _ = followable_path(flown, like)
     check_flight_path(flown, path)
     if len(schedule.spray_intervals_s) != last - k + 1:
         raise PlanningError(
