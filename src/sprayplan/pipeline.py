@@ -294,7 +294,8 @@ def flights_to_fly(plan: Plan, progress: LogProgress | None, plan_sha256: str) -
         leg, stopped_xy_m = progress.dry
         finished = leg in progress.done  # it ran dry in the transit after that leg
         origin = (leg + 1, None) if finished else (leg, stopped_xy_m)
-        return _sortie_flights(plan, (*origin, (progress.sortie or 1) + 1), 1) or _done(progress)
+        carried: CarriedFrom = (*origin, (progress.sortie or 1) + 1)
+        return _sortie_flights(plan, _sorties_of(plan, carried), carried) or _done(progress)
     if progress.carried is None and not plan.sorties:
         return [resume_plan(plan, progress, plan_sha256)]
     sorties = _sorties_of(plan, progress.carried)
@@ -307,14 +308,16 @@ def flights_to_fly(plan: Plan, progress: LogProgress | None, plan_sha256: str) -
             "log of a sortie (a flight folder of this plan's fly or dry-run)",
         )
     (sortie,) = logged
-    flights = _sortie_flights(plan, progress.carried, sortie.index + 1)
+    after = tuple(s for s in sorties if s.index > sortie.index)
     if not left:
-        return flights or _done(progress)
+        return _sortie_flights(plan, after, progress.carried) or _done(progress)
     if left[0] == sortie.first_leg:
-        return [*_sortie_flights(plan, progress.carried, sortie.index, sortie.index), *flights]
+        return _sortie_flights(plan, (sortie, *after), progress.carried)
     resumed = resume_from(
         sortie.coverage, sortie.path, sortie.schedule, left[0] - sortie.first_leg + 1
     )
+    # one fence over what is left to fly, kept on the vehicle from one flight to the next
+    fence = _fence_over(plan.spec, resumed.plan, *(s.coverage for s in after))
     rest = _flown_as(
         plan,
         resumed.plan,
@@ -324,9 +327,9 @@ def flights_to_fly(plan: Plan, progress: LogProgress | None, plan_sha256: str) -
         sorties=(),
         sortie=sortie.index,
         carried=progress.carried,
-        fence=_fence_over(plan.spec, *(s.coverage for s in sorties), resumed.plan),
+        fence=fence,
     )
-    return [rest, *flights]
+    return [rest, *_sortie_flights(plan, after, progress.carried, fence)]
 
 
 def _done(progress: LogProgress) -> list[Plan]:
@@ -342,14 +345,17 @@ def _sorties_of(plan: Plan, carried: CarriedFrom | None) -> tuple[Sortie, ...]:
 
 
 def _sortie_flights(
-    plan: Plan, carried: CarriedFrom | None, first: int, last: int | None = None
+    plan: Plan,
+    chosen: tuple[Sortie, ...],
+    carried: CarriedFrom | None,
+    fence: Geofence | None = None,
 ) -> list[Plan]:
-    """Sorties ``first`` to ``last`` (by number; None: to the end) as flights."""
-    sorties = _sorties_of(plan, carried)
-    chosen = [s for s in sorties if s.index >= first and (last is None or s.index <= last)]
-    if carried is None:
+    """Those sorties as flights (the plan's own, or carried on from ``carried``), in
+    ``fence``, or the plan's for its own sorties, or one over those carried on."""
+    if carried is None and fence is None:
         return [sortie_plan(plan, s) for s in chosen]
-    fence = _fence_over(plan.spec, *(s.coverage for s in sorties))
+    if fence is None:
+        fence = _fence_over(plan.spec, *(s.coverage for s in chosen))
     return [
         _flown_as(
             plan,

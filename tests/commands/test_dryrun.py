@@ -444,11 +444,15 @@ def test_fly_flies_the_sorties_on_one_link_waiting_for_a_charged_battery_between
 ) -> None:
     """``fly --yes`` of three sorties against a simulator whose ground crew refills and
     swaps the battery 20 s after each landing: each sortie waits for the battery to read
-    charged, passes its own pre-flight check, and logs its legs under its number; the
-    simulator's truth covers the whole target."""
+    charged and the tank's level sensor its share, passes its own pre-flight check, and
+    logs its legs under its number; the simulator's truth covers the whole target."""
     from sprayplan.flight.asflown import score, truth_in_mission_frame
 
     mission = three_tanks(tmp_path)
+    text = mission.read_text().replace(
+        "spray: {flow_l_min: 1.6}", "spray: {flow_l_min: 1.6, tank_level_battery: 1}"
+    )
+    mission.write_text(text)
     spec = load_mission(mission)
     sim, port = loopback_sim(spec, speedup=8)
     sim.config.ground_crew_s = 20.0
@@ -472,10 +476,11 @@ def test_fly_flies_the_sorties_on_one_link_waiting_for_a_charged_battery_between
         assert done == list(range(sortie.first_leg, sortie.last_leg + 1))
         kinds = [e["event"] for e in events]
         assert kinds.index("preflight_ok") < kinds.index("arm")
-        if k:  # took off only once the crew's battery read charged
+        if k:  # took off only once the crew's battery read charged and the tank filled
             charged = next(e for e in events if e["event"] == "charged")
             assert charged["battery"] >= 95.0
-            assert kinds.index("charged") < kinds.index("arm")
+            assert kinds.index("charged") < kinds.index("filled") < kinds.index("arm")
+            assert next(e for e in events if e["event"] == "filled")["tank"] >= 90.0
     truth = truth_in_mission_frame(sim.truth_array(), spec.home_m)
     result = score(plan.coverage, [s.path for s in plan.sorties], plan.schedule, truth)
     assert result["asflown_coverage_ratio"] >= 0.995
@@ -640,3 +645,40 @@ def test_a_tank_that_runs_dry_mid_sortie_ends_its_spraying_and_carries_the_rest_
     dt = np.diff(rows[:, 0], append=rows[-1, 0])
     flown_l = float(np.sum(rows[:, 7] * dt)) * flow / 60.0
     assert planned_l * 0.98 <= flown_l <= planned_l + dry * 0.5 * flow / 60.0, (flown_l, planned_l)
+
+
+@pytest.mark.timeout(120)
+def test_fly_asks_for_the_turnaround_and_q_stops_between_sorties_naming_the_resume(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Without ``--yes``: "arm and fly?" before the first sortie, then after its landing
+    what to load and Enter; ``q`` there stops, exit 1, naming the ``--resume`` that
+    continues with sortie 2 (which then plans sorties 2 and 3)."""
+    from sprayplan.commands.common import Prepared, to_fly
+    from sprayplan.output.plan_folder import write_plan
+
+    mission = three_tanks(tmp_path)
+    spec = load_mission(mission)
+    sim, port = loopback_sim(spec, speedup=8)
+    answers = iter(["y", "q"])
+    prompts: list[str] = []
+
+    def answer(prompt: str) -> str:
+        prompts.append(prompt)
+        return next(answers)
+
+    monkeypatch.setattr("builtins.input", answer)
+    out = tmp_path / "fly"
+    url = f"udpin://127.0.0.1:{port}"
+    with running(sim, speedup=8):
+        code = main(["fly", str(mission), "--connect", url, "--out", str(out), "--speedup", "8"])
+    err = " ".join(capsys.readouterr().err.split())
+    assert code == 1
+    assert prompts[0] == "arm and fly? [y/N] "
+    assert prompts[1].startswith("sortie 1 landed: refill 0.1 L for sortie 2 and swap the battery")
+    assert f"--resume {out / 'flight'}" in err
+    assert events_of(out / "flight-2") == ["turnaround", "cancelled_by_operator"]
+    assert not sim.armed
+    plan = plan_mission(spec)
+    ready = Prepared(plan, write_plan(plan, tmp_path / "plan", plot=False))
+    assert [f.sortie for f in to_fly(ready, out / "flight")] == [2, 3]

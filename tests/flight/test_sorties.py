@@ -154,12 +154,9 @@ def test_a_restart_continues_at_the_logged_sorties_first_unfinished_leg_then_the
     home = np.asarray(plan.spec.home_m)
     ends = rest.path.trajectory.evaluate(np.array([0.0, rest.path.trajectory.duration_s]))
     assert np.allclose(ends, home, atol=1e-6)
-    # the fence kept on the vehicle holds the re-routed flight as well as every sortie
-    assert rest.fence is not None
-    flown = [
-        *rest.coverage.route.legs,
-        *(leg for s in plan.sorties for leg in s.coverage.route.legs),
-    ]
+    # one fence, kept on the vehicle from one flight to the next, holds what is left
+    assert rest.fence is not None and cut[1].fence is rest.fence
+    flown = [*rest.coverage.route.legs, *s3.coverage.route.legs]
     assert_fence_holds(plan.spec, rest.fence, flown)
     for bad, why in [
         (logged(3, range(1, s3.last_leg + 1)), "already done"),

@@ -667,20 +667,32 @@ def test_a_spray_command_whose_ack_is_lost_is_not_sent_again_once_it_is_stale(
     assert error is None  # a lost command is no reason to abort
 
 
-def _with_tank_sensor() -> MissionSpec:
+def _with_tank_sensor(tank_l: float | None = None) -> MissionSpec:
     spec = _planned()[0]
-    return dataclasses.replace(spec, spray=dataclasses.replace(spec.spray, tank_level_battery=1))
+    return dataclasses.replace(
+        spec,
+        spray=dataclasses.replace(spec.spray, tank_level_battery=1),
+        vehicle=dataclasses.replace(spec.vehicle, tank_l=tank_l),
+    )
 
 
 @pytest.mark.parametrize(
     ("tank", "says"),
-    [(None, "no tank level from battery monitor 1"), (1.0, "the tank reads 1 %: fill it")],
+    [
+        (None, "no tank level from battery monitor 1"),
+        (1.0, "the tank reads 1 %: fill it"),
+        (30.0, "the tank reads 30 %, and this flight sprays 60 % of it: fill it"),
+    ],
 )
 def test_a_tank_sensor_that_is_silent_or_reads_empty_stops_the_flight_before_arming(
     tmp_path: Path, tank: float | None, says: str
 ) -> None:
-    vehicle = FakeVehicle(_with_tank_sensor(), tank=tank)
-    events, error = fly(tmp_path, vehicle)
+    from sprayplan.flight.footprint_report import liquid_l
+
+    liquid = liquid_l(_plan().spec, _plan().schedule)
+    assert liquid is not None
+    vehicle = FakeVehicle(_with_tank_sensor(tank_l=liquid / 0.6), tank=tank)
+    _events, error = fly(tmp_path, vehicle)
     assert error is not None and says in str(error)
     assert "arm" not in vehicle.names()
 

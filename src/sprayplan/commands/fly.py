@@ -22,7 +22,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
-from collections.abc import Callable
+from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 
 from rich.console import Console
@@ -41,14 +41,16 @@ from sprayplan.commands.common import (
 from sprayplan.errors import VehicleError
 from sprayplan.flight.asflown import MAX_SPRAY_OFF_TARGET_S
 from sprayplan.flight.footprint_report import liquid_l
+from sprayplan.mission.model import MissionSpec
 from sprayplan.pipeline import Plan
 from sprayplan.vehicle.acks import late_spray_off_s, until_acked
 from sprayplan.vehicle.clock import VehicleClock, follow_clock
 from sprayplan.vehicle.interface import CommandTimeoutError, Vehicle, first
-from sprayplan.vehicle.log import FlightLog, log_folder, stopped
+from sprayplan.vehicle.log import FlightLog, log_folder, now_s, stopped
 from sprayplan.vehicle.mavsdk_link import connected
 from sprayplan.vehicle.preflight import report_health
-from sprayplan.vehicle.procedures import fly_plan
+from sprayplan.vehicle.procedures import fly_plan, plan_needs
+from sprayplan.vehicle.tank import TANK_EMPTY_PERCENT, TANK_SLACK_PERCENT
 from sprayplan.vehicle.waits import within
 
 HELP = "fly a mission on a vehicle through MAVSDK (offboard or as an uploaded mission)"
@@ -123,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
                     if k:
                         log = new_log()
                         text = turnaround(plan, flights[k - 1], flight)
-                        if not await _turned_around(vehicle, text, args.yes, say, log, ardupilot):
+                        if not await _turned_around(vehicle, text, flight, args.yes, say, log):
                             return False
                     if ardupilot:  # it streams nothing until asked (again after a reboot)
                         await _telemetry_rates(vehicle, log, again=k > 0)
@@ -211,13 +213,14 @@ CHARGED_PERCENT = 95.0
 async def _turned_around(
     vehicle: Vehicle,
     text: str,
+    flight: Plan,
     yes: bool,
     say: Callable[[str], None],
     log: FlightLog,
-    ardupilot: bool,
 ) -> bool:
-    """The crew's turnaround between two sorties: the operator presses Enter (or stops:
-    False), or with ``yes`` the battery reads :data:`CHARGED_PERCENT`."""
+    """The crew's turnaround before ``flight``: the operator presses Enter (or stops:
+    False), or with ``yes`` the battery reads :data:`CHARGED_PERCENT` and, with a level
+    sensor, the tank what the flight sprays."""
     log.event("turnaround", text=text)
     if not yes:
         answer = await asyncio.get_running_loop().run_in_executor(
@@ -227,14 +230,41 @@ async def _turned_around(
             log.event("cancelled_by_operator")
             return False
         return True
-    say(f"{text}: waiting for the battery to read {CHARGED_PERCENT:g} % (--yes) ...")
-    async for percent in vehicle.battery_percent():
-        if percent >= CHARGED_PERCENT:
-            log.event("charged", battery=round(percent, 1))
-            return True
-        if ardupilot:  # a swap reboots the autopilot, which then streams nothing until asked
+    spec = flight.spec
+    tank = spec.spray.tank_level_battery
+    need = plan_needs(spec, flight.schedule, None).tank_percent
+    filled = "" if tank is None else " and the tank its share"
+    say(f"{text}: waiting for the battery to read {CHARGED_PERCENT:g} %{filled} (--yes) ...")
+    percent = await _until_reads(vehicle.battery_percent(), CHARGED_PERCENT, vehicle, log, spec)
+    log.event("charged", battery=round(percent, 1))
+    if tank is not None:
+        least = TANK_EMPTY_PERCENT if need is None else need - TANK_SLACK_PERCENT
+        level = await _until_reads(vehicle.tank_percent(tank), least, vehicle, log, spec)
+        log.event("filled", tank=round(level, 1))
+    return True
+
+
+#: Seconds between asking ArduPilot for its telemetry again while waiting for the crew
+#: (a battery swap reboots it, and it then streams nothing until asked).
+STREAMS_AGAIN_S = 10.0
+
+
+async def _until_reads(
+    readings: AsyncIterator[float],
+    at_least: float,
+    vehicle: Vehicle,
+    log: FlightLog,
+    spec: MissionSpec,
+) -> float:
+    """The first reading of at least ``at_least``."""
+    asked = now_s()
+    async for value in readings:
+        if value >= at_least:
+            return value
+        if spec.flight.autopilot == "ardupilot" and now_s() - asked > STREAMS_AGAIN_S:
             await _telemetry_rates(vehicle, log, again=True)
-    raise VehicleError("the battery state stopped coming from the vehicle; check the link")
+            asked = now_s()
+    raise VehicleError("the vehicle's readings stopped coming; check the link")
 
 
 async def _telemetry_rates(vehicle: Vehicle, log: FlightLog, again: bool) -> None:

@@ -216,7 +216,7 @@ async def fly_mission(
         # its total the fence's point count, and the mission's end was never seen)
         wiring = await check_vehicle(vehicle, spec, log, needs)
         if tank is not None:
-            await check_tank(vehicle, tank, log)
+            await check_tank(vehicle, tank, log, needs.tank_percent)
         await upload_verified(vehicle, items, log, mission.autopilot)
         if ardupilot:
             await _take_off_guided(vehicle, spec, seen, log)

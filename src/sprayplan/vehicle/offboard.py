@@ -156,7 +156,7 @@ async def fly_offboard(
         )
         sender = asyncio.create_task(run.spray.run())
         if tank is not None:
-            await check_tank(vehicle, tank, log)
+            await check_tank(vehicle, tank, log, needs.tank_percent)
         if ardupilot:  # it arms and takes off in GUIDED (its BRAKE, LOITER... may not arm)
             await explained("GUIDED mode", vehicle.enter_guided, run.seen, log)
         # the take-off altitude is set before arming: an autopilot disarms again when

@@ -216,6 +216,8 @@ class PlanNeeds:
     fence: Geofence | None  # None: flown unfenced (``flight.fence_action: off``)
     #: the battery at take-off (% of full): the flight's energy and the reserve
     battery_percent: float | None = None
+    #: the tank at take-off (% of ``vehicle.tank_l``): what the flight sprays
+    tank_percent: float | None = None
 
 
 async def check_vehicle(

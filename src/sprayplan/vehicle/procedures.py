@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from sprayplan.flight.energy import energy_use
+from sprayplan.flight.footprint_report import liquid_l
 from sprayplan.flight.geofence import Geofence
 from sprayplan.flight.mavlink_items import MissionPlan
 from sprayplan.flight.resume import CarriedFrom
@@ -15,6 +16,18 @@ from sprayplan.vehicle.log import FlightLog
 from sprayplan.vehicle.mission_mode import fly_mission
 from sprayplan.vehicle.offboard import fly_offboard
 from sprayplan.vehicle.preflight import PlanNeeds
+
+
+def plan_needs(spec: MissionSpec, schedule: FlightSchedule, fence: Geofence | None) -> PlanNeeds:
+    """What a flight of ``schedule`` needs of the vehicle at take-off: its fence, its
+    energy plus the reserve, its liquid (as a share of the tank, for a level sensor)."""
+    use = energy_use(spec, schedule)
+    liquid, tank = liquid_l(spec, schedule), spec.vehicle.tank_l
+    return PlanNeeds(
+        fence,
+        use.needed_percent if use is not None else None,
+        min(100.0, 100.0 * liquid / tank) if liquid is not None and tank else None,
+    )
 
 
 async def fly_plan(
@@ -74,8 +87,7 @@ async def fly_plan(
         **({} if sortie is None else {"sortie": sortie}),
         **({} if carried is None else {"carried": carried}),
     )
-    use = energy_use(spec, schedule)
-    needs = PlanNeeds(fence, use.needed_percent if use is not None else None)
+    needs = plan_needs(spec, schedule, fence)
     if mission is not None:
         legs = len(schedule.spray_intervals_s)
         await fly_mission(

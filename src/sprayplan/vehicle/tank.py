@@ -32,6 +32,9 @@ T = TypeVar("T")
 
 #: At or under this level (%) the tank is empty.
 TANK_EMPTY_PERCENT = 2.0
+#: A tank reading this little (% points) under what the flight sprays still flies: a level
+#: sensor reads a few percent off (a full tank of foam, a slope).
+TANK_SLACK_PERCENT = 5.0
 #: Seconds the sensor has to report before arming.
 TANK_WAIT_S = 10.0
 
@@ -67,9 +70,12 @@ def dry_since(readings: deque[tuple[float, float]] | None, now_s: float) -> floa
     return t2
 
 
-async def check_tank(vehicle: Vehicle, battery_id: int, log: FlightLog) -> float:
-    """Before arming: the level sensor reports, and the tank is not empty (VehicleError
-    otherwise, saying what to do)."""
+async def check_tank(
+    vehicle: Vehicle, battery_id: int, log: FlightLog, need_percent: float | None
+) -> float:
+    """Before arming: the level sensor reports, and the tank holds what the flight sprays
+    (``need_percent`` of the tank; None: not known) and is not empty (VehicleError
+    otherwise, with the numbers)."""
     try:
         level = await bounded(first(vehicle.tank_percent(battery_id)), TANK_WAIT_S)
     except TimeoutError as exc:
@@ -83,6 +89,13 @@ async def check_tank(vehicle: Vehicle, battery_id: int, log: FlightLog) -> float
     if level <= TANK_EMPTY_PERCENT:
         raise VehicleError(
             f"the tank reads {level:.0f} %: fill it before take-off", step="tank", result="EMPTY"
+        )
+    if need_percent is not None and level < need_percent - TANK_SLACK_PERCENT:
+        raise VehicleError(
+            f"the tank reads {level:.0f} %, and this flight sprays {need_percent:.0f} % of it: "
+            "fill it before take-off",
+            step="tank",
+            result="LOW",
         )
     log.event("tank_level", percent=round(level, 1))
     return level
