@@ -485,6 +485,10 @@ def test_fly_flies_the_sorties_on_one_link_waiting_for_a_charged_battery_between
     result = score(plan.coverage, [s.path for s in plan.sorties], plan.schedule, truth)
     assert result["asflown_coverage_ratio"] >= 0.995
     assert sim.statustexts.count("Ground crew: tank filled, battery swapped") >= 2
+    # flown: ``fly`` again into the same folder says so and connects to nothing
+    again = ["fly", str(mission), "--connect", "udpin://127.0.0.1:9", "--out", str(out), "--yes"]
+    assert main(again) == 0
+    assert "every sortie of this plan is flown" in " ".join(capsys.readouterr().err.split())
 
 
 @pytest.mark.timeout(240)
@@ -652,9 +656,9 @@ def test_fly_asks_for_the_turnaround_and_q_stops_between_sorties_naming_the_resu
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """Without ``--yes``: "arm and fly?" before the first sortie, then after its landing
-    what to load and Enter; ``q`` there stops, exit 1, naming the ``--resume`` that
-    continues with sortie 2 (which then plans sorties 2 and 3)."""
-    from sprayplan.commands.common import Prepared, to_fly
+    what to load and Enter; ``q`` there stops, exit 1; ``fly`` again into the same folder,
+    or ``--resume`` of sortie 1's log, continues with sorties 2 and 3."""
+    from sprayplan.commands.common import Prepared, sorties_left, to_fly
     from sprayplan.output.plan_folder import write_plan
 
     mission = three_tanks(tmp_path)
@@ -676,9 +680,12 @@ def test_fly_asks_for_the_turnaround_and_q_stops_between_sorties_naming_the_resu
     assert code == 1
     assert prompts[0] == "arm and fly? [y/N] "
     assert prompts[1].startswith("sortie 1 landed: refill 0.1 L for sortie 2 and swap the battery")
-    assert f"--resume {out / 'flight'}" in err
+    assert f"--resume {out / 'flight'}" in err and "continues with the next one" in err
     assert events_of(out / "flight-2") == ["turnaround", "cancelled_by_operator"]
     assert not sim.armed
+    # both ways on: ``fly`` again into the same folder, and ``--resume`` of the log
     plan = plan_mission(spec)
     ready = Prepared(plan, write_plan(plan, tmp_path / "plan", plot=False))
+    left, flown = sorties_left(ready, out)
+    assert flown == [1] and [f.sortie for f in left] == [2, 3]
     assert [f.sortie for f in to_fly(ready, out / "flight")] == [2, 3]

@@ -20,7 +20,15 @@ from sprayplan.errors import MissionError
 from sprayplan.flight.footprint_report import liquid_l
 from sprayplan.mission import MissionSpec, load_mission
 from sprayplan.output.plan_folder import WrittenPlan, plan_sha256, read_plan_source, write_plan
-from sprayplan.pipeline import STAGES, Autopilot, FlightMode, Plan, flights_to_fly, plan_mission
+from sprayplan.pipeline import (
+    STAGES,
+    Autopilot,
+    FlightMode,
+    Plan,
+    flights_to_fly,
+    plan_mission,
+    sortie_plan,
+)
 from sprayplan.vehicle.log import FlightLog, progress_of, read_progress
 
 T = TypeVar("T")
@@ -158,6 +166,36 @@ def add_resume_argument(parser: argparse.ArgumentParser) -> None:
         metavar="LOG",
         help="continue the flight logged in LOG (a flight folder) from its first unfinished leg",
     )
+
+
+def sorties_left(prepared: Prepared, out: Path) -> tuple[list[Plan], list[int]]:
+    """The sorties of the plan that earlier flights into ``out`` did not fly to their end
+    (by their logs, of this plan), as flights, and the numbers of those they did: a
+    restart of ``fly`` continues after them (mid-sortie only with ``--resume``). A
+    MissionError when a logged flight ran dry (its sorties were carried on: continue
+    from its log with ``--resume``)."""
+    plan, sha = prepared.plan, prepared.written.sha256
+    done: set[int] = set()
+    for folder in sorted(out.glob("flight*")):
+        if not (folder / "events.json").is_file():
+            continue
+        try:
+            progress = read_progress(folder)
+        except MissionError:
+            continue  # not a finished log (a killed flight's journal): nothing to count
+        if progress.plan_sha256 != sha or progress.sortie is None:
+            continue
+        if progress.dry is not None or progress.carried is not None:
+            raise MissionError.one(
+                folder / "events.json",
+                "--resume",
+                "a sortie logged here ran dry and the rest was carried on: continue from "
+                "the latest flight log with --resume, or fly into another --out",
+            )
+        done |= progress.done
+    flown = [s.index for s in plan.sorties if set(range(s.first_leg, s.last_leg + 1)) <= done]
+    left = [sortie_plan(plan, s) for s in plan.sorties if s.index not in flown]
+    return left, flown
 
 
 def to_fly(prepared: Prepared, resume: Path | None) -> list[Plan]:

@@ -13,8 +13,9 @@ press Enter"); with ``--yes`` the next take-off waits until the battery reads
 :data:`CHARGED_PERCENT` instead. Before every take-off the health checks run again and the
 battery must hold that sortie's energy plus the reserve (a swap may have rebooted the
 autopilot: ArduPilot is asked for its telemetry again). ``q`` at the prompt stops between
-sorties, exit 1, naming the ``--resume`` that continues with the next sortie; ``--resume``
-of any sortie's log continues at its first unfinished leg, then flies the sorties after it.
+sorties, exit 1; ``fly`` again into the same ``--out`` continues with the first sortie its
+logs do not show flown to the end (``--from-start``: all of them), and ``--resume`` of any
+sortie's log continues at its first unfinished leg, then flies the sorties after it.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from sprayplan.commands.common import (
     live_status,
     prepare_flight,
     saying_where,
+    sorties_left,
     speedup,
     stoppable,
     to_fly,
@@ -77,6 +79,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "time: the flight is paced on the vehicle's own clock (default 1: a real vehicle)",
     )
     add_resume_argument(parser)
+    parser.add_argument(
+        "--from-start",
+        action="store_true",
+        help="a field of several sorties: fly every sortie, even those the logs in --out "
+        "say were flown (by default a restart continues with the first one not flown)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -86,6 +94,21 @@ def run(args: argparse.Namespace) -> int:
     plan = ready.plan
     flights = to_fly(ready, args.resume)
     spec = plan.spec
+    if args.resume is None and plan.sorties and not args.from_start:
+        flights, flown = sorties_left(ready, out)
+        if not flights:
+            console.print(
+                f"every sortie of this plan is flown (logs in {out}); give --from-start to "
+                "fly them all again",
+                highlight=False,
+            )
+            return 0
+        if flown:
+            console.print(
+                f"sorties {', '.join(map(str, flown))} already flown (logs in {out}): "
+                f"continuing with sortie {flights[0].sortie} (--from-start flies them all)",
+                highlight=False,
+            )
     if args.resume is not None:
         start = flights[0]
         total = len(plan.schedule.spray_intervals_s)
@@ -181,8 +204,9 @@ def run(args: argparse.Namespace) -> int:
         return 1
     if not finished:
         console.print(
-            f"sprayplan: stopped between sorties: the sorties flown are logged; continue with "
-            f"sprayplan fly {args.mission} --resume {folders[-2]}",
+            f"sprayplan: stopped between sorties: the sorties flown are logged; the same "
+            f"sprayplan fly {args.mission} (--out {out}) continues with the next one "
+            f"(or --resume {folders[-2]})",
             highlight=False,
         )
         return 1
