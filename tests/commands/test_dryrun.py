@@ -9,6 +9,7 @@ MAVLink vehicle.
 
 from __future__ import annotations
 
+import itertools
 import json
 import shutil
 from pathlib import Path
@@ -689,3 +690,33 @@ def test_fly_asks_for_the_turnaround_and_q_stops_between_sorties_naming_the_resu
     left, flown = sorties_left(ready, out)
     assert flown == [1] and [f.sortie for f in left] == [2, 3]
     assert [f.sortie for f in to_fly(ready, out / "flight")] == [2, 3]
+
+
+@pytest.mark.timeout(300)
+def test_the_demo_at_2_6_tanks_is_dry_run_as_three_sorties_covering_it_at_its_dose(
+    tmp_path: Path,
+) -> None:
+    """Issue 16's figure: the demo with a tank of 1.3 L (it sprays 3.4 L) is flown as 3
+    sorties, a strip cut where the first tank runs out; from the simulator's truth over
+    the whole mission: covered to 99.5 %, the liquid put down within 5 % of the single
+    flight's (the cut sprayed twice on nothing), no spray over transits, every landing
+    above the reserve."""
+    demo = (MISSIONS / "demo.yaml").read_text()
+    assert "  tank_l: 10.0\n" in demo
+    mission = tmp_path / "demo-tanks.yaml"
+    mission.write_text(demo.replace("  tank_l: 10.0\n", "  tank_l: 1.3\n"))
+    out = tmp_path / "run"
+    assert main(["dry-run", str(mission), "--out", str(out), "--speedup", "8", "--no-plot"]) == 0
+    result = json.loads((out / "asflown.json").read_text())
+    report = json.loads((out / "report.json").read_text())
+    assert len(report["sorties"]) == 3
+    legs = [s["spray_legs"] for s in report["sorties"]]
+    assert any(b[0] == a[1] for a, b in itertools.pairwise(legs))  # a cut strip
+    assert result["asflown_coverage_ratio"] >= 0.995 and result["shortfalls"] == []
+    assert result["spray_on_over_transit_s"] <= MAX_SPRAY_OFF_TARGET_S
+    assert min(s["battery_left_percent"] for s in result["sorties"]) >= 20.0
+    spec = load_mission(MISSIONS / "demo.yaml")
+    rows = np.loadtxt(out / "truth.csv", delimiter=",", skiprows=1)
+    dt = np.diff(rows[:, 0], append=rows[-1, 0])
+    flown_l = float(np.sum(rows[:, 7] * dt)) * (spec.pump_flow_l_min or 0.0) / 60.0
+    assert flown_l == pytest.approx(report["liquid_l"], rel=0.05), (flown_l, report["liquid_l"])
