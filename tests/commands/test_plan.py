@@ -148,6 +148,11 @@ def test_a_field_larger_than_the_tank_is_planned_as_sorties(
     assert sum(s["liquid_l"] for s in sorties) == pytest.approx(report["liquid_l"], rel=0.01)
     plan = json.loads((tmp_path / "small" / "plan.json").read_text())
     assert [s["spray_legs"] for s in plan["sorties"]] == [s["spray_legs"] for s in sorties]
+    # each one's area: its strips' swath, together the whole plan's
+    assert sum(s["spray_length_m"] for s in sorties) == pytest.approx(report["spray_length_m"])
+    half = plan["parameters"]["sweep_half_width_m"]
+    for s in sorties:
+        assert s["area_m2"] == pytest.approx(s["spray_length_m"] * 2 * half)
     tiny = tmp_path / "tiny-tank.yaml"
     tiny.write_text(demo.replace("  tank_l: 10.0\n", "  tank_l: 0.005\n"))
     assert main(["plan", str(tiny), "--out", str(tmp_path / "tiny")]) == 1

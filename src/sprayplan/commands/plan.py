@@ -115,7 +115,8 @@ def summary_table(report: dict[str, Any], out: Path) -> Table:
             at + 1 + k,
             (
                 f"  sortie {s['sortie']}",
-                f"legs {first}-{last}: {liquid}{s['flight_time_s']:.0f} s{battery}",
+                f"legs {first}-{last}: {s['area_m2']:.0f} m², {liquid}"
+                f"{s['flight_time_s']:.0f} s{battery}",
             ),
         )
     energy = report.get("energy")

@@ -170,6 +170,8 @@ def plan_report(plan: Plan) -> dict[str, Any]:
             "energy_wh": s.energy.energy_wh if s.energy is not None else None,
             "battery_left_percent": s.energy.left_percent if s.energy is not None else None,
             "spray_length_m": s.coverage.route.length_m("SPRAY"),
+            # its strips' swath: their length by the strip width 2R
+            "area_m2": s.coverage.route.length_m("SPRAY") * 2.0 * plan.spec.sweep_half_width_m,
         }
         for s in plan.sorties
     ]
