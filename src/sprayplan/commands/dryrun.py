@@ -180,14 +180,15 @@ def _score(
     result = score(plan.coverage, paths, plan.schedule, truth, planned_s)
     whole = flights[0].first_leg == 1 and flights[0].sortie in (None, 1)
     short = shortfalls(result, whole_target=whole)
-    if plan.sorties:
+    if len(flights) > 1 or plan.sorties:  # sorties, planned or carried on after a dry tank
         reserve = plan.spec.vehicle.reserve_percent
         result["sorties"] = [
-            {"sortie": f.sortie, "battery_left_percent": left}
+            {"sortie": f.sortie or 1, "battery_left_percent": left}
             for f, left in zip(flights, landed, strict=False)
         ]
         short += [
-            f"sortie {f.sortie} landed with {left:.0f} % of its battery (reserve {reserve:g} %)"
+            f"sortie {f.sortie or 1} landed with {left:.0f} % of its battery "
+            f"(reserve {reserve:g} %)"
             for f, left in zip(flights, landed, strict=False)
             if left < reserve
         ]
