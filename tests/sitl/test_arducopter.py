@@ -31,6 +31,7 @@ from sprayplan.vehicle.procedures import fly_plan
 from tests.sitl.flights import (
     MISSIONS,
     SPEEDUP,
+    Flight,
     assert_flown_as_planned,
     assert_mission_on_time,
     assert_tracked_offboard,
@@ -336,3 +337,70 @@ def test_a_setpoint_into_an_obstacle_is_stopped_by_the_autopilots_own_fence(
               if barn.contains(Point(e, n))]  # fmt: skip
     assert beyond, "the vehicle never reached the barn's zone"
     assert max(beyond) < 7.0  # measured 4.7 m at 3 m/s
+
+
+# --- sorties ----------------------------------------------------------------------------
+
+#: Wall seconds the test's crew takes to swap the battery.
+SWAP_S = 3.0
+
+
+def test_a_field_of_two_sorties_flies_both_with_a_battery_swap_between(
+    sitl_for: SitlFor, tmp_path: Path
+) -> None:
+    """The nospray mission with a tank of 60 % of its liquid: two sorties, flown by one
+    ``fly --yes`` on ArduCopter. After the first landing (its battery down by a third) it
+    waits for a charged battery: the test's crew swaps it (MAV_CMD_BATTERY_RESET to 100 %)
+    a few seconds after sprayplan said what to load. Then the second sortie's own mission
+    goes up and flies. From the SITL's truth over both: the target covered, nothing where
+    it must not be, landed and disarmed."""
+    from pymavlink.dialects.v20 import ardupilotmega as mav
+
+    from sprayplan.flight.asflown import score
+    from sprayplan.flight.footprint_report import liquid_l
+
+    flowing = tmp_path / "nospray-flow.yaml"
+    flowing.write_text(NOSPRAY.read_text() + "spray: {flow_l_min: 1.6}\n")
+    one = planned(flowing, "mission")
+    liquid = liquid_l(one.spec, one.schedule)
+    assert liquid is not None
+    mission = tmp_path / "nospray-tanks.yaml"
+    text = flowing.read_text().replace("vehicle: {", f"vehicle: {{tank_l: {0.6 * liquid:.3f}, ", 1)
+    assert "tank_l" in text
+    mission.write_text(text)
+    plan = planned(mission, "mission")
+    assert len(plan.sorties) == 2
+    # a battery a sortie takes a third of (the SITL's copter draws about 25 A)
+    sitl = sitl_for(mission, "mission", {"SIM_BATT_CAP_AH": 5.0, "BATT_CAPACITY": 5000})
+    out = tmp_path / "out"
+    process = start(mission, "mission", sitl.url, out, sitl.speedup)
+    # the crew: a while after sprayplan has said what to load, a charged battery
+    journal = out / "flight-2" / "events.jsonl.part"
+    deadline = time.monotonic() + 300
+    while not (journal.exists() and "turnaround" in journal.read_text()):
+        assert time.monotonic() < deadline and process.poll() is None, "no turnaround"
+        time.sleep(0.1)
+    time.sleep(SWAP_S)
+    sitl.recorder.command(mav.MAV_CMD_BATTERY_RESET, 1, 100)
+    budget_s = 3.0 * sum(s.schedule.duration_s for s in plan.sorties) / sitl.speedup + 180.0
+    flight = finish(process, out, budget_s)
+    assert flight.code == 0, flight.stderr[-2000:]
+    kinds = [Flight(0, "", out / name).kinds() for name in ("flight", "flight-2")]
+    assert "mission_done" in kinds[0] and "mission_done" in kinds[1]
+    assert kinds[1].index("charged") < kinds[1].index("verified") < kinds[1].index("arm")
+    # it waited for the swap: the first sortie landed well under charged
+    first = (out / "flight" / "telemetry.csv").read_text().splitlines()
+    header = first[0].split(",")
+    drawn = [
+        float(dict(zip(header, r.split(","), strict=True))["battery"] or 100) for r in first[1:]
+    ]
+    assert min(drawn) < 90.0
+    charged = next(e for e in Flight(0, "", out / "flight-2").events() if e["event"] == "charged")
+    assert charged["battery"] >= 95.0 and charged["t_s"] >= SWAP_S
+    time.sleep(0.5)
+    truth = sitl.recorder.truth(plan.spec, PUMP, plan.spec.spray.latency_s)
+    result = score(plan.coverage, [s.path for s in plan.sorties], plan.schedule, truth)
+    assert result["asflown_coverage_ratio"] >= 0.995, result
+    assert result["no_spray_intrusion_m2"] == 0.0, result
+    assert result["spray_on_over_transit_s"] <= 0.3, result
+    assert sitl.recorder.landed_and_disarmed(), sitl.recorder.modes_seen()
