@@ -49,6 +49,50 @@ def dry_run(out: Path, *extra: str) -> dict[str, Any]:
     return result
 
 
+def assert_applied_matches_truth(
+    out: Path, mission: Path = SMALL, footprint_share: float = 0.03, liquid_share: float = 0.02
+) -> None:
+    """The as-applied record each flight of a dry run writes beside its log (from the
+    flight's own telemetry and spray commands), together: its footprint the truth's but
+    for ``footprint_share`` of it, its liquid the simulator's to 2 %, and RFC 7946 by a
+    validator. Issue 17's 1 % holds on the demo's strips; the small field's are a few
+    metres long, and each run's ends land within about 0.1 m of the truth's (the spray's
+    acknowledgement and the position reach the log by different delays): 1.6-1.8 % of its
+    footprint in all. ArduPilot's own sprayer, flying its items, follows ground speed by
+    its own law (and its library's delays): the record estimates it from the logged speed,
+    within 4 % (measured 2.6 %)."""
+    import geojson_validator
+    import shapely
+    from shapely.geometry import shape
+
+    from sprayplan.flight.asflown import truth_in_mission_frame
+    from sprayplan.flight.footprint_report import track_footprint
+
+    spec = load_mission(mission)
+    frame = spec.frame
+    parts, liquid_l = [], 0.0
+    for folder in sorted(out.glob("flight*")):
+        document = json.loads((folder / "applied.geojson").read_text())
+        assert geojson_validator.validate_structure(document) == {}
+        assert geojson_validator.validate_geometries(document)["invalid"] == {}
+        for f in document["features"]:
+            parts.append(shapely.transform(shape(f["geometry"]), lambda c: frame.to_local(c)))
+        liquid_l += document["record"]["liquid_l"]
+        csv_rows = (folder / "applied.csv").read_text().splitlines()
+        assert len(csv_rows) == 1 + len(document["features"])
+    applied = shapely.union_all(parts)
+    rows = np.loadtxt(out / "truth.csv", delimiter=",", skiprows=1)
+    truth = truth_in_mission_frame(rows, spec.home_m)
+    on = truth[:, 7] > 0
+    edges = np.flatnonzero(np.diff(np.r_[0, on.astype(int), 0]))
+    lines = [truth[a:b][:, [2, 1]] for a, b in zip(edges[0::2], edges[1::2], strict=True)]
+    flown = track_footprint([line for line in lines if len(line) > 1], spec.vehicle.spray_radius_m)
+    assert applied.symmetric_difference(flown).area <= footprint_share * flown.area
+    dt = np.diff(rows[:, 0], append=rows[-1, 0])
+    sprayed_l = float(np.sum(rows[:, 7] * dt)) * (spec.pump_flow_l_min or 0.0) / 60.0
+    assert liquid_l == pytest.approx(sprayed_l, rel=liquid_share)
+
+
 def events_of(folder: Path) -> list[str]:
     return [e["event"] for e in json.loads((folder / "events.json").read_text())]
 
@@ -91,6 +135,7 @@ def test_dry_run_offboard_covers_the_target_and_keeps_out_of_no_spray(
         assert abs(moved - float(r["global_north_m"])) < 0.5
     # the mission files are for the autopilot flown, not the one the mission file names
     assert firmware_type(out) == {"px4": 12, "ardupilot": 3}[flavor]
+    assert_applied_matches_truth(out)
 
 
 @pytest.mark.timeout(120)
@@ -110,6 +155,7 @@ def test_dry_run_in_mission_mode_uploads_verifies_and_flies(
     assert "leg_done" in events
     rows = (out / "flight" / "telemetry.csv").read_text().splitlines()
     assert len(rows) > 100  # mission flights record telemetry too
+    assert_applied_matches_truth(out, liquid_share=0.04 if flavor == "ardupilot" else 0.02)
 
 
 @pytest.mark.timeout(180)
@@ -720,3 +766,4 @@ def test_the_demo_at_2_6_tanks_is_dry_run_as_three_sorties_covering_it_at_its_do
     dt = np.diff(rows[:, 0], append=rows[-1, 0])
     flown_l = float(np.sum(rows[:, 7] * dt)) * (spec.pump_flow_l_min or 0.0) / 60.0
     assert flown_l == pytest.approx(report["liquid_l"], rel=0.05), (flown_l, report["liquid_l"])
+    assert_applied_matches_truth(out, mission, footprint_share=0.01)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -21,7 +22,7 @@ from tests.vehicle.test_procedures import _plan, fly
 SMALL = load_mission(REPO / "tests" / "data" / "small.yaml")
 
 
-def with_battery(spec: MissionSpec, **vehicle: float) -> MissionSpec:
+def with_battery(spec: MissionSpec, **vehicle: Any) -> MissionSpec:
     return dataclasses.replace(spec, vehicle=dataclasses.replace(spec.vehicle, **vehicle))
 
 

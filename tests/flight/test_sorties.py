@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 from functools import cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -22,7 +23,7 @@ from tests.conftest import MISSIONS
 DEMO = load_mission(MISSIONS / "demo.yaml")
 
 
-def with_vehicle(**vehicle: float) -> MissionSpec:
+def with_vehicle(**vehicle: Any) -> MissionSpec:
     return dataclasses.replace(DEMO, vehicle=dataclasses.replace(DEMO.vehicle, **vehicle))
 
 

@@ -19,6 +19,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from sprayplan.errors import MissionError
 from sprayplan.flight.footprint_report import liquid_l
 from sprayplan.mission import MissionSpec, load_mission
+from sprayplan.output.applied_files import write_applied
 from sprayplan.output.plan_folder import WrittenPlan, plan_sha256, read_plan_source, write_plan
 from sprayplan.pipeline import (
     STAGES,
@@ -224,6 +225,15 @@ def carried_on(
         + (f"rest is carried into {len(rest)} more sortie(s)" if rest else "rest was done")
     )
     return [*flights[: k + 1], *rest]
+
+
+def record_applied(log: FlightLog, spec: MissionSpec) -> None:
+    """The as-applied record beside a finished log (:mod:`sprayplan.output.applied_files`);
+    a failure to write it is said in one line, never in the way of the flight's own exit."""
+    try:
+        write_applied(log.folder, spec)
+    except Exception as exc:  # the log itself is written: the record can be rebuilt from it
+        print(f"sprayplan: warning: no as-applied record in {log.folder} ({exc})", file=sys.stderr)
 
 
 def turnaround(plan: Plan, landed: Plan, next_flight: Plan) -> str:

@@ -34,6 +34,7 @@ from sprayplan.commands.common import (
     carried_on,
     live_status,
     prepare,
+    record_applied,
     saying_where,
     speedup,
     stoppable,
@@ -93,6 +94,7 @@ async def fly_against(
                 )
     finally:
         log.finish()
+        record_applied(log, plan.spec)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -33,6 +33,7 @@ from sprayplan.commands.common import (
     carried_on,
     live_status,
     prepare_flight,
+    record_applied,
     saying_where,
     sorties_left,
     speedup,
@@ -189,6 +190,7 @@ def run(args: argparse.Namespace) -> int:
             await stack.aclose()
             for each in logs:
                 each.finish()
+                record_applied(each, spec)
         return True
 
     with saying_where("flight log", folders):
@@ -208,6 +210,7 @@ def run(args: argparse.Namespace) -> int:
             f"sprayplan fly {args.mission} (--out {out}) continues with the next one "
             f"(or --resume {folders[-2]})",
             highlight=False,
+            soft_wrap=True,  # the paths stay whole, to copy
         )
         return 1
     return 0

@@ -57,6 +57,9 @@ class VehicleSpec:
     spray_radius_m: Number = Field(
         gt=0.0, le=50.0, description="Radius of the ground footprint sprayed around the vehicle."
     )
+    name: Text | None = Field(
+        default=None, description="The vehicle (registration or name), for the as-applied record."
+    )
     tracking_tolerance_m: Number = Field(
         default=0.3,
         ge=0.0,
@@ -185,6 +188,12 @@ class SprayConfig:
         le=100.0,
         description="The pump's largest flow (L/min); a dose that needs more is refused.",
     )
+    product: Text | None = Field(
+        default=None, description="The product sprayed, for the as-applied record."
+    )
+    batch: Text | None = Field(
+        default=None, description="Its batch or lot number, for the as-applied record."
+    )
     tank_level_battery: int | None = Field(
         default=None,
         ge=0,
@@ -273,6 +282,9 @@ class FlightConfig:
     """How to reach and fly the vehicle."""
 
     autopilot: Literal["px4", "ardupilot"] = Field(default="px4", description="Autopilot firmware.")
+    operator: Text | None = Field(
+        default=None, description="Who flies it (the pilot in command), for the as-applied record."
+    )
     connection: Text = Field(
         default="udpin://0.0.0.0:14540",
         description="MAVSDK connection URL (udpin://, tcpout://, ...).",

@@ -28,21 +28,30 @@ def _ll(frame: LocalFrame, points: Any) -> list[list[float]]:
     return xy(frame.to_geodetic(np.asarray(points, dtype=np.float64)), DEGREE_DECIMALS)
 
 
-def _polygon(frame: LocalFrame, geom: BaseGeometry) -> dict[str, Any] | None:
+def _ring(frame: LocalFrame, points: Any) -> list[list[float]]:
+    """A ring in degrees, without the repeated points the rounding makes of vertices a
+    few millimetres apart (RFC 7946 validators flag them)."""
+    ring = _ll(frame, points)
+    kept = [p for k, p in enumerate(ring) if k == 0 or p != ring[k - 1]]
+    return kept if len(kept) >= 4 else ring
+
+
+def polygon_geometry(frame: LocalFrame, geom: BaseGeometry) -> dict[str, Any] | None:
     polys = [
         orient(p, 1.0) for p in shapely.get_parts(geom) if isinstance(p, Polygon) and not p.is_empty
     ]
     if not polys:
         return None
     coords = [
-        [_ll(frame, p.exterior.coords), *[_ll(frame, r.coords) for r in p.interiors]] for p in polys
+        [_ring(frame, p.exterior.coords), *[_ring(frame, r.coords) for r in p.interiors]]
+        for p in polys
     ]
     if len(coords) == 1:
         return {"type": "Polygon", "coordinates": coords[0]}
     return {"type": "MultiPolygon", "coordinates": coords}
 
 
-def _feature(geometry: dict[str, Any] | None, **props: Any) -> dict[str, Any] | None:
+def feature(geometry: dict[str, Any] | None, **props: Any) -> dict[str, Any] | None:
     if geometry is None:
         return None
     return {"type": "Feature", "geometry": geometry, "properties": props}
@@ -58,7 +67,7 @@ def _trajectory_features(frame: LocalFrame, path: FlightPath) -> list[dict[str, 
     for k in range(traj.piece_count):
         length = float(np.sum(np.hypot(*np.diff(xy[k], axis=0).T)))
         out.append(
-            _feature(
+            feature(
                 {"type": "LineString", "coordinates": _ll(frame, xy[k])},
                 kind="trajectory",
                 piece=k,
@@ -75,30 +84,45 @@ def plan_geojson(
     plan: CoveragePlan, path: FlightPath | None = None, fence: Geofence | None = None
 ) -> dict[str, Any]:
     spec, frame = plan.spec, plan.spec.frame
-    feats: list[dict[str, Any] | None] = [_feature(_polygon(frame, spec.field), kind="field")]
-    feats += [
-        _feature(_polygon(frame, a.polygon), kind="obstacle", name=a.name) for a in spec.obstacles
+    feats: list[dict[str, Any] | None] = [
+        feature(polygon_geometry(frame, spec.field), kind="field")
     ]
     feats += [
-        _feature(_polygon(frame, z.polygon), kind="no_spray", name=z.name, buffer_m=z.buffer_m)
+        feature(polygon_geometry(frame, a.polygon), kind="obstacle", name=a.name)
+        for a in spec.obstacles
+    ]
+    feats += [
+        feature(
+            polygon_geometry(frame, z.polygon), kind="no_spray", name=z.name, buffer_m=z.buffer_m
+        )
         for z in spec.no_spray_zones
     ]
     feats += [
-        _feature(_polygon(frame, r.polygon), kind="region", cluster=r.cluster, points=r.point_count)
+        feature(
+            polygon_geometry(frame, r.polygon),
+            kind="region",
+            cluster=r.cluster,
+            points=r.point_count,
+        )
         for r in plan.targets.regions
     ]
     feats += [
-        _feature(_polygon(frame, p.polygon), kind="piece", index=p.index, strips=len(p.strips))
+        feature(
+            polygon_geometry(frame, p.polygon), kind="piece", index=p.index, strips=len(p.strips)
+        )
         for p in plan.pieces
     ]
     feats += [
-        _feature(
-            _polygon(frame, u.geometry), kind="unsprayable", reason=u.reason, area_m2=num(u.area_m2)
+        feature(
+            polygon_geometry(frame, u.geometry),
+            kind="unsprayable",
+            reason=u.reason,
+            area_m2=num(u.area_m2),
         )
         for u in plan.unsprayable
     ]
     feats += [
-        _feature(
+        feature(
             {"type": "LineString", "coordinates": _ll(frame, [leg.start_m, leg.end_m])},
             kind="leg",
             leg_kind=leg.kind,
@@ -109,11 +133,11 @@ def plan_geojson(
         for k, leg in enumerate(plan.route.legs)
     ]
     feats.append(
-        _feature({"type": "Point", "coordinates": _ll(frame, [spec.home_m])[0]}, kind="home")
+        feature({"type": "Point", "coordinates": _ll(frame, [spec.home_m])[0]}, kind="home")
     )
     feats += [
-        _feature(
-            _polygon(frame, Polygon(z.polygon_m)),
+        feature(
+            polygon_geometry(frame, Polygon(z.polygon_m)),
             kind="fence",
             fence=z.kind,
             name=z.name,

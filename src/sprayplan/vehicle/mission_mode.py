@@ -123,6 +123,9 @@ class _Progress:
 
     current: int = 0  # the item being flown
     legs_done: int = 0
+    #: the spray items (sequence number: fraction of full flow), logged as the mission
+    #: passes them (``spray_item``: what the as-applied record reads)
+    sprays: dict[int, float] = field(default_factory=dict)
     dry: bool = False  # the tank ran dry: the spray kept off, no leg done after it
     moved: asyncio.Event = field(default_factory=asyncio.Event)
 
@@ -204,6 +207,8 @@ async def fly_mission(
     actuator = spec.spray.output_for(mission.autopilot)
     ends = spray_off_items(items, spec.spray.off_value, actuator)
     state = _Progress()
+    state.sprays = dict.fromkeys(ends, 0.0)
+    state.sprays.update(dict.fromkeys(spray_on_items(items, spec.spray.on_value, actuator), 1.0))
     if legs is not None and len(ends) != legs:
         log.event("legs_unmatched", legs=legs, spray_off_items=len(ends))
         ends = []
@@ -300,6 +305,9 @@ async def _follow(
         nonlocal at
         async for at in vehicle.mission_progress():
             log.event("progress", current=at.current, total=at.total)
+            for seq in range(state.current, at.current):  # the items just passed
+                if seq in state.sprays:
+                    log.event("spray_item", item=seq, fraction=state.sprays[seq])
             state.current = at.current
             state.moved.set()
             # a leg flown after the tank ran dry is not done (the next sortie sprays it)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from datetime import UTC, datetime, timedelta
 
 from sprayplan.flight.energy import energy_use
 from sprayplan.flight.footprint_report import liquid_l
@@ -84,6 +85,7 @@ async def fly_plan(
         sha256=plan_sha256,
         legs=first_leg - 1 + len(schedule.spray_intervals_s),
         first_leg=first_leg,
+        log_started_utc=(datetime.now(UTC) - timedelta(seconds=log.elapsed_s())).isoformat(),
         **({} if sortie is None else {"sortie": sortie}),
         **({} if carried is None else {"carried": carried}),
     )

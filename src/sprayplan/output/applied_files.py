@@ -1,0 +1,166 @@
+"""``applied.geojson`` and ``applied.csv``: a flight's as-applied record, beside its log.
+
+Built from the finished log alone (``events.json``, ``telemetry.csv``; see
+:mod:`sprayplan.flight.applied`), so every flight and dry run writes one, an aborted one
+too (what it did spray). The GeoJSON is RFC 7946 (WGS84, counter-clockwise exteriors): a
+Feature per spray run, its footprint with the run's leg, liquid, dose, length, area and
+its UTC and local times, the product, batch, operator and vehicle on each (a GIS shows
+them as attributes); the collection's ``record`` member sums it up (liquid, area, the
+no-spray zones and what of the footprint reached into their buffers). The CSV has a row
+per run. Times are wall-clock: a dry run at 10x shows when it ran, not simulated hours.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from datetime import datetime, timedelta
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sprayplan.files import read_json, write_json_atomic, write_text_atomic
+from sprayplan.flight.applied import AppliedRecord, applied_record
+from sprayplan.mission.model import MissionSpec
+from sprayplan.output.geojson import feature, polygon_geometry
+from sprayplan.rounding import clean, num
+
+CSV_FIELDS = (
+    "run",
+    "leg",
+    "sortie",
+    "started_utc",
+    "ended_utc",
+    "started_local",
+    "liquid_l",
+    "dose_l_ha",
+    "length_m",
+    "area_m2",
+    "product",
+    "batch",
+    "operator",
+    "vehicle",
+)
+
+
+def write_applied(folder: Path, spec: MissionSpec) -> AppliedRecord | None:
+    """Write the record of the flight logged in ``folder``; None when it flew no plan."""
+    events = read_json(folder / "events.json", "log", "not a flight log")
+    plan = next((e for e in events if e.get("event") == "plan"), None)
+    if plan is None:
+        return None
+    speedup = _speedup(events)
+    track = _track(folder / "telemetry.csv")
+    # logged when its acknowledgement arrived, as a position is logged when it arrives:
+    # both a link's one-way latency after the fact, so they agree with each other
+    spray = [
+        (_vehicle_s(e), float(e["fraction"]))
+        for e in events
+        if e.get("event") in ("spray", "spray_item")
+    ]
+    spray.sort(key=lambda item: item[0])
+    done = [_vehicle_s(e) for e in events if e.get("event") == "leg_done"]
+    mission = any(e.get("event") == "mission_start" for e in events)
+    following = mission and spec.flight.autopilot == "ardupilot"
+    record = applied_record(spec, track, spray, done, int(plan.get("first_leg", 1)), following)
+    began = _began(plan)
+    rows = [_row(spec, r.run, r.leg, plan.get("sortie"), r, began, speedup) for r in record.runs]
+    frame = spec.frame
+    features = [
+        feature(polygon_geometry(frame, r.footprint), **row)
+        for r, row in zip(record.runs, rows, strict=True)
+    ]
+    document = {
+        "type": "FeatureCollection",
+        "features": [f for f in features if f is not None],
+        "record": {
+            "mission": spec.name,
+            "plan_sha256": plan.get("sha256"),
+            "liquid_l": num(record.liquid_l) if record.liquid_l is not None else None,
+            "area_m2": num(float(record.footprint.area)),
+            "runs": len(record.runs),
+            "no_spray_zones": [z.name for z in spec.no_spray_zones],
+            "no_spray_intrusion_m2": num(record.no_spray_intrusion_m2),
+            "product": spec.spray.product,
+            "batch": spec.spray.batch,
+            "operator": spec.flight.operator,
+            "vehicle": spec.vehicle.name,
+        },
+    }
+    write_json_atomic(folder / "applied.geojson", clean(document))
+    text = io.StringIO()
+    writer = csv.DictWriter(text, CSV_FIELDS, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows({k: "" if v is None else v for k, v in row.items()} for row in rows)
+    write_text_atomic(folder / "applied.csv", text.getvalue())
+    return record
+
+
+def _row(
+    spec: MissionSpec,
+    run: int,
+    leg: int,
+    sortie: Any,
+    r: Any,
+    began: datetime,
+    speedup: float,
+) -> dict[str, Any]:
+    start = began + timedelta(seconds=r.start_s / speedup)
+    end = began + timedelta(seconds=r.end_s / speedup)
+    return {
+        "run": run,
+        "leg": leg,
+        "sortie": sortie,
+        "started_utc": start.isoformat(timespec="seconds"),
+        "ended_utc": end.isoformat(timespec="seconds"),
+        "started_local": start.astimezone().isoformat(timespec="seconds"),
+        "liquid_l": None if r.liquid_l is None else round(r.liquid_l, 4),
+        "dose_l_ha": None if r.dose_l_ha is None else round(r.dose_l_ha, 2),
+        "length_m": round(r.length_m, 2),
+        "area_m2": round(float(r.footprint.area), 2),
+        "product": spec.spray.product,
+        "batch": spec.spray.batch,
+        "operator": spec.flight.operator,
+        "vehicle": spec.vehicle.name,
+    }
+
+
+def _vehicle_s(event: dict[str, Any]) -> float:
+    """An event's time on the vehicle's clock (telemetry.csv's ``t_s``)."""
+    return float(event.get("vehicle_t_s", event["t_s"]))
+
+
+def _speedup(events: list[dict[str, Any]]) -> float:
+    """The vehicle seconds per wall second the flight ran at (1: a real vehicle)."""
+    for e in events:
+        if "vehicle_t_s" in e and float(e["t_s"]) > 1.0:
+            return float(e["vehicle_t_s"]) / float(e["t_s"])
+    return 1.0
+
+
+def _began(plan: dict[str, Any]) -> datetime:
+    """When the log began (UTC), as the plan event says."""
+    return datetime.fromisoformat(str(plan["log_started_utc"]))
+
+
+def _track(telemetry: Path) -> np.ndarray:
+    """(K, 4) vehicle seconds, mission-frame north and east, ground speed: the row's own
+    local position moved by the frame offset followed then (the latest global fix may be
+    a tenth of a second older than the row), else that global fix."""
+    lines = telemetry.read_text().splitlines()
+    header = lines[0].split(",")
+    col = {name: k for k, name in enumerate(header)}
+    out = []
+    for line in lines[1:]:
+        v = line.split(",")
+        if v[col["offset_north_m"]]:
+            n = float(v[col["north_m"]]) + float(v[col["offset_north_m"]])
+            e = float(v[col["east_m"]]) + float(v[col["offset_east_m"]])
+        elif v[col["global_north_m"]]:
+            n, e = float(v[col["global_north_m"]]), float(v[col["global_east_m"]])
+        else:
+            continue
+        speed = float(np.hypot(float(v[col["vn_m_s"]]), float(v[col["ve_m_s"]])))
+        out.append((float(v[col["t_s"]]), n, e, speed))
+    return np.asarray(out, dtype=np.float64).reshape(-1, 4)
