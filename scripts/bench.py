@@ -291,18 +291,24 @@ def bench_sorties(runs: int) -> Record:
     tanks = dataclasses.replace(
         one, vehicle=dataclasses.replace(one.vehicle, tank_l=round(liquid / 4.5, 2))
     )
+    return _sorties_against_one("plan_sorties_300m_field_4_5_tanks", one, tanks, runs)
+
+
+def _sorties_against_one(name: str, one: MissionSpec, tanks: MissionSpec, runs: int) -> Record:
+    """Planning ``tanks`` (as sorties) against planning ``one`` (the same field, one
+    flight), ``runs`` times each in the same run; the target is 1.5x."""
     base = statistics.median(timed(lambda: plan_mission(one), runs))
-    t = timed(lambda: plan_mission(tanks), runs)
+    planned: list[Any] = []
+    t = timed(lambda: planned.append(plan_mission(tanks)), runs)
     med = statistics.median(t)
-    sorties = plan_mission(tanks).sorties
     return measured(
-        "plan_sorties_300m_field_4_5_tanks",
+        name,
         t,
         target_s=1.5 * base,
         met=med <= 1.5 * base,
         baseline="planning the same field as one flight",
         ratio=med / base,
-        note=f"{len(sorties)} sorties of at most {tanks.vehicle.tank_l} L; target 1.5x",
+        note=f"{len(planned[-1].sorties)} sorties of at most {tanks.vehicle.tank_l} L; target 1.5x",
     )
 
 
@@ -312,21 +318,7 @@ def bench_sorties_100ha(runs: int) -> Record:
     with --slow or --only)."""
     one = scene(2, 1000.0, 50, 40, 100_000)
     tanks = dataclasses.replace(one, vehicle=dataclasses.replace(one.vehicle, tank_l=20.0))
-    n = max(2, runs // 3)
-    base = statistics.median(timed(lambda: plan_mission(one), n))
-    planned: list[Any] = []
-    t = timed(lambda: planned.append(plan_mission(tanks)), n)
-    med = statistics.median(t)
-    sorties = planned[-1].sorties
-    return measured(
-        "plan_sorties_100ha_100k_points",
-        t,
-        target_s=1.5 * base,
-        met=med <= 1.5 * base,
-        baseline="planning the same field as one flight",
-        ratio=med / base,
-        note=f"{len(sorties)} sorties of at most 20 L; target 1.5x",
-    )
+    return _sorties_against_one("plan_sorties_100ha_100k_points", one, tanks, max(2, runs // 3))
 
 
 def lawnmower(legs: int, length_m: float = 30.0, gap_m: float = 4.8) -> np.ndarray:

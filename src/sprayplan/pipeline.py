@@ -185,9 +185,15 @@ def plan_mission(
     )
 
 
-def sortie_plan(plan: Plan, sortie: Sortie) -> Plan:
+def sortie_plan(
+    plan: Plan,
+    sortie: Sortie,
+    carried: CarriedFrom | None = None,
+    fence: Geofence | None = None,
+) -> Plan:
     """One sortie of ``plan`` as a plan to fly (its own route, trajectory, schedule and
-    mission items; the plan's fence, which covers every sortie)."""
+    mission items), in ``fence`` (None: the plan's, which covers every planned sortie);
+    ``carried``: where the sorties it is one of were carried on from."""
     return _flown_as(
         plan,
         sortie.coverage,
@@ -196,6 +202,8 @@ def sortie_plan(plan: Plan, sortie: Sortie) -> Plan:
         sortie.first_leg,
         sorties=(),
         sortie=sortie.index,
+        carried=carried,
+        fence=plan.fence if fence is None else fence,
     )
 
 
@@ -352,24 +360,9 @@ def _sortie_flights(
 ) -> list[Plan]:
     """Those sorties as flights (the plan's own, or carried on from ``carried``), in
     ``fence``, or the plan's for its own sorties, or one over those carried on."""
-    if carried is None and fence is None:
-        return [sortie_plan(plan, s) for s in chosen]
-    if fence is None:
+    if carried is not None and fence is None:
         fence = _fence_over(plan.spec, *(s.coverage for s in chosen))
-    return [
-        _flown_as(
-            plan,
-            s.coverage,
-            s.path,
-            s.schedule,
-            s.first_leg,
-            sorties=(),
-            sortie=s.index,
-            carried=carried,
-            fence=fence,
-        )
-        for s in chosen
-    ]
+    return [sortie_plan(plan, s, carried, fence) for s in chosen]
 
 
 def _fence_over(spec: MissionSpec, *flown: CoveragePlan) -> Geofence | None:

@@ -57,10 +57,10 @@ def assert_applied_matches_truth(
     for ``footprint_share`` of it, its liquid the simulator's to 2 %, and RFC 7946 by a
     validator. Issue 17's 1 % holds on the demo's strips; the small field's are a few
     metres long, and each run's ends land within about 0.1 m of the truth's (the spray's
-    acknowledgement and the position reach the log by different delays): 1.6-1.8 % of its
-    footprint in all. ArduPilot's own sprayer, flying its items, follows ground speed by
-    its own law (and its library's delays): the record estimates it from the logged speed,
-    within 4 % (measured 2.6 %)."""
+    acknowledgement and the position reach the log by different delays): 1.1-2.1 % of its
+    footprint in all (the demo: 0.85 %). ArduPilot's own sprayer, flying its items, follows
+    ground speed by its own law (and its library's delays): the record estimates it from
+    the logged speed, within 4 % (measured 2.5 %)."""
     import geojson_validator
     import shapely
     from shapely.geometry import shape

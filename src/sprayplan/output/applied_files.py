@@ -24,7 +24,7 @@ from sprayplan.files import read_json, write_json_atomic, write_text_atomic
 from sprayplan.flight.applied import AppliedRecord, applied_record
 from sprayplan.mission.model import MissionSpec
 from sprayplan.output.geojson import feature, polygon_geometry
-from sprayplan.rounding import clean, num
+from sprayplan.rounding import num
 
 CSV_FIELDS = (
     "run",
@@ -88,7 +88,9 @@ def write_applied(folder: Path, spec: MissionSpec) -> AppliedRecord | None:
             "vehicle": spec.vehicle.name,
         },
     }
-    write_json_atomic(folder / "applied.geojson", clean(document))
+    # the coordinates as polygon_geometry rounds them (to 1e-9 degree); clean() would
+    # round them to 1e-6 degree, a tenth of a metre
+    write_json_atomic(folder / "applied.geojson", document)
     text = io.StringIO()
     writer = csv.DictWriter(text, CSV_FIELDS, lineterminator="\n")
     writer.writeheader()
