@@ -80,6 +80,10 @@ def assert_applied_matches_truth(
         liquid_l += document["record"]["liquid_l"]
         csv_rows = (folder / "applied.csv").read_text().splitlines()
         assert len(csv_rows) == 1 + len(document["features"])
+        placemarks = (folder / "applied.kml").read_text().count("<Placemark>")
+        assert placemarks == len(document["features"])
+        placemarks = (folder / "applied.kml").read_text().count("<Placemark>")
+        assert placemarks == len(document["features"])
     applied = shapely.union_all(parts)
     rows = np.loadtxt(out / "truth.csv", delimiter=",", skiprows=1)
     truth = truth_in_mission_frame(rows, spec.home_m)

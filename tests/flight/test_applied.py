@@ -4,6 +4,7 @@ it against the simulator's truth: tests/commands/test_dryrun.py)."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -52,3 +53,42 @@ def test_a_log_that_ends_with_the_spray_on_ends_its_run_with_the_telemetry() -> 
     later = applied_record(SMALL, track, [(6.0, 1.0)], [], 1, False)
     assert later.runs == () and later.liquid_l == 0.0
     assert applied_record(SMALL, np.zeros((0, 4)), [(1.0, 1.0)], [], 1, False).runs == ()
+
+
+def test_the_kml_holds_the_geojson_polygons_run_by_run(tmp_path: Path) -> None:
+    """applied.kml as Google Earth reads it (KML 2.2): a Placemark a run, its outer ring
+    the GeoJSON's, its figures as ExtendedData."""
+    import xml.etree.ElementTree as ET
+
+    from sprayplan.output.applied_kml import KML_NS, applied_kml
+    from sprayplan.output.geojson import feature, polygon_geometry
+
+    record = applied_record(
+        SMALL, straight(), [(1.0, 1.0), (3.0, 0.0), (5.0, 1.0), (6.0, 0.0)], [], 1, False
+    )
+    features = [
+        feature(
+            polygon_geometry(SMALL.frame, r.footprint), run=r.run, leg=r.leg, liquid_l=r.liquid_l
+        )
+        for r in record.runs
+    ]
+    document = {"type": "FeatureCollection", "features": features, "record": {"mission": "m"}}
+    (tmp_path / "applied.kml").write_text(applied_kml(document))
+    root = ET.parse(tmp_path / "applied.kml").getroot()
+    ns = {"k": KML_NS}
+    marks = root.findall(".//k:Placemark", ns)
+    assert [m.findtext("k:name", namespaces=ns) for m in marks] == [
+        "run 1 (leg 1)",
+        "run 2 (leg 1)",
+    ]
+    for mark, f in zip(marks, features, strict=True):
+        assert f is not None
+        text = mark.findtext(".//k:outerBoundaryIs/k:LinearRing/k:coordinates", namespaces=ns)
+        assert text is not None
+        ring = [[float(v) for v in p.split(",")[:2]] for p in text.split()]
+        assert ring == f["geometry"]["coordinates"][0]
+        data = {
+            d.get("name"): d.findtext("k:value", namespaces=ns)
+            for d in mark.iter(f"{{{KML_NS}}}Data")
+        }
+        assert float(data["liquid_l"] or 0) == pytest.approx(f["properties"]["liquid_l"])

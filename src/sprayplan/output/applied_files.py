@@ -1,4 +1,5 @@
-"""``applied.geojson`` and ``applied.csv``: a flight's as-applied record, beside its log.
+"""``applied.geojson``, ``applied.csv`` and ``applied.kml``: a flight's as-applied record,
+beside its log.
 
 Built from the finished log alone (``events.json``, ``telemetry.csv``; see
 :mod:`sprayplan.flight.applied`), so every flight and dry run writes one, an aborted one
@@ -7,7 +8,8 @@ Feature per spray run, its footprint with the run's leg, liquid, dose, length, a
 its UTC and local times, the product, batch, operator and vehicle on each (a GIS shows
 them as attributes); the collection's ``record`` member sums it up (liquid, area, the
 no-spray zones and what of the footprint reached into their buffers). The CSV has a row
-per run. Times are wall-clock: a dry run at 10x shows when it ran, not simulated hours.
+per run, the KML the same polygons for Google Earth (:mod:`sprayplan.output.applied_kml`).
+Times are wall-clock: a dry run at 10x shows when it ran, not simulated hours.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import numpy as np
 from sprayplan.files import read_json, write_json_atomic, write_text_atomic
 from sprayplan.flight.applied import AppliedRecord, applied_record
 from sprayplan.mission.model import MissionSpec
+from sprayplan.output.applied_kml import applied_kml
 from sprayplan.output.geojson import feature, polygon_geometry
 from sprayplan.rounding import num
 
@@ -91,6 +94,7 @@ def write_applied(folder: Path, spec: MissionSpec) -> AppliedRecord | None:
     # the coordinates as polygon_geometry rounds them (to 1e-9 degree); clean() would
     # round them to 1e-6 degree, a tenth of a metre
     write_json_atomic(folder / "applied.geojson", document)
+    write_text_atomic(folder / "applied.kml", applied_kml(document))
     text = io.StringIO()
     writer = csv.DictWriter(text, CSV_FIELDS, lineterminator="\n")
     writer.writeheader()

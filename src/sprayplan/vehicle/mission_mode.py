@@ -206,9 +206,9 @@ async def fly_mission(
     wiring: SprayWiring | None = None
     actuator = spec.spray.output_for(mission.autopilot)
     ends = spray_off_items(items, spec.spray.off_value, actuator)
+    ons = spray_on_items(items, spec.spray.on_value, actuator)
     state = _Progress()
-    state.sprays = dict.fromkeys(ends, 0.0)
-    state.sprays.update(dict.fromkeys(spray_on_items(items, spec.spray.on_value, actuator), 1.0))
+    state.sprays = {**dict.fromkeys(ends, 0.0), **dict.fromkeys(ons, 1.0)}
     if legs is not None and len(ends) != legs:
         log.event("legs_unmatched", legs=legs, spray_off_items=len(ends))
         ends = []
@@ -232,7 +232,6 @@ async def fly_mission(
         started = True
         log.event("mission_start")
         if tank is not None:
-            ons = spray_on_items(items, spec.spray.on_value, actuator)
             dry = _DryWatch(vehicle, wiring, log, seen, clock, state, ons, first_leg)
             watchers.append(asyncio.create_task(dry.run()))
         left_for = await _follow(vehicle, ends, first_leg, seen, log, progress, state)
@@ -306,8 +305,9 @@ async def _follow(
         async for at in vehicle.mission_progress():
             log.event("progress", current=at.current, total=at.total)
             for seq in range(state.current, at.current):  # the items just passed
-                if seq in state.sprays:
-                    log.event("spray_item", item=seq, fraction=state.sprays[seq])
+                if seq in state.sprays:  # (with the tank dry, nothing reaches the ground)
+                    fraction = 0.0 if state.dry else state.sprays[seq]
+                    log.event("spray_item", item=seq, fraction=fraction)
             state.current = at.current
             state.moved.set()
             # a leg flown after the tank ran dry is not done (the next sortie sprays it)
