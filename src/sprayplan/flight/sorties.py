@@ -83,16 +83,13 @@ def plan_sorties(
     """The sorties of ``plan`` whose single flight is ``path`` and ``schedule`` (see the
     module docstring); a PlanningError when a single strip needs more than a tank or a
     battery."""
-    spec = plan.spec
-    per_leg = _liquid_per_leg(spec, schedule)
-    if len(spray_strips(plan.route)) != len(per_leg):
+    parts = _parts(plan.spec, schedule)
+    if len(spray_strips(plan.route)) != len(parts):
         raise PlanningError(
-            f"{len(per_leg)} spray runs for {len(spray_strips(plan.route))} strips: sorties "
+            f"{len(parts)} spray runs for {len(spray_strips(plan.route))} strips: sorties "
             "need one run per strip; please report this mission",
             stage="sorties",
         )
-    # per run of the route as it is cut: the plan's spray-leg number, the liquid (L)
-    parts = [(k + 1, q) for k, q in enumerate(per_leg)]
     return _greedy(plan, parts, 0, 1, (plan, path))
 
 
@@ -109,10 +106,10 @@ def carried_sorties(
     stopped along that leg (None: its start), in sorties numbered from ``first_index``.
     The leg is cut there like a strip between two planned sorties, so what was sprayed
     is not sprayed again (the next sortie comes in along the strip's line, spray off)."""
-    parts = [(k + 1, q) for k, q in enumerate(_liquid_per_leg(plan.spec, schedule))]
+    parts = _parts(plan.spec, schedule)
     like, run = (plan, path), leg - 1
     if stopped_xy_m is not None and run < len(parts):
-        strip = _strip(plan, run)
+        _, strip = _strip(plan, run)
         line = LineString([strip[0].start_m, *(x.end_m for x in strip)])
         at_m = float(line.project(Point(stopped_xy_m)))
         if at_m >= line.length - CARRY_CUT_M:
@@ -198,18 +195,18 @@ def _cut(
     """The plan with run ``run`` cut where ``left_l`` of liquid runs out along it (by its
     length, :data:`CUT_MARGIN` short), and the runs as they are then; None where a part
     would be shorter than :data:`MIN_CUT_M`."""
-    length = sum(leg.length_m for leg in _strip(plan, run))
+    length = sum(leg.length_m for leg in _strip(plan, run)[1])
     at_m = CUT_MARGIN * max(0.0, left_l) / parts[run][1] * length
     if at_m < MIN_CUT_M or length - at_m < MIN_CUT_M:
         return None
     return _cut_at(plan, run, parts, at_m)
 
 
-def _strip(plan: CoveragePlan, run: int) -> list[Leg]:
-    """The SPRAY legs of run ``run`` (0-based) of the route."""
+def _strip(plan: CoveragePlan, run: int) -> tuple[int, list[Leg]]:
+    """The route index of run ``run``'s (0-based) first SPRAY leg, and its SPRAY legs."""
     legs = plan.route.legs
     r0 = spray_strips(plan.route)[run]
-    return list(legs[r0 : strip_end(legs, r0)])
+    return r0, list(legs[r0 : strip_end(legs, r0)])
 
 
 def _cut_at(
@@ -217,8 +214,7 @@ def _cut_at(
 ) -> tuple[CoveragePlan, list[tuple[int, float]]]:
     """The plan with run ``run`` cut ``at_m`` along it, and the runs as they are then."""
     legs = list(plan.route.legs)
-    r0 = spray_strips(plan.route)[run]
-    strip = _strip(plan, run)
+    r0, strip = _strip(plan, run)
     r1 = r0 + len(strip) - 1
     number, liquid = parts[run]
     length = sum(leg.length_m for leg in strip)
@@ -267,16 +263,17 @@ def _shortfall(sortie: Sortie, tank: float | None) -> str:
     )
 
 
-def _liquid_per_leg(spec: MissionSpec, schedule: FlightSchedule) -> list[float]:
-    """Litres each spray run of ``schedule`` sprays (0 where the flow is unknown)."""
+def _parts(spec: MissionSpec, schedule: FlightSchedule) -> list[tuple[int, float]]:
+    """Per spray run of ``schedule``: the plan's spray-leg number and the litres it sprays
+    (0 where the flow is unknown); the greedy split cuts them as it cuts strips."""
     flow = spec.pump_flow_l_min or 0.0
     t, frac = schedule.t_s, schedule.spray
     lead = spec.spray.latency_s
     dt = np.diff(t, append=t[-1])
-    out = []
+    out: list[tuple[int, float]] = []
     for a, b in schedule.spray_intervals_s:
         inside = (t >= a - lead) & (t < b - lead)
-        out.append(float(np.sum(frac[inside] * dt[inside])) * flow / 60.0)
+        out.append((len(out) + 1, float(np.sum(frac[inside] * dt[inside])) * flow / 60.0))
     return out
 
 
@@ -307,12 +304,14 @@ def _sortie(
     end = strip_end(legs, firsts[last]) if last + 1 < len(firsts) else len(legs)
     join = plan.route.join_m
     number = parts[k][0]
-    body: list[Leg] = list(join_legs(join, c)) if k > 0 else []
-    if k > 0:
+    body: list[Leg] = []
+    if k > 0:  # the first sortie flies the route's own way in
         entry = lead_in[0].start_m if lead_in else legs[start].start_m
         way_in = transit_legs(graph, join[-1], entry, c, number, "sorties")
-        body += [*way_in, *lead_in]
-    body += legs[start if k > 0 else 0 : end]
+        body += [*join_legs(join, c), *way_in, *lead_in]
+    else:
+        start = 0
+    body += legs[start:end]
     if end < len(legs):
         body += transit_legs(graph, legs[end - 1].end_m, join[-1], c, parts[last][0], "sorties")
         body += join_legs(join[::-1], c)

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from sprayplan.files import read_json, write_json_atomic, write_text_atomic
-from sprayplan.flight.applied import AppliedRecord, applied_record
+from sprayplan.flight.applied import AppliedRecord, AppliedRun, applied_record
 from sprayplan.mission.model import MissionSpec
 from sprayplan.output.applied_kml import applied_kml
 from sprayplan.output.geojson import feature, polygon_geometry
@@ -68,7 +68,7 @@ def write_applied(folder: Path, spec: MissionSpec) -> AppliedRecord | None:
     following = mission and spec.flight.autopilot == "ardupilot"
     record = applied_record(spec, track, spray, done, int(plan.get("first_leg", 1)), following)
     began = _began(plan)
-    rows = [_row(spec, r.run, r.leg, plan.get("sortie"), r, began, speedup) for r in record.runs]
+    rows = [_row(spec, plan.get("sortie"), r, began, speedup) for r in record.runs]
     frame = spec.frame
     features = [
         feature(polygon_geometry(frame, r.footprint), **row)
@@ -85,10 +85,7 @@ def write_applied(folder: Path, spec: MissionSpec) -> AppliedRecord | None:
             "runs": len(record.runs),
             "no_spray_zones": [z.name for z in spec.no_spray_zones],
             "no_spray_intrusion_m2": num(record.no_spray_intrusion_m2),
-            "product": spec.spray.product,
-            "batch": spec.spray.batch,
-            "operator": spec.flight.operator,
-            "vehicle": spec.vehicle.name,
+            **_who_and_what(spec),
         },
     }
     # the coordinates as polygon_geometry rounds them (to 1e-9 degree); clean() would
@@ -103,20 +100,25 @@ def write_applied(folder: Path, spec: MissionSpec) -> AppliedRecord | None:
     return record
 
 
+def _who_and_what(spec: MissionSpec) -> dict[str, str | None]:
+    """What the record names of the application: the product, its batch, who flew what."""
+    return {
+        "product": spec.spray.product,
+        "batch": spec.spray.batch,
+        "operator": spec.flight.operator,
+        "vehicle": spec.vehicle.name,
+    }
+
+
 def _row(
-    spec: MissionSpec,
-    run: int,
-    leg: int,
-    sortie: Any,
-    r: Any,
-    began: datetime,
-    speedup: float,
+    spec: MissionSpec, sortie: Any, r: AppliedRun, began: datetime, speedup: float
 ) -> dict[str, Any]:
+    """A run's properties (the GeoJSON's and the CSV's), times as wall-clock."""
     start = began + timedelta(seconds=r.start_s / speedup)
     end = began + timedelta(seconds=r.end_s / speedup)
     return {
-        "run": run,
-        "leg": leg,
+        "run": r.run,
+        "leg": r.leg,
         "sortie": sortie,
         "started_utc": start.isoformat(timespec="seconds"),
         "ended_utc": end.isoformat(timespec="seconds"),
@@ -125,10 +127,7 @@ def _row(
         "dose_l_ha": None if r.dose_l_ha is None else round(r.dose_l_ha, 2),
         "length_m": round(r.length_m, 2),
         "area_m2": round(float(r.footprint.area), 2),
-        "product": spec.spray.product,
-        "batch": spec.spray.batch,
-        "operator": spec.flight.operator,
-        "vehicle": spec.vehicle.name,
+        **_who_and_what(spec),
     }
 
 

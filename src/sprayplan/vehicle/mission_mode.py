@@ -60,6 +60,7 @@ from sprayplan.vehicle.tank import (
     check_tank,
     dry_since,
     follow_tank,
+    log_dry,
     value_at,
 )
 from sprayplan.vehicle.waits import until_climbed, until_disarmed, within
@@ -396,17 +397,10 @@ class _DryWatch:
         if k and k == len(self.ons):  # dry on the way home: the last leg is done
             k -= 1
         begun = k < state.legs_done or (k < len(self.ons) and state.current > self.ons[k])
-        stopped_xy_m = None
+        stopped = None
         if begun and where:
-            north, east = value_at(where, dry_since(self.seen.get("tank_readings"), self.clock()))
-            stopped_xy_m = [round(float(east), 3), round(float(north), 3)]
-        self.log.event(
-            "tank_empty",
-            item=state.current,
-            level_percent=self.seen.get("tank"),
-            leg=self.first_leg + k,
-            stopped_xy_m=stopped_xy_m,
-        )
+            stopped = value_at(where, dry_since(self.seen.get("tank_readings"), self.clock()))
+        log_dry(self.log, self.seen, self.first_leg + k, stopped, item=state.current)
         assert self.wiring is not None  # checked before the mission started
         await spray_off_until_acked(self.vehicle, self.wiring, self.log, self.clock, was_on=True)
         last = state.current

@@ -83,6 +83,7 @@ from sprayplan.vehicle.tank import (
     check_tank,
     dry_since,
     follow_tank,
+    log_dry,
     value_at,
 )
 from sprayplan.vehicle.tracking import TrackingMonitor, cross_track_m
@@ -374,16 +375,9 @@ class _Run:
         self._spray_off_now()
         self.spray_on = False
         k = value_at(stream.history, dry_since(self.seen.get("tank_readings"), self.clock()))
-        north, east = self.schedule.position_ned_m[k, :2]
-        begun = leg >= self.first_leg
-        self.log.event(
-            "tank_empty",
-            plan_t_s=round(s, 2),
-            level_percent=self.seen.get("tank"),
-            leg=leg if begun else self.first_leg,
-            # x east, y north, as the plan's legs; not begun: the leg's start
-            stopped_xy_m=[round(float(east), 3), round(float(north), 3)] if begun else None,
-        )
+        begun = leg >= self.first_leg  # not begun: the first leg, from its start
+        stopped = self.schedule.position_ned_m[k, :2] if begun else None
+        log_dry(self.log, self.seen, max(leg, self.first_leg), stopped, plan_t_s=round(s, 2))
 
     def _spray_off_now(self) -> None:
         """The spray off at once, before the autopilot's reason is waited for (the

@@ -101,6 +101,24 @@ async def check_tank(
     return level
 
 
+def log_dry(
+    log: FlightLog,
+    seen: dict[str, Any],
+    leg: int,
+    stopped_ne_m: Any | None,
+    **where: Any,
+) -> None:
+    """The ``tank_empty`` event (what ``--resume`` and the carried sorties read): the leg
+    flown, where the spray stopped (mission north and east; None: before the leg began),
+    logged as x east, y north like the plan's legs."""
+    xy = (
+        None
+        if stopped_ne_m is None
+        else [round(float(stopped_ne_m[1]), 3), round(float(stopped_ne_m[0]), 3)]
+    )
+    log.event("tank_empty", level_percent=seen.get("tank"), leg=leg, stopped_xy_m=xy, **where)
+
+
 def value_at(history: deque[tuple[float, T]], at_s: float | None) -> T:
     """What ``history`` (clock time, value), oldest first, held at clock time ``at_s``
     (its oldest value when that is further back, or None)."""
