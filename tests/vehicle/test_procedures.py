@@ -729,6 +729,27 @@ def test_a_tank_that_reads_empty_mid_leg_turns_the_spray_off_and_flies_the_rest_
     assert -0.5 * np.hypot(vn, ve) - 0.1 <= ahead_m <= 0.0
 
 
+@pytest.mark.parametrize("mode", ["offboard", "mission"])
+def test_a_tank_that_reads_empty_after_the_last_leg_is_no_dry_run(
+    tmp_path: Path, mode: str
+) -> None:
+    """A sortie planned to the tank's last drop reads empty on its way home: every leg was
+    sprayed, so nothing is carried on and a restart has nothing to resume."""
+    spec = _with_tank_sensor()
+    nominal, error = fly(tmp_path / "nominal", FakeVehicle(spec, tank=60.0), mode)
+    assert error is None
+    last = [e["t_s"] for e in nominal if e["event"] == "leg_done"][-1]
+    landing = next(e["t_s"] for e in nominal if e["event"] in ("end_land", "mission_done"))
+    assert landing > last + 1.5
+    vehicle = FakeVehicle(spec, tank=60.0, tank_dry_at_s=last + 1.0)
+    events, error = fly(tmp_path / "empty", vehicle, mode)
+    assert error is None
+    assert "tank_empty" not in kinds(events)
+    assert [e["leg"] for e in events if e["event"] == "leg_done"] == [
+        e["leg"] for e in nominal if e["event"] == "leg_done"
+    ]
+
+
 def test_dry_since_extrapolates_the_fall_and_never_passes_now() -> None:
     from collections import deque
 

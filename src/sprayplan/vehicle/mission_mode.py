@@ -392,11 +392,11 @@ class _DryWatch:
                 where.append((self.clock(), self.seen["global_ne"]))
             await asyncio.sleep(0.05)
         state = self.state
-        state.dry = True
         k = state.legs_done
-        if k and k == len(self.ons):  # dry on the way home: the last leg is done
-            k -= 1
-        begun = k < state.legs_done or (k < len(self.ons) and state.current > self.ons[k])
+        if k == len(self.ons):  # empty on the way home: nothing was left to spray
+            return
+        state.dry = True
+        begun = state.current > self.ons[k]  # its spray-on item passed
         stopped = None
         if begun and where:
             stopped = value_at(where, dry_since(self.seen.get("tank_readings"), self.clock()))

@@ -288,7 +288,11 @@ class _Run:
             await self.vehicle.set_setpoint(self.last)  # type: ignore[arg-type]
             leg = self._legs_done(stream, s, phase)
             stream.history.append((clock(), stream.k))
-            if not self.dry and self.seen.get("tank", 100.0) <= TANK_EMPTY_PERCENT:
+            if (
+                not self.dry
+                and stream.done < len(self.schedule.spray_intervals_s)
+                and self.seen.get("tank", 100.0) <= TANK_EMPTY_PERCENT
+            ):  # empty after the last leg: nothing was left to spray
                 self._ran_dry(stream, s, leg)
             age_s = await self._telemetry_age()
             if age_s > LINK_LOSS_S:
