@@ -692,7 +692,7 @@ def test_a_tank_that_runs_dry_mid_sortie_ends_its_spraying_and_carries_the_rest_
     # sprayed twice: each carried sortie enters its cut spray off and sprays on from where
     # the spray stopped, a little before (the level sensor's readings): the liquid put
     # down is the planned sorties' and at most 0.5 s of flow (2 m of strip) per carry
-    # (measured: 0.235 L, for 0.217 L planned and 1 carry)
+    # (measured, 0.217 L planned: 0.221 L with 1 carry, 0.232-0.236 L with 2)
     if mode == "mission":
         return  # the liquid follows ArduPilot's speed-following pump, not the plan's flow
     flow = spec.pump_flow_l_min or 0.0

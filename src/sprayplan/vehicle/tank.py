@@ -7,7 +7,10 @@ must report and the tank must not read empty. In the air, a level at or under
 :data:`TANK_EMPTY_PERCENT` means the pump draws air: the flight turns the spray off and
 flies the rest of its checked trajectory dry (home by the way the plan checked, not a
 shortcut), and the legs from there on are carried into the next sortie
-(:func:`sprayplan.flight.sorties.carried_sorties`).
+(:func:`sprayplan.flight.sorties.carried_sorties`). A tank that reads empty only after
+the flight's last spray leg is done ran dry on the way home: everything was sprayed (the
+2 % the sensor calls empty is seconds of flow on any real tank, more than the sensor's
+lag), and nothing is carried on.
 
 Where the spray stopped (:func:`dry_since`): the last two readings above empty, where the
 level falls between them, give when it reached 0 % (the levels are whole percent, the
