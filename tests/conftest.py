@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
@@ -21,3 +22,11 @@ def write_file(tmp_path: Path) -> Callable[[str, str], Path]:
         return path
 
     return write
+
+
+def flights_in(truth: np.ndarray) -> list[np.ndarray]:
+    """The truth rows (t, north, east, down, ...) of each flight: its airborne stretches,
+    in order."""
+    up = truth[:, 3] < -0.5
+    edges = np.flatnonzero(np.diff(np.r_[0, up.astype(int), 0]))
+    return [truth[a:b] for a, b in zip(edges[0::2], edges[1::2], strict=True)]

@@ -81,7 +81,8 @@ class Plan:
     mission_flight: MissionPrediction | None = None
     #: what the autopilot keeps the vehicle in (None with ``flight.fence_action: off``)
     fence: Geofence | None = None
-    #: the flights from home and back a field larger than one tank or battery needs
+    #: the flights from the refill point (home) and back a field larger than one tank or
+    #: battery needs
     #: (:mod:`sprayplan.flight.sorties`); empty: one flight
     sorties: tuple[Sortie, ...] = ()
     #: for one sortie's flight (:func:`flights_to_fly`): its number among the plan's sorties
@@ -220,13 +221,14 @@ def _flown_as(
     mission, problem = _mission_items(coverage)
     return dataclasses.replace(
         plan,
+        spec=coverage.spec,  # a sortie's: taking off at the refill point
         coverage=coverage,
         path=path,
         schedule=schedule,
         mission=mission,
         mission_problem=problem,
         first_leg=first_leg,
-        mission_flight=_mission_flight(plan.spec, mission),
+        mission_flight=_mission_flight(coverage.spec, mission),
         **more,
     )
 
@@ -273,7 +275,7 @@ def resume_plan(plan: Plan, progress: LogProgress, plan_sha256: str) -> Plan:
         resumed.path,
         resumed.schedule,
         first_leg,
-        fence=plan_fence(plan.spec, resumed.plan.route.legs),
+        fence=plan_fence(resumed.plan.spec, resumed.plan.route.legs),
     )
 
 
@@ -368,4 +370,5 @@ def _sortie_flights(
 def _fence_over(spec: MissionSpec, *flown: CoveragePlan) -> Geofence | None:
     """One fence over every route of ``flown`` (kept on the vehicle from one sortie to the
     next)."""
-    return plan_fence(spec, [leg for plan in flown for leg in plan.route.legs])
+    legs = [leg for plan in flown for leg in plan.route.legs]
+    return plan_fence(spec, legs, tuple(plan.spec.home_m for plan in flown))

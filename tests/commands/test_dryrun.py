@@ -25,7 +25,7 @@ from sprayplan.mission import MissionSpec, load_mission
 from sprayplan.pipeline import plan_mission
 from sprayplan.vehicle.sim import SimAutopilot, free_udp_port, running, udp_link
 from sprayplan.vehicle.sim.config import config_for
-from tests.conftest import MISSIONS, REPO
+from tests.conftest import MISSIONS, REPO, flights_in
 
 SMALL = REPO / "tests" / "data" / "small.yaml"
 
@@ -464,16 +464,40 @@ def three_tanks(folder: Path) -> Path:
 
 
 @pytest.mark.timeout(180)
+@pytest.mark.parametrize(
+    ("refill", "how"),
+    [(None, []), ((90.0, 45.0), ["--mode", "mission", "--flavor", "ardupilot"])],
+    ids=["from-home", "from-a-refill-point-off-the-field"],
+)
 def test_a_field_of_two_tanks_and_more_is_dry_run_as_three_sorties_with_refills(
-    tmp_path: Path,
+    tmp_path: Path, refill: tuple[float, float] | None, how: list[str]
 ) -> None:
     """Three sorties, the simulator refilled and given a charged battery between them;
     scored from its truth over the whole mission, each landing above the battery's
-    reserve."""
+    reserve. With ``vehicle.refill_point`` 10 m off the field (ArduPilot's mission mode),
+    the simulator's truth takes off and lands there every time."""
     mission = three_tanks(tmp_path)
+    if refill is not None:
+        text = mission.read_text().replace("tank_l:", f"refill_point: {list(refill)}, tank_l:")
+        mission.write_text(text)
+    spec = load_mission(mission)
+    assert spec.refill_m == refill
     out = tmp_path / "run"
-    args = ["dry-run", str(mission), "--out", str(out), "--speedup", "8", "--no-plot"]
+    args = ["dry-run", str(mission), "--out", str(out), "--speedup", "8", "--no-plot", *how]
     assert main(args) == 0
+    if refill is not None:  # the truth taken as starting there covers the target
+        from sprayplan.flight.asflown import score, truth_in_mission_frame
+
+        rows = np.loadtxt(out / "truth.csv", delimiter=",", skiprows=1)
+        truth = truth_in_mission_frame(rows, refill)
+        plan = plan_mission(spec, autopilot="ardupilot", mode="mission")
+        whole = score(plan.coverage, [s.path for s in plan.sorties], plan.schedule, truth)
+        assert whole["asflown_coverage_ratio"] >= 0.995
+        flights = flights_in(truth)
+        assert len(flights) == 3
+        for flown in flights:  # (north, east) at lift-off and touch-down
+            ends = flown[[0, -1]][:, [1, 2]] - np.array([refill[1], refill[0]])
+            assert np.hypot(*ends.T).max() <= spec.flight.home_tolerance_m
     result = json.loads((out / "asflown.json").read_text())
     assert result["asflown_coverage_ratio"] >= 0.995 and result["shortfalls"] == []
     assert result["spray_on_over_transit_s"] <= MAX_SPRAY_OFF_TARGET_S
@@ -481,6 +505,10 @@ def test_a_field_of_two_tanks_and_more_is_dry_run_as_three_sorties_with_refills(
     assert len(landed) == 3 and min(landed) >= 20.0
     report = json.loads((out / "report.json").read_text())
     assert [s["spray_legs"] for s in report["sorties"]] == [[1, 3], [4, 4], [5, 5]]
+    where = report["refill_point"]
+    assert (where is None) == (refill is None)
+    if where is not None:
+        assert tuple(where["at_m"]) == refill and where["join"]["home_outside_field_m"] == 10.0
     for k, folder in enumerate(["flight", "flight-2", "flight-3"]):
         events = json.loads((out / folder / "events.json").read_text())
         kinds = [e["event"] for e in events]
@@ -623,13 +651,6 @@ def test_a_field_of_sorties_exports_and_uploads_each_sortie_by_its_number(
     first, last = report["sorties"][1]["spray_legs"]
     assert spray_ons(stored) == last - first + 1
     assert "small-field sortie 2:" in " ".join(capsys.readouterr().err.split())
-
-
-def flights_in(truth: np.ndarray) -> list[np.ndarray]:
-    """The truth rows of each flight (airborne stretches, in order)."""
-    up = truth[:, 3] < -0.5
-    edges = np.flatnonzero(np.diff(np.r_[0, up.astype(int), 0]))
-    return [truth[a:b] for a, b in zip(edges[0::2], edges[1::2], strict=True)]
 
 
 @pytest.mark.timeout(300)

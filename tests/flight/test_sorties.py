@@ -60,6 +60,59 @@ def test_a_field_of_2_6_tanks_is_three_sorties_each_within_its_tank() -> None:
         assert np.allclose(ends, home, atol=1e-6)
 
 
+def sortie_tracks(plan: Plan) -> list[shapely.Geometry]:
+    """The spraying stretches of every sortie's trajectory."""
+    vmax = plan.spec.vehicle.max_speed_m_s
+    return [
+        line
+        for s in plan.sorties
+        for line in track_pieces(s.path.trajectory, spray_intervals(s.path), vmax)
+    ]
+
+
+def uncovered_share(plan: Plan, covered: shapely.Geometry) -> float:
+    target = plan.coverage.sprayable
+    return float(shapely.difference(target, covered).area / target.area)
+
+
+def test_sorties_from_a_refill_point_off_the_field_take_off_and_land_there() -> None:
+    """``vehicle.refill_point`` 15 m west of the field: every sortie (its trajectory, its
+    setpoints, its mission items) starts and ends there, joins the field clear of every
+    obstacle, lies inside the fence with the refill point, and the sorties together cover
+    the target as from home."""
+    from shapely.geometry import Point, Polygon
+
+    from sprayplan.pipeline import sortie_missions, sortie_plan
+
+    tank = by_tank().spec.vehicle.tank_l
+    plan = plan_mission(dataclasses.replace(with_vehicle(tank_l=tank), refill_m=(-15.0, 75.0)))
+    refill = np.array([-15.0, 75.0])
+    assert len(plan.sorties) == 3 and plan.spec.home_m == DEMO.home_m
+    spec = plan.spec
+    e = spec.vehicle.tracking_tolerance_m
+    obstacles = shapely.union_all([o.polygon for o in spec.obstacles])
+    assert plan.fence is not None
+    inclusion = Polygon(plan.fence.zones[0].polygon_m)
+    exclusions = [Polygon(z.polygon_m) for z in plan.fence.zones[1:]]
+    assert inclusion.covers(Point(refill).buffer(spec.flight.home_tolerance_m))
+    for s, mission in zip(plan.sorties, sortie_missions(plan), strict=True):
+        ends = s.path.trajectory.evaluate(np.array([0.0, s.path.trajectory.duration_s]))
+        assert np.allclose(ends, refill, atol=1e-6)
+        flight = sortie_plan(plan, s)
+        assert flight.spec.home_m == (-15.0, 75.0) and flight.spec.at_refill
+        assert np.allclose(flight.schedule.position_ned_m[[0, -1], :2], refill[::-1], atol=1e-6)
+        assert mission is not None
+        lon, lat = spec.frame.to_geodetic([refill])[0]
+        assert (mission.home_lat_deg, mission.home_lon_deg) == pytest.approx((lat, lon))
+        corridors = [Polygon(leg.corridor_m) for leg in s.coverage.route.legs]
+        assert s.coverage.route.legs[0].join and s.coverage.route.legs[-1].join
+        assert all(inclusion.buffer(1e-6).covers(c) for c in corridors)
+        assert not any(c.buffer(e).intersects(x) for c in corridors for x in exclusions)
+        assert not any(c.buffer(e).intersects(obstacles) for c in corridors)
+    r = spec.vehicle.spray_radius_m - e
+    assert uncovered_share(plan, track_footprint(sortie_tracks(plan), r)) <= 1e-6
+
+
 def test_the_sorties_together_spray_what_the_single_flight_does() -> None:
     plan, one = by_tank(), single()
     liquid = liquid_l(one.spec, one.schedule)
@@ -70,16 +123,9 @@ def test_the_sorties_together_spray_what_the_single_flight_does() -> None:
     # the union of their footprints covers the target as the single flight's does
     spec = plan.spec
     r = spec.vehicle.spray_radius_m - spec.vehicle.tracking_tolerance_m
-    lines = [
-        line
-        for s in plan.sorties
-        for line in track_pieces(
-            s.path.trajectory, spray_intervals(s.path), spec.vehicle.max_speed_m_s
-        )
-    ]
+    lines = sortie_tracks(plan)
     covered = track_footprint(lines, r)
-    target = plan.coverage.sprayable
-    assert shapely.difference(target, covered).area <= 1e-6 * target.area
+    assert uncovered_share(plan, covered) <= 1e-6
     # and nothing twice: where the footprints of different sorties overlap, the single
     # flight's strips overlap just as much (neighbouring strips always do a little); the
     # cut adds less than 1 % of the sprayed area

@@ -255,6 +255,20 @@ CASES: list[tuple[str, tuple[str, str], str, str, str]] = [
         "0.50 m from obstacle 'barn', and the vehicle needs 0.72 m",
     ),
     (
+        "refill-point-in-obstacle",
+        ("  spray_speed_m_s: 3.0\n", "  spray_speed_m_s: 3.0\n  refill_point: [50, 40]\n"),
+        "vehicle.refill_point",
+        "refill_point: [50, 40]",
+        "vehicle.refill_point [50.0, 40.0] m is inside obstacle 'barn'",
+    ),
+    (
+        "refill-point-far-outside-field",
+        ("  spray_speed_m_s: 3.0\n", "  spray_speed_m_s: 3.0\n  refill_point: [-600, 40]\n"),
+        "vehicle.refill_point",
+        "refill_point: [-600, 40]",
+        "600 m outside the field (more than 500 m)",
+    ),
+    (
         "coordinate-far-from-origin",
         ("  - [100, 0]\n", "  - [1e308, 0]\n"),
         "field[1]",

@@ -1,8 +1,9 @@
 """A real ArduCopter SITL for the tests: started wiped, recorded from its own side, stopped.
 
 :class:`Sitl` runs ArduPilot's own flight code (``SPRAYPLAN_ARDUCOPTER``) in a temporary
-folder, booted at the mission's home with ArduCopter's test defaults and the sprayer
-parameter file an operator loads (``missions/ardupilot-sprayer.parm``). sprayplan talks to
+folder, booted at the mission's home (its refill point, where it names one) with
+ArduCopter's test defaults and the sprayer parameter file an operator loads
+(``missions/ardupilot-sprayer.parm``). sprayplan talks to
 SERIAL0 (``Sitl.url``), directly or through a :class:`LinkCutter` that can cut the link.
 
 :class:`Recorder` listens on SERIAL1, a link of its own, so what it records does not go
@@ -248,7 +249,9 @@ class Sitl:
         return 5760 + 10 * self.instance
 
     def __enter__(self) -> Sitl:
-        lon, lat = self.spec.frame.to_geodetic([self.spec.home_m])[0]
+        # where the first flight takes off: the refill point, where the mission names one
+        # (the tests name one only for a field of sorties)
+        lon, lat = self.spec.frame.to_geodetic([self.spec.from_refill.home_m])[0]
         overrides = self.folder / "test.parm"
         overrides.write_text("".join(f"{k} {v:g}\n" for k, v in self.params.items()))
         defaults = ",".join(

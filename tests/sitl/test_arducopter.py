@@ -28,6 +28,7 @@ from sprayplan.vehicle.mavsdk_link import connected
 from sprayplan.vehicle.mission_compare import differences
 from sprayplan.vehicle.mission_mode import raw_items
 from sprayplan.vehicle.procedures import fly_plan
+from tests.conftest import flights_in
 from tests.sitl.flights import (
     MISSIONS,
     SPEEDUP,
@@ -348,12 +349,13 @@ SWAP_S = 3.0
 def test_a_field_of_two_sorties_flies_both_with_a_battery_swap_between(
     sitl_for: SitlFor, tmp_path: Path
 ) -> None:
-    """The nospray mission with a tank of 60 % of its liquid: two sorties, flown by one
-    ``fly --yes`` on ArduCopter. After the first landing (its battery down by a third) it
-    waits for a charged battery: the test's crew swaps it (MAV_CMD_BATTERY_RESET to 100 %)
-    a few seconds after sprayplan said what to load. Then the second sortie's own mission
-    goes up and flies. From the SITL's truth over both: the target covered, nothing where
-    it must not be, landed and disarmed."""
+    """The nospray mission with a tank of 60 % of its liquid and a refill point 10 m off the
+    field: two sorties, flown by one ``fly --yes`` on ArduCopter from the refill point.
+    After the first landing (its battery down by a third) it waits for a charged battery:
+    the test's crew swaps it (MAV_CMD_BATTERY_RESET to 100 %) a few seconds after sprayplan
+    said what to load. Then the second sortie's own mission goes up and flies. From the
+    SITL's truth over both: the target covered, nothing where it must not be, each sortie
+    lifting off and touching down at the refill point, landed and disarmed."""
     from pymavlink.dialects.v20 import ardupilotmega as mav
 
     from sprayplan.flight.asflown import score
@@ -365,7 +367,10 @@ def test_a_field_of_two_sorties_flies_both_with_a_battery_swap_between(
     liquid = liquid_l(one.spec, one.schedule)
     assert liquid is not None
     mission = tmp_path / "nospray-tanks.yaml"
-    text = flowing.read_text().replace("vehicle: {", f"vehicle: {{tank_l: {0.6 * liquid:.3f}, ", 1)
+    refill = (-10.0, 50.0)
+    text = flowing.read_text().replace(
+        "vehicle: {", f"vehicle: {{tank_l: {0.6 * liquid:.3f}, refill_point: {list(refill)}, ", 1
+    )
     assert "tank_l" in text
     mission.write_text(text)
     plan = planned(mission, "mission")
@@ -403,4 +408,9 @@ def test_a_field_of_two_sorties_flies_both_with_a_battery_swap_between(
     assert result["asflown_coverage_ratio"] >= 0.995, result
     assert result["no_spray_intrusion_m2"] == 0.0, result
     assert result["spray_on_over_transit_s"] <= 0.3, result
+    flights = flights_in(truth)
+    assert len(flights) == 2
+    for flown in flights:  # (north, east) at lift-off and touch-down, from the SITL's fixes
+        ends = flown[[0, -1]][:, [1, 2]] - np.array([refill[1], refill[0]])
+        assert np.hypot(*ends.T).max() <= plan.spec.flight.home_tolerance_m, ends
     assert sitl.recorder.landed_and_disarmed(), sitl.recorder.modes_seen()

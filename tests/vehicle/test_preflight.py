@@ -109,6 +109,23 @@ def test_a_vehicle_away_from_home_is_refused_naming_the_distance(tmp_path: Path)
     assert "stands 14.0 m from the mission's home" in refusal(tmp_path, vehicle)
 
 
+def test_a_sortie_from_the_refill_point_is_refused_with_the_vehicle_at_home(
+    tmp_path: Path,
+) -> None:
+    """A sortie takes off at ``vehicle.refill_point``: a vehicle left at the mission's home
+    (20 m east of it) is refused, naming the refill point and the key to set."""
+    spec = _planned()[0]
+    east, north = spec.home_m
+    sortie = dataclasses.replace(spec, refill_m=(east - 20.0, north)).from_refill
+    assert sortie.at_refill and sortie.home_m == (east - 20.0, north)
+    vehicle = FakeVehicle(sortie)
+    check(tmp_path / "there", vehicle)  # standing at the refill point: passes
+    vehicle.home_ne = vehicle.home_ne + np.array([0.0, 20.0])  # at the mission's home
+    says = refusal(tmp_path / "home", vehicle)
+    assert "stands 20.0 m from the refill point" in says
+    assert "set vehicle.refill_point: to where it stands" in says
+
+
 def test_a_tolerance_under_a_metre_needs_an_rtk_fix(tmp_path: Path) -> None:
     spec = _planned()[0]
     assert spec.vehicle.tracking_tolerance_m < 1.0

@@ -107,8 +107,10 @@ def run(args: argparse.Namespace) -> int:
     spec = plan.spec
     flavor = spec.flight.autopilot
     port = free_udp_port()
+    # standing where the first flight takes off (a sortie's: the refill point)
     sim = SimAutopilot(
-        config_for(spec, flavor, faults, args.speedup), udp_link(f"udpout:127.0.0.1:{port}")
+        config_for(flights[0].spec, flavor, faults, args.speedup),
+        udp_link(f"udpout:127.0.0.1:{port}"),
     )
     planned_s = sum(f.planned_flight_time_s for f in flights)
     console.print(
@@ -176,7 +178,7 @@ def _score(
 ) -> tuple[FloatArray, dict[str, Any], list[str]]:
     """The truth in the mission frame, its score and shortfalls (written to asflown.json);
     for sorties, the battery each landed with (under the reserve is a shortfall)."""
-    truth = truth_in_mission_frame(sim.truth_array(), plan.spec.home_m)
+    truth = truth_in_mission_frame(sim.truth_array(), flights[0].spec.home_m)  # where it stood
     paths = [f.path for f in flights]
     planned_s = sum(f.planned_flight_time_s for f in flights)
     result = score(plan.coverage, paths, plan.schedule, truth, planned_s)

@@ -171,7 +171,7 @@ def run(args: argparse.Namespace) -> int:
                     with live_status() as status:
                         await fly_plan(
                             vehicle,
-                            spec,
+                            flight.spec,  # a sortie's takes off at the refill point
                             flight.schedule,
                             flight.mission if mode == "mission" else None,
                             log,

@@ -78,17 +78,21 @@ def summary_table(report: dict[str, Any], out: Path) -> Table:
                 f"{mission['flight_time_s']:.0f} s (its own waypoint navigation)",
             ),
         )
-    join = report.get("home_join")
-    if join is not None:
-        outside = join["home_outside_field_m"]
-        rows.insert(
-            -2,
-            (
-                "from home to open ground",
-                f"{join['length_m']:.1f} m"
-                + (f", home {outside:.1f} m outside the field" if outside > 0 else ""),
-            ),
-        )
+    refill = report.get("refill_point")
+    for join, label, point in (
+        (report.get("home_join"), "from home to open ground", "home"),
+        (refill and refill["join"], "sorties: refill point to open ground", "the refill point"),
+    ):
+        if join is not None:
+            outside = join["home_outside_field_m"]
+            rows.insert(
+                -2,
+                (
+                    label,
+                    f"{join['length_m']:.1f} m"
+                    + (f", {point} {outside:.1f} m outside the field" if outside > 0 else ""),
+                ),
+            )
     fence = report.get("geofence")
     rows.insert(
         -2,
@@ -102,7 +106,8 @@ def summary_table(report: dict[str, Any], out: Path) -> Table:
     sorties = report.get("sorties") or []
     at = len(rows) - 2
     if sorties:
-        rows.insert(at, ("sorties", f"{len(sorties)}, from home and back (refill between)"))
+        where = "home" if refill is None else "the refill point"
+        rows.insert(at, ("sorties", f"{len(sorties)}, from {where} and back (refill between)"))
     for k, s in enumerate(sorties):
         battery = (
             f", lands with {s['battery_left_percent']:.0f} %"

@@ -9,7 +9,8 @@ uploads this fence and sets the autopilot's fence action (``flight.fence_action`
 **Where the vehicle may be.** The planned trajectory provably stays inside its legs'
 corridors (section V, checked on the Bernstein control points), and the vehicle within the
 tracking tolerance e of it; before take-off it stands within ``flight.home_tolerance_m``
-of home (and not in an obstacle) and rises where it stands. In mission mode the autopilot
+of home, or of the refill point for sorties (and not in an obstacle), and rises where it
+stands. In mission mode the autopilot
 rounds each waypoint within its acceptance radius (:data:`CORNER_CUT_M`), which may cut
 inside the corner between two corridors. The union of the corridors, the home disc and
 (mission mode) the corner-cut triangles is the **flown set** S; S grown by e holds every
@@ -91,17 +92,21 @@ class Geofence:
         return sum(len(z.polygon_m) for z in self.zones)
 
 
-def flown_set(spec: MissionSpec, legs: tuple[Leg, ...] | list[Leg]) -> BaseGeometry:
+def flown_set(
+    spec: MissionSpec,
+    legs: tuple[Leg, ...] | list[Leg],
+    homes_m: tuple[tuple[float, float], ...] = (),
+) -> BaseGeometry:
     """Where the planned track may be (see the module docstring): the corridors, the home
-    disc and, in mission mode, the corners an autopilot may cut."""
+    disc (and one about each of ``homes_m``: the refill point of sorties) and, in mission
+    mode, the corners an autopilot may cut."""
     parts: list[BaseGeometry] = [Polygon(leg.corridor_m) for leg in legs]
     # where the vehicle may stand at take-off: the home disc, less what no vehicle stands
     # in (the obstacles, with the tolerance and the gap about them)
-    disc = Point(spec.home_m).buffer(spec.flight.home_tolerance_m)
     keep = spec.vehicle.tracking_tolerance_m + FENCE_GAP_M
-    parts.append(
-        disc.difference(shapely.union_all([o.polygon for o in spec.obstacles]).buffer(keep))
-    )
+    grown = shapely.union_all([o.polygon for o in spec.obstacles]).buffer(keep)
+    for home in dict.fromkeys((spec.home_m, *homes_m)):
+        parts.append(Point(home).buffer(spec.flight.home_tolerance_m).difference(grown))
     if spec.flight.mode == "mission":
         for a, b in itertools.pairwise(legs):
             cut = _corner_cut(a, b)
@@ -123,12 +128,17 @@ def _corner_cut(a: Leg, b: Leg) -> Polygon | None:
     return tri if tri.area > 1e-9 else None
 
 
-def plan_fence(spec: MissionSpec, legs: tuple[Leg, ...] | list[Leg]) -> Geofence | None:
-    """The fence of a plan whose route has ``legs``; None with ``fence_action: off``."""
+def plan_fence(
+    spec: MissionSpec,
+    legs: tuple[Leg, ...] | list[Leg],
+    homes_m: tuple[tuple[float, float], ...] = (),
+) -> Geofence | None:
+    """The fence of a plan whose routes have ``legs`` (taking off at home and at
+    ``homes_m``); None with ``fence_action: off``."""
     if spec.flight.fence_action == "off":
         return None
     e = spec.vehicle.tracking_tolerance_m
-    flown = flown_set(spec, legs)
+    flown = flown_set(spec, legs, homes_m)
     vehicle = flown.buffer(e + FENCE_GAP_M, join_style="mitre")
     inclusion = _one_polygon(shapely.union_all([spec.field, vehicle]))
     zones = [FenceZone("inclusion", "field", _ring(inclusion), 0.0)]

@@ -1,11 +1,14 @@
-"""A field larger than one tank or one battery, flown as sorties from home and back.
+"""A field larger than one tank or one battery, flown as sorties from the refill point
+and back.
 
 When the single flight would spray more than ``vehicle.tank_l`` or take more than the
 battery gives above ``vehicle.reserve_percent`` (:mod:`sprayplan.flight.energy`), the
-route is split into sorties, in flying order: each leaves home by the join legs, takes
+route is split into sorties, in flying order: each leaves the refill point
+(``vehicle.refill_point``, default home; the route's own join legs from home, or the
+refill point's own into open ground, :mod:`sprayplan.planning.home_join`), takes
 the obstacle-free transit (the plan's own visibility graph of the transit space) to its
 first strip, flies the plan's legs from there to the end of its last strip, and returns
-the same way home. Each is its own trajectory, planned and checked like any
+the same way back. Each is its own trajectory, planned and checked like any
 flight (corridors, limits, followability), so no sortie takes a way the plan never
 checked. Strips keep their numbers across sorties (spray leg k of the plan is spray leg k
 of whichever sortie flies it), as a resumed flight keeps them.
@@ -39,15 +42,16 @@ from sprayplan.flight.resume import spray_strips, strip_end, transit_legs
 from sprayplan.flight.schedule import FlightSchedule
 from sprayplan.geometry.corridor import corridor
 from sprayplan.mission.model import MissionSpec
-from sprayplan.planning.coverage import CoveragePlan
+from sprayplan.planning.coverage import CoveragePlan, take_off_join
 from sprayplan.planning.route import Leg, Route, join_legs
 from sprayplan.planning.transit import TransitGraph
 
 
 @dataclass(frozen=True, slots=True, eq=False)
 class Sortie:
-    """One flight from home and back: its spray legs, numbered as in the whole plan (a strip
-    cut where a tank ran out is the last of one sortie and the first of the next)."""
+    """One flight from the refill point and back: its spray legs, numbered as in the whole
+    plan (a strip cut where a tank ran out is the last of one sortie and the first of the
+    next)."""
 
     index: int  # 1-based, in flying order
     first_leg: int
@@ -84,13 +88,24 @@ def plan_sorties(
     module docstring); a PlanningError when a single strip needs more than a tank or a
     battery."""
     parts = _parts(plan.spec, schedule)
+    like = (plan, path)
     if len(spray_strips(plan.route)) != len(parts):
         raise PlanningError(
             f"{len(parts)} spray runs for {len(spray_strips(plan.route))} strips: sorties "
             "need one run per strip; please report this mission",
             stage="sorties",
         )
-    return _greedy(plan, parts, 0, 1, (plan, path))
+    return _greedy(_from_refill(plan), parts, 0, 1, like)
+
+
+def _from_refill(plan: CoveragePlan) -> CoveragePlan:
+    """``plan`` as its sorties fly it: its mission's take-off point the refill point, with
+    the join legs from there (the route itself, from home, is what the sorties cut)."""
+    spec = plan.spec.from_refill
+    if spec is plan.spec:
+        return plan
+    join = take_off_join(spec, plan.targets.transit_space, "vehicle.refill_point")
+    return replace(plan, spec=spec, home_join=join)
 
 
 def carried_sorties(
@@ -108,6 +123,7 @@ def carried_sorties(
     is not sprayed again (the next sortie comes in along the strip's line, spray off)."""
     parts = _parts(plan.spec, schedule)
     like, run = (plan, path), leg - 1
+    plan = _from_refill(plan)
     if stopped_xy_m is not None and run < len(parts):
         _, strip = _strip(plan, run)
         line = LineString([strip[0].start_m, *(x.end_m for x in strip)])
@@ -286,8 +302,11 @@ def _sortie(
     parts: list[tuple[int, float]],
     like: tuple[CoveragePlan, FlightPath],
 ) -> Sortie:
-    """Runs ``k`` to ``last`` (0-based) as one flight from home and back."""
+    """Runs ``k`` to ``last`` (0-based) as one flight from the mission's take-off point
+    (its home, or refill point: see :func:`_from_refill`) and back."""
     legs = plan.route.legs
+    join = plan.home_join.path_m
+    own = np.array_equal(join[0], plan.route.home_m)  # the route's own ways in and out
     firsts = spray_strips(plan.route)
     start = firsts[k]
     lead_in: list[Leg] = []
@@ -301,18 +320,17 @@ def _sortie(
         p = legs[start].start_m
         lead_in = [Leg("TRANSIT", q, p, corridor(q, p, c), before.piece, -1, lead_in=True)]
     # after the last SPRAY leg of the last strip (the last sortie flies the route's end)
-    end = strip_end(legs, firsts[last]) if last + 1 < len(firsts) else len(legs)
-    join = plan.route.join_m
+    end = strip_end(legs, firsts[last]) if last + 1 < len(firsts) or not own else len(legs)
     number = parts[k][0]
     body: list[Leg] = []
-    if k > 0:  # the first sortie flies the route's own way in
+    if k > 0 or not own:  # the first sortie from home flies the route's own way in
         entry = lead_in[0].start_m if lead_in else legs[start].start_m
         way_in = transit_legs(graph, join[-1], entry, c, number, "sorties")
         body += [*join_legs(join, c), *way_in, *lead_in]
     else:
         start = 0
     body += legs[start:end]
-    if end < len(legs):
+    if end < len(legs) or not own:
         body += transit_legs(graph, legs[end - 1].end_m, join[-1], c, parts[last][0], "sorties")
         body += join_legs(join[::-1], c)
     route = Route(join[0], tuple(body), plan.route.pieces)

@@ -10,7 +10,8 @@ in local metres, or None when it is unusable:
 - :func:`build_points`: the infected points (inline or from ``infected_points_csv``);
 - :func:`check_vehicle`: R > 0, the spray speed within the speed limit, spray on and off
   values that differ;
-- :func:`build_home`: the home point, inside the field and outside every obstacle;
+- :func:`build_home`, :func:`build_refill`: the home and refill points, by the field and
+  outside every obstacle;
 - :func:`warn_unsprayable_points`: infected points outside the field or in obstacles.
 
 Decisions (documented in README.md):
@@ -94,6 +95,7 @@ def build_spec(d: Document, diag: Diagnostics) -> MissionSpec | None:
     points = build_points(d, diag)
     check_vehicle(d, diag)
     home = build_home(d, diag, areas)
+    refill = build_refill(d, diag, areas)
     if areas.field is not None and points is not None:
         warn_unsprayable_points(d, diag, areas.field, areas.obstacles, points)
     if areas.field is not None and points is not None and not diag.errors:
@@ -116,6 +118,7 @@ def build_spec(d: Document, diag: Diagnostics) -> MissionSpec | None:
         planning=doc.planning,
         flight=doc.flight,
         warnings=tuple(diag.warnings),
+        refill_m=refill,
     )
 
 
@@ -367,15 +370,44 @@ def build_home(d: Document, diag: Diagnostics, areas: Areas) -> tuple[float, flo
     doc = d.doc
     home = (0.0, 0.0)
     if doc.home is not None:
-        local = to_local(
-            diag, d.frame, d.path, d.source, ("home",), np.array([doc.home]), d.geodetic
-        )
-        home = (float(local[0, 0]), float(local[0, 1]))
-    if areas.field is None or not np.isfinite(home).all():
-        return home
+        home = _local_point(d, diag, ("home",), doc.home)
     defaulted = doc.home is None
     key: KeyPath = ("origin",) if defaulted else ("home",)
     what = "home (the origin, as no home is given)" if defaulted else "home"
+    _check_take_off(d, diag, areas, key, what, home)
+    return home
+
+
+def build_refill(d: Document, diag: Diagnostics, areas: Areas) -> tuple[float, float] | None:
+    """``vehicle.refill_point`` in local metres (None if not given), checked as home is:
+    every sortie takes off and lands there."""
+    point = d.doc.vehicle.refill_point
+    if point is None:
+        return None
+    key: KeyPath = ("vehicle", "refill_point")
+    refill = _local_point(d, diag, key, point)
+    _check_take_off(d, diag, areas, key, "vehicle.refill_point", refill)
+    return refill
+
+
+def _local_point(
+    d: Document, diag: Diagnostics, key: KeyPath, point: list[float]
+) -> tuple[float, float]:
+    local = to_local(diag, d.frame, d.path, d.source, key, np.array([point]), d.geodetic)
+    return (float(local[0, 0]), float(local[0, 1]))
+
+
+def _check_take_off(
+    d: Document,
+    diag: Diagnostics,
+    areas: Areas,
+    key: KeyPath,
+    what: str,
+    home: tuple[float, float],
+) -> None:
+    """A take-off point by the field: not too far out, not in or against an obstacle."""
+    if areas.field is None or not np.isfinite(home).all():
+        return
     at = f"{what} [{home[0]:.1f}, {home[1]:.1f}] m"
     outside_m = float(areas.field.distance(Point(*home)))
     if outside_m > MAX_HOME_OUTSIDE_FIELD_M:
@@ -386,7 +418,7 @@ def build_home(d: Document, diag: Diagnostics, areas: Areas) -> tuple[float, flo
             f"{at} is {outside_m:.0f} m outside the field (more than "
             f"{MAX_HOME_OUTSIDE_FIELD_M:.0f} m); check it, or move it next to the field",
         )
-        return home
+        return
     if outside_m > 0:
         diag.add(
             d.path,
@@ -416,7 +448,6 @@ def build_home(d: Document, diag: Diagnostics, areas: Areas) -> tuple[float, flo
                 f"{keep_m:.2f} m (tracking tolerance and corridor) to take off there without "
                 "touching it; move it away",
             )
-    return home
 
 
 def warn_unsprayable_points(

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Literal
 
@@ -49,6 +49,21 @@ class MissionSpec:
     planning: PlanningConfig
     flight: FlightConfig
     warnings: tuple[Problem, ...] = ()
+    #: ``vehicle.refill_point`` in local metres (None: the sorties fly from home)
+    refill_m: tuple[float, float] | None = None
+
+    @property
+    def from_refill(self) -> MissionSpec:
+        """The mission as its sorties fly it: from the refill point (home if none)."""
+        if self.refill_m is None or self.refill_m == self.home_m:
+            return self
+        return replace(self, home_m=self.refill_m)
+
+    @property
+    def at_refill(self) -> bool:
+        """Whether this mission takes off at its refill point (a sortie's, see
+        :attr:`from_refill`)."""
+        return self.refill_m is not None and self.home_m == self.refill_m
 
     @property
     def sweep_half_width_m(self) -> float:

@@ -104,7 +104,7 @@ def schema_reference() -> str:
                 tp = "polygon"
             elif name in ("infected_points",):
                 tp = "points"
-            elif name == "home":
+            elif name in ("home", "refill_point"):
                 tp = "point"
             out.append(
                 f"| `{name}` | {tp} | {_bounds(info)} | {_default(info)} | {info.description} |"

@@ -108,6 +108,13 @@ class VehicleSpec:
         description="Liquid the tank holds (L); a plan that sprays more (with the pump's flow "
         "known) is refused with both figures.",
     )
+    refill_point: Point | None = Field(
+        default=None,
+        description="Where the crew refills the tank and swaps the battery (coordinates as "
+        "home's): every sortie of a field larger than one tank or battery takes off and lands "
+        "there, joining the field by the shortest safe way; default home. It may lie up to "
+        "500 m outside the field (a warning).",
+    )
     battery_wh: Number | None = Field(
         default=None,
         gt=0.0,

@@ -135,6 +135,9 @@ def plan_geojson(
     feats.append(
         feature({"type": "Point", "coordinates": _ll(frame, [spec.home_m])[0]}, kind="home")
     )
+    if spec.refill_m is not None:  # where the sorties take off and land
+        point = {"type": "Point", "coordinates": _ll(frame, [spec.refill_m])[0]}
+        feats.append(feature(point, kind="refill_point"))
     feats += [
         feature(
             polygon_geometry(frame, Polygon(z.polygon_m)),

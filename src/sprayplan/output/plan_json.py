@@ -142,6 +142,7 @@ def plan_document(
             "spray_speed_m_s": v.spray_speed_m_s,
         },
         "home_m": xy([spec.home_m])[0],
+        **({} if spec.refill_m is None else {"refill_point_m": xy([spec.refill_m])[0]}),
         "decomposition": [
             {
                 "target_part": k,

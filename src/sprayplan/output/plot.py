@@ -129,6 +129,8 @@ def plan_figure_png(
     if len(pts) and len(pts) <= 20_000:
         ax.scatter(pts[:, 0], pts[:, 1], s=3, color="#c62828", zorder=5, linewidths=0)
     ax.plot(*spec.home_m, marker="^", color="#0d47a1", ms=9, zorder=6)
+    if spec.refill_m is not None:  # where the sorties take off and land
+        ax.plot(*spec.refill_m, marker="s", color="#0d47a1", ms=8, zorder=6)
     ax.set_aspect("equal")
     ax.autoscale_view()
     ax.set_xlabel("east (m)")

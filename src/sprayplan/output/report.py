@@ -175,7 +175,20 @@ def plan_report(plan: Plan) -> dict[str, Any]:
         }
         for s in plan.sorties
     ]
+    flight["refill_point"] = refill_summary(plan)
     return report_document(plan.coverage, plan.checks, plan.path, flight)
+
+
+def refill_summary(plan: Plan) -> dict[str, Any] | None:
+    """Where the sorties take off and land when not at home, and their way from there into
+    open ground (as home's: :func:`home_join_summary`)."""
+    if not plan.sorties or not plan.sorties[0].coverage.spec.at_refill:
+        return None
+    first = plan.sorties[0].coverage
+    return {
+        "at_m": [round(float(v), 2) for v in first.spec.home_m],
+        "join": home_join_summary(first),
+    }
 
 
 def energy_summary(plan: Plan) -> dict[str, Any] | None:

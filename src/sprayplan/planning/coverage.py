@@ -171,13 +171,7 @@ def plan_coverage(
     t = time.perf_counter()
     graph = TransitGraph(targets.transit_space)
     names = [f"piece {p.index} (target part {p.target_part})" for p in pieces]
-    home_join = join_home(
-        np.asarray(spec.home_m, dtype=np.float64),
-        spec.field,
-        shapely.union_all([a.polygon for a in spec.obstacles]),
-        targets.transit_space,
-        spec.vehicle.tracking_tolerance_m + corridor_reach_m(spec.vehicle.corridor_half_width_m),
-    )
+    home_join = take_off_join(spec, targets.transit_space)
     route = plan_route(
         home_join.path_m,
         [p.strips for p in pieces],
@@ -287,6 +281,19 @@ def check_plan(plan: CoveragePlan) -> PlanChecks:
     path = shapely.linestrings([[leg.start_m, leg.end_m] for leg in legs]) if legs else None
     clearance = float(shapely.distance(path, keep_out).min()) if path is not None else math.inf
     return PlanChecks(float(ratio), float(uncovered), outside, spray_out, clearance)
+
+
+def take_off_join(spec: MissionSpec, transit_space: BaseGeometry, name: str = "home") -> HomeJoin:
+    """The join legs from ``spec``'s home (``name``: what the point is called in an
+    error) into the transit space (:mod:`sprayplan.planning.home_join`)."""
+    return join_home(
+        np.asarray(spec.home_m, dtype=np.float64),
+        spec.field,
+        shapely.union_all([a.polygon for a in spec.obstacles]),
+        transit_space,
+        spec.vehicle.tracking_tolerance_m + corridor_reach_m(spec.vehicle.corridor_half_width_m),
+        name,
+    )
 
 
 def _join_corridors_touching(plan: CoveragePlan) -> int:

@@ -69,9 +69,11 @@ def join_home(
     obstacles: BaseGeometry,
     transit_space: BaseGeometry,
     keep_m: float,
+    name: str = "home",
 ) -> HomeJoin:
     """The shortest obstacle-free path from home into the transit space (see the module
-    docstring); a PlanningError naming home when there is none."""
+    docstring); a PlanningError naming home (``name``: the take-off point's) when there is
+    none."""
     home = np.asarray(home_m, dtype=np.float64)
     where = (float(home[0]), float(home[1]))
     outside = float(field.distance(Point(home)))
@@ -81,17 +83,17 @@ def join_home(
     graph = TransitGraph(space)
     if not graph.contains(home[None, :])[0]:
         raise PlanningError(
-            f"home {np.round(home, 1).tolist()} is {obstacles.distance(Point(home)):.2f} m "
+            f"{name} {np.round(home, 1).tolist()} is {obstacles.distance(Point(home)):.2f} m "
             f"from an obstacle, and the vehicle needs {keep_m:.2f} m (tracking tolerance and "
-            "corridor) to take off there without touching it; move home",
+            f"corridor) to take off there without touching it; move {name}",
             stage="route",
             where_m=where,
         )
     path = _shortest_into(graph, home, transit_space)
     if path is None:
         raise PlanningError(
-            f"no obstacle-free path from home {np.round(home, 1).tolist()} to the field's "
-            "open ground; move home",
+            f"no obstacle-free path from {name} {np.round(home, 1).tolist()} to the field's "
+            f"open ground; move {name}",
             stage="route",
             where_m=where,
         )

@@ -239,10 +239,12 @@ async def check_vehicle(
     home_e, home_n = spec.home_m
     away = float(np.hypot(east - home_e, north - home_n))
     if away > spec.flight.home_tolerance_m:
+        point = "vehicle.refill_point" if spec.at_refill else "home"
         raise refused(
-            f"the vehicle stands {away:.1f} m from the mission's home "
-            f"[{home_e:.1f}, {home_n:.1f}] (at [{east:.1f}, {north:.1f}])",
-            "carry it to home, or set home: to where it stands and plan again",
+            f"the vehicle stands {away:.1f} m from "
+            + ("the refill point" if spec.at_refill else "the mission's home")
+            + f" [{home_e:.1f}, {home_n:.1f}] (at [{east:.1f}, {north:.1f}])",
+            f"carry it there, or set {point}: to where it stands and plan again",
         )
     gps = await within(10, "GPS fix from the vehicle", first(vehicle.gps_info()))
     needed = RTK_FIXED if spec.vehicle.tracking_tolerance_m < RTK_TOLERANCE_M else FIX_3D
