@@ -8,7 +8,7 @@ from functools import cache
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from sprayplan.flight.schedule import FlightSchedule
@@ -68,6 +68,7 @@ def test_the_warp_is_smooth_and_ends_at_full_speed(
 
 
 @settings(max_examples=20, deadline=None)
+@example(at=0.875, leg=8, grace_s=0.0, accel=2.5)  # lost in a short leg's last lead seconds
 @given(
     at=st.floats(0.05, 0.95),
     leg=st.integers(0, 9),

@@ -174,6 +174,8 @@ def plan_refly(
     # the leg being sprayed: commands are early by the lead, and so is the monitoring
     i = int(np.searchsorted(legs[:, 1] - lead, off_track_since_s, side="right"))
     i = min(i, len(legs) - 1)
+    if i > 0 and float(legs[i, 0]) - lead > off_track_since_s:
+        i -= 1  # off in a leg's last lead seconds: its tail (still landing) is re-flown
     leg_on_s = float(legs[i, 0]) - lead
     respray = max(leg_on_s, off_track_since_s - OVERLAP_S - lead)
     earliest = max(float(schedule.takeoff_s), float(legs[i - 1, 1]) - lead if i > 0 else 0.0)
