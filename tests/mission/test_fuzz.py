@@ -146,3 +146,86 @@ def test_any_features_in_the_field_geojson(features: list[Any], tmp_path: Path) 
     text = json.dumps({"type": "FeatureCollection", "features": features})
     (tmp_path / "f.geojson").write_text(text)
     assert_answered(mission_with(tmp_path, field_geojson="f.geojson"))
+
+
+def assert_import_answers(path: Path, tmp_path: Path) -> list[str]:
+    """``sprayplan import`` of ``path``: a mission, or one line per problem and exit 2,
+    never a traceback; the lines said."""
+    import contextlib
+    import io
+
+    from sprayplan.cli import main
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = main(["import", str(path), "--out", str(tmp_path / "imported.yaml")])
+    lines = err.getvalue().splitlines()
+    assert code in (0, 2), lines
+    if code == 2:
+        assert lines and all(line.strip() for line in lines)
+        assert str(path) in lines[0] or "imported.yaml" in lines[0], lines
+    return lines
+
+
+FARM_SUFFIXES = (".kml", ".kmz", ".gpkg", ".shp", ".plan")
+KML_HEAD = '<?xml version="1.0" encoding="UTF-8"?><kml xmlns="http://www.opengis.net/kml/2.2">'
+
+
+@SETTINGS
+@given(suffix=st.sampled_from(FARM_SUFFIXES), body=st.binary(max_size=300))
+def test_any_bytes_as_a_farm_file(suffix: str, body: bytes, tmp_path: Path) -> None:
+    path = tmp_path / f"farm{suffix}"
+    path.write_bytes(body)
+    assert_import_answers(path, tmp_path)
+
+
+@SETTINGS
+@given(data=json_values)
+def test_any_json_as_a_qgroundcontrol_plan(data: Any, tmp_path: Path) -> None:
+    path = tmp_path / "farm.plan"
+    document = {"fileType": "Plan", "mission": data, "geoFence": data}
+    path.write_text(json.dumps(document if isinstance(data, dict) else data))
+    assert_import_answers(path, tmp_path)
+
+
+@SETTINGS
+@given(
+    name=st.text(max_size=20),
+    coords=st.text(alphabet="0123456789.,- e\n", max_size=80),
+    kind=st.sampled_from(["Polygon", "Point", "LineString", "MultiGeometry", "Model"]),
+)
+def test_any_placemark_in_a_kml(name: str, coords: str, kind: str, tmp_path: Path) -> None:
+    """Placemarks of any name, geometry and coordinates (the XML itself well formed)."""
+    from xml.sax.saxutils import escape
+
+    geometry = (
+        f"<Polygon><outerBoundaryIs><LinearRing><coordinates>{coords}</coordinates>"
+        "</LinearRing></outerBoundaryIs></Polygon>"
+        if kind == "Polygon"
+        else f"<{kind}><coordinates>{coords}</coordinates></{kind}>"
+    )
+    body = f"<Document><Placemark><name>{escape(name)}</name>{geometry}</Placemark></Document>"
+    path = tmp_path / "farm.kml"
+    path.write_text(KML_HEAD + body + "</kml>", encoding="utf-8")
+    assert_import_answers(path, tmp_path)
+
+
+def test_a_kml_with_entities_and_a_kmz_bomb_are_refused_before_they_are_read(
+    tmp_path: Path,
+) -> None:
+    import zipfile
+
+    laughs = (
+        '<?xml version="1.0"?><!DOCTYPE kml [<!ENTITY a "aaaaaaaaaa">'
+        '<!ENTITY b "&a;&a;&a;&a;&a;&a;&a;&a;&a;&a;">]><kml><Document><name>&b;</name>'
+        "</Document></kml>"
+    )
+    (tmp_path / "laughs.kml").write_text(laughs)
+    (said,) = assert_import_answers(tmp_path / "laughs.kml", tmp_path)
+    assert "a KML with a document type or entities is refused" in said
+    bomb = tmp_path / "bomb.kmz"
+    with zipfile.ZipFile(bomb, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr("doc.kml", b"\0" * 60_000_000)  # 60 MB of zeros, 60 kB zipped
+    assert bomb.stat().st_size < 1_000_000
+    (said,) = assert_import_answers(bomb, tmp_path)
+    assert "its KML is over 50 MB" in said

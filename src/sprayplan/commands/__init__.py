@@ -7,7 +7,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from sprayplan.commands import dryrun, fly, plan, sim, upload, validate
+from sprayplan.commands import dryrun, fly, import_, plan, sim, upload, validate, view
 
 SubParsers = Any  # argparse._SubParsersAction is private
 
@@ -34,4 +34,6 @@ COMMANDS = (
     Command("dry-run", dryrun.HELP, dryrun.add_arguments, dryrun.run),
     Command("fly", fly.HELP, fly.add_arguments, fly.run),
     Command("upload", upload.HELP, upload.add_arguments, upload.run),
+    Command("view", view.HELP, view.add_arguments, view.run),
+    Command("import", import_.HELP, import_.add_arguments, import_.run),
 )

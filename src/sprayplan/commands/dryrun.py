@@ -43,8 +43,9 @@ from sprayplan.commands.common import (
 )
 from sprayplan.commands.sim import parse_faults
 from sprayplan.errors import VehicleError
-from sprayplan.files import write_bytes_atomic, write_json_atomic
+from sprayplan.files import write_bytes_atomic, write_json_atomic, write_text_atomic
 from sprayplan.flight.asflown import score, shortfalls, truth_in_mission_frame
+from sprayplan.output.map_files import folder_map
 from sprayplan.pipeline import Plan
 from sprayplan.rounding import clean
 from sprayplan.vehicle.log import FlightLog, log_folder
@@ -156,6 +157,7 @@ def run(args: argparse.Namespace) -> int:
 
         figure = asflown_figure_png(plan.coverage, plan.path, truth)
         write_bytes_atomic(out / f"asflown{suffix}.png", figure)
+        write_text_atomic(out / "map.html", folder_map(out))  # the plan and its flights
     Console().print(_table(spec.name, out, result))
     if short:
         console.print(

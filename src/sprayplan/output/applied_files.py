@@ -54,7 +54,7 @@ def write_applied(folder: Path, spec: MissionSpec) -> AppliedRecord | None:
     if plan is None:
         return None
     speedup = _speedup(events)
-    track = _track(folder / "telemetry.csv")
+    track = flown_track(folder / "telemetry.csv")
     # logged when its acknowledgement arrived, as a position is logged when it arrives:
     # both a link's one-way latency after the fact, so they agree with each other
     spray = [
@@ -149,7 +149,7 @@ def _began(plan: dict[str, Any]) -> datetime:
     return datetime.fromisoformat(str(plan["log_started_utc"]))
 
 
-def _track(telemetry: Path) -> np.ndarray:
+def flown_track(telemetry: Path) -> np.ndarray:
     """(K, 4) vehicle seconds, mission-frame north and east, ground speed: the row's own
     local position moved by the frame offset followed then (the latest global fix may be
     a tenth of a second older than the row), else that global fix."""

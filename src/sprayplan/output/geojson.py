@@ -1,10 +1,14 @@
 """plan.geojson: the plan on a map (RFC 7946: WGS84 longitude/latitude, CCW exteriors).
 
-One FeatureCollection; every feature has a ``kind`` property (field, obstacle, no_spray,
-region, piece, unsprayable, leg, home, fence, trajectory) so a GIS or a web map can style
-it; legs also carry ``leg_kind`` (SPRAY or TRANSIT), their index and length; fence zones
-``fence`` (inclusion or exclusion) and how far they reach beyond their obstacle
-(``grown_m``); trajectory pieces carry ``spray`` and their mean ``speed_m_s``.
+One FeatureCollection; every feature has a ``kind`` property (field, obstacle, clearance,
+no_spray, no_spray_buffer, region, target, piece, unsprayable, leg, home, refill_point,
+fence, trajectory) so a GIS or a web map can style it; an obstacle's ``clearance`` is it
+grown by ``obstacle_clearance_m``, a zone's ``no_spray_buffer`` it grown by its buffer;
+legs also carry ``leg_kind`` (SPRAY or TRANSIT), their index, spray leg number (``strip``)
+and length; fence zones ``fence`` (inclusion or exclusion) and how far they reach beyond
+their obstacle (``grown_m``); trajectory pieces carry ``spray``, their mean ``speed_m_s``
+and, for a field of several sorties, the ``sortie`` that flies them (the trajectories
+are then the sorties', as flown, not the single flight's).
 """
 
 from __future__ import annotations
@@ -19,6 +23,8 @@ from shapely.geometry.polygon import orient
 
 from sprayplan.flight.geofence import Geofence
 from sprayplan.flight.path import FlightPath
+from sprayplan.flight.resume import spray_strips
+from sprayplan.flight.sorties import Sortie
 from sprayplan.geometry.frame import LocalFrame
 from sprayplan.planning.coverage import CoveragePlan
 from sprayplan.rounding import DEGREE_DECIMALS, num, xy
@@ -57,7 +63,9 @@ def feature(geometry: dict[str, Any] | None, **props: Any) -> dict[str, Any] | N
     return {"type": "Feature", "geometry": geometry, "properties": props}
 
 
-def _trajectory_features(frame: LocalFrame, path: FlightPath) -> list[dict[str, Any] | None]:
+def _trajectory_features(
+    frame: LocalFrame, path: FlightPath, **more: Any
+) -> list[dict[str, Any] | None]:
     """One LineString per trajectory piece, with its spray state and mean speed."""
     traj = path.trajectory
     tau = np.linspace(0.0, 1.0, 9)
@@ -75,28 +83,36 @@ def _trajectory_features(frame: LocalFrame, path: FlightPath) -> list[dict[str, 
                 spray=bool(path.spray[k]),
                 speed_m_s=num(length / float(traj.durations_s[k])),
                 start_s=num(float(traj.start_s[k])),
+                **more,
             )
         )
     return out
 
 
 def plan_geojson(
-    plan: CoveragePlan, path: FlightPath | None = None, fence: Geofence | None = None
+    plan: CoveragePlan,
+    path: FlightPath | None = None,
+    fence: Geofence | None = None,
+    sorties: tuple[Sortie, ...] = (),
 ) -> dict[str, Any]:
     spec, frame = plan.spec, plan.spec.frame
     feats: list[dict[str, Any] | None] = [
         feature(polygon_geometry(frame, spec.field), kind="field")
     ]
-    feats += [
-        feature(polygon_geometry(frame, a.polygon), kind="obstacle", name=a.name)
-        for a in spec.obstacles
-    ]
-    feats += [
-        feature(
-            polygon_geometry(frame, z.polygon), kind="no_spray", name=z.name, buffer_m=z.buffer_m
+    clearance_m = spec.planning.obstacle_clearance_m
+    for a in spec.obstacles:
+        feats.append(feature(polygon_geometry(frame, a.polygon), kind="obstacle", name=a.name))
+        grown = a.polygon.buffer(clearance_m, quad_segs=4)
+        feats.append(
+            feature(polygon_geometry(frame, grown), kind="clearance", name=a.name, m=clearance_m)
         )
-        for z in spec.no_spray_zones
-    ]
+    for z in spec.no_spray_zones:
+        zone = polygon_geometry(frame, z.polygon)
+        feats.append(feature(zone, kind="no_spray", name=z.name, buffer_m=z.buffer_m))
+        if z.buffer_m > 0:
+            grown = polygon_geometry(frame, z.polygon.buffer(z.buffer_m, quad_segs=4))
+            feats.append(feature(grown, kind="no_spray_buffer", name=z.name, m=z.buffer_m))
+    feats.append(feature(polygon_geometry(frame, plan.targets.target), kind="target"))
     feats += [
         feature(
             polygon_geometry(frame, r.polygon),
@@ -121,6 +137,7 @@ def plan_geojson(
         )
         for u in plan.unsprayable
     ]
+    strip = {r: n for n, r in enumerate(spray_strips(plan.route), start=1)}
     feats += [
         feature(
             {"type": "LineString", "coordinates": _ll(frame, [leg.start_m, leg.end_m])},
@@ -129,6 +146,7 @@ def plan_geojson(
             index=k,
             piece=leg.piece,
             length_m=num(leg.length_m),
+            **({"strip": strip[k]} if k in strip else {}),  # a strip's first leg
         )
         for k, leg in enumerate(plan.route.legs)
     ]
@@ -148,6 +166,8 @@ def plan_geojson(
         )
         for z in (fence.zones if fence is not None else ())
     ]
-    if path is not None:
+    for s in sorties:
+        feats += _trajectory_features(frame, s.path, sortie=s.index)
+    if path is not None and not sorties:
         feats += _trajectory_features(frame, path)
     return {"type": "FeatureCollection", "features": [f for f in feats if f is not None]}

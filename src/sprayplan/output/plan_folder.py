@@ -24,6 +24,7 @@ from sprayplan.files import (
     write_text_atomic,
 )
 from sprayplan.output.geojson import plan_geojson
+from sprayplan.output.map_files import folder_map
 from sprayplan.output.mission_files import qgc_plan, wpl_text
 from sprayplan.output.plan_json import plan_document
 from sprayplan.output.report import plan_report
@@ -65,7 +66,8 @@ def write_plan(plan: Plan, out_dir: Path, *, plot: bool = True) -> WrittenPlan:
         leaves the previous plan); other files in it are kept. A folder that holds other
         folders (or the working directory) is written file by file instead.
     plot
-        Also draw plan.png and profile.png (matplotlib; the slowest file).
+        Also draw plan.png and profile.png (matplotlib; the slowest file) and write
+        map.html (:mod:`sprayplan.output.map_files`).
 
     Returns
     -------
@@ -98,7 +100,8 @@ def _write_files(plan: Plan, out_dir: Path, plot: bool) -> WrittenPlan:
     write_bytes_atomic(out_dir / "plan.json", data)
     source = str(spec.source.resolve()) if spec.source else None
     write_json_atomic(out_dir / "source.json", {"mission": source, "plan_sha256": sha})
-    write_json_atomic(out_dir / "plan.geojson", plan_geojson(plan.coverage, plan.path, plan.fence))
+    geojson = plan_geojson(plan.coverage, plan.path, plan.fence, plan.sorties)
+    write_json_atomic(out_dir / "plan.geojson", geojson)
     write_setpoints_csv(plan.schedule, out_dir / "setpoints.csv")
     # a field of several sorties has a mission per sortie, and none for the whole: flown
     # whole, it would run the tank or the battery dry
@@ -122,6 +125,7 @@ def _write_files(plan: Plan, out_dir: Path, plot: bool) -> WrittenPlan:
             plan_figure_png(plan.coverage, plan.path, plan.fence, plan.sorties),
         )
         write_bytes_atomic(out_dir / "profile.png", profile_figure_png(spec, plan.schedule))
+        write_text_atomic(out_dir / "map.html", folder_map(out_dir))  # from the files above
     return WrittenPlan(out_dir, sha, report)
 
 
