@@ -49,6 +49,19 @@ def dry_run(out: Path, *extra: str) -> dict[str, Any]:
     return result
 
 
+def assert_printable_record(folder: Path, document: dict[str, Any]) -> None:
+    """applied.html: the record's runs on its map and a table row each, its totals said."""
+    from tests.commands.test_view import page_data
+
+    page = folder / "applied.html"
+    layers = {layer["name"]: layer["features"] for layer in page_data(page)["layers"]}
+    assert layers["Sprayed"] == document["features"] and len(layers["Field"]) == 1
+    runs_table = page.read_text().split('<table class="sp-runs">', 1)[1].split("</table>")[0]
+    assert runs_table.count("<tr>") == 1 + len(document["features"])
+    record = document["record"]
+    assert f"{record['liquid_l']:.3f} L" in page.read_text()
+
+
 def assert_applied_matches_truth(
     out: Path, mission: Path = SMALL, footprint_share: float = 0.03, liquid_share: float = 0.02
 ) -> None:
@@ -82,8 +95,7 @@ def assert_applied_matches_truth(
         assert len(csv_rows) == 1 + len(document["features"])
         placemarks = (folder / "applied.kml").read_text().count("<Placemark>")
         assert placemarks == len(document["features"])
-        placemarks = (folder / "applied.kml").read_text().count("<Placemark>")
-        assert placemarks == len(document["features"])
+        assert_printable_record(folder, document)
     applied = shapely.union_all(parts)
     rows = np.loadtxt(out / "truth.csv", delimiter=",", skiprows=1)
     truth = truth_in_mission_frame(rows, spec.home_m)
@@ -91,7 +103,8 @@ def assert_applied_matches_truth(
     edges = np.flatnonzero(np.diff(np.r_[0, on.astype(int), 0]))
     lines = [truth[a:b][:, [2, 1]] for a, b in zip(edges[0::2], edges[1::2], strict=True)]
     flown = track_footprint([line for line in lines if len(line) > 1], spec.vehicle.spray_radius_m)
-    assert applied.symmetric_difference(flown).area <= footprint_share * flown.area
+    off = applied.symmetric_difference(flown).area / flown.area
+    assert off <= footprint_share, f"as-applied footprint {off:.2%} off the truth's"
     dt = np.diff(rows[:, 0], append=rows[-1, 0])
     sprayed_l = float(np.sum(rows[:, 7] * dt)) * (spec.pump_flow_l_min or 0.0) / 60.0
     assert liquid_l == pytest.approx(sprayed_l, rel=liquid_share)
@@ -142,13 +155,22 @@ def test_dry_run_offboard_covers_the_target_and_keeps_out_of_no_spray(
     assert_applied_matches_truth(out)
 
 
+#: A steady wind over the whole flight (a gust fault that never ends): 1.5 m/s north and
+#: 2 m/s west, 2.5 m/s from 126.9 degrees.
+STEADY_WIND = "gust=0:100000:1.5:-2.0"
+
+
 @pytest.mark.timeout(120)
-@pytest.mark.parametrize(("flavor", "faults"), [("px4", "drop_items=2:5"), ("ardupilot", "")])
+@pytest.mark.parametrize(
+    ("flavor", "faults"), [("px4", f"drop_items=2:5,{STEADY_WIND}"), ("ardupilot", STEADY_WIND)]
+)
 def test_dry_run_in_mission_mode_uploads_verifies_and_flies(
     tmp_path: Path, flavor: str, faults: str
 ) -> None:
     """PX4's items (DO_SET_ACTUATOR) with two upload items lost once (the protocol asks
-    again, the download matches), and ArduPilot's (DO_SPRAYER, home as item 0)."""
+    again, the download matches), and ArduPilot's (DO_SPRAYER, home as item 0), in a
+    steady wind: the as-applied record has the wind each autopilot reported (PX4's
+    WIND_COV, ArduPilot's WIND, read past MAVSDK's telemetry), per run and for the flight."""
     out = tmp_path / "run"
     result = dry_run(out, "--mode", "mission", "--flavor", flavor, "--faults", faults)
     assert result["asflown_coverage_ratio"] >= 0.995
@@ -160,6 +182,13 @@ def test_dry_run_in_mission_mode_uploads_verifies_and_flies(
     rows = (out / "flight" / "telemetry.csv").read_text().splitlines()
     assert len(rows) > 100  # mission flights record telemetry too
     assert_applied_matches_truth(out, liquid_share=0.04 if flavor == "ardupilot" else 0.02)
+    record = json.loads((out / "flight" / "applied.geojson").read_text())
+    wind = record["record"]["wind"]
+    assert wind["wind_m_s"] == pytest.approx(2.5, abs=0.05) and wind["samples"] >= 10, wind
+    assert wind["wind_from_deg"] == pytest.approx(126.9, abs=1.0), wind
+    for run in record["features"]:
+        assert run["properties"]["wind_m_s"] == pytest.approx(2.5, abs=0.05)
+    assert "2.5 m/s from 127°" in (out / "flight" / "applied.html").read_text()
 
 
 @pytest.mark.timeout(180)

@@ -135,6 +135,16 @@ def test_the_demo_dry_runs_page_draws_every_layer_in_chromium_offline(demo_dryru
 
 
 @pytest.mark.timeout(300)
+def test_the_demo_dry_runs_printable_record_draws_in_chromium_offline(demo_dryrun: Path) -> None:
+    """applied.html: the sprayed runs over the field, and the table, with no network."""
+    page = demo_dryrun / "flight" / "applied.html"
+    counts = {layer["name"]: len(layer["features"]) for layer in page_data(page)["layers"]}
+    record = json.loads((demo_dryrun / "flight" / "applied.geojson").read_text())
+    assert counts["Sprayed"] == len(record["features"]) > 0
+    assert_draws_in_chromium(page, counts)
+
+
+@pytest.mark.timeout(300)
 def test_view_of_one_flights_log_and_a_basemap(demo_dryrun: Path, tmp_path: Path) -> None:
     """``view FLIGHTDIR`` maps that flight over its plan (the folder above); ``--tiles``
     adds the basemap the operator names, and only then does the page name a server."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import json
 import os
 import signal
 import time
@@ -413,4 +414,9 @@ def test_a_field_of_two_sorties_flies_both_with_a_battery_swap_between(
     for flown in flights:  # (north, east) at lift-off and touch-down, from the SITL's fixes
         ends = flown[[0, -1]][:, [1, 2]] - np.array([refill[1], refill[0]])
         assert np.hypot(*ends.T).max() <= plan.spec.flight.home_tolerance_m, ends
+    # ArduCopter answers for its WIND message (its estimate: none without drag fusion, so
+    # only that it reports is checked), and the record of each sortie has it
+    for name in ("flight", "flight-2"):
+        record = json.loads((out / name / "applied.geojson").read_text())["record"]
+        assert record["wind"] is not None and record["wind"]["samples"] >= 5, record
     assert sitl.recorder.landed_and_disarmed(), sitl.recorder.modes_seen()

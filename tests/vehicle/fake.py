@@ -116,6 +116,7 @@ class FakeVehicle:
     tank: float | None = None  # the tank's level (%), where a sensor reports it
     tank_battery: int = 1  # the battery monitor that reports it
     tank_dry_at_s: float | None = None
+    wind_ne: tuple[float, float] | None = None  # the wind it reports (north, east m/s)
     #: loop time until which a held servo stays at its value (a dead man's switch)
     held_until: float | None = None
     mission: list[RawItem] = field(default_factory=list)
@@ -212,6 +213,12 @@ class FakeVehicle:
             if self.tank is not None and battery_id == self.tank_battery:
                 dry = self.tank_dry_at_s is not None and self.now() >= self.tank_dry_at_s
                 yield 0.0 if dry else self.tank
+
+    async def wind(self) -> AsyncIterator[tuple[float, float]]:
+        """``wind_ne`` (north, east m/s) once a second, if this vehicle reports a wind."""
+        async for _ in self._every(1.0):
+            if self.wind_ne is not None:
+                yield self.wind_ne
 
     async def battery_percent(self) -> AsyncIterator[float]:
         async for _ in self._every(1.0):

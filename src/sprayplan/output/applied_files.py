@@ -7,8 +7,10 @@ too (what it did spray). The GeoJSON is RFC 7946 (WGS84, counter-clockwise exter
 Feature per spray run, its footprint with the run's leg, liquid, dose, length, area and
 its UTC and local times, the product, batch, operator and vehicle on each (a GIS shows
 them as attributes); the collection's ``record`` member sums it up (liquid, area, the
-no-spray zones and what of the footprint reached into their buffers). The CSV has a row
-per run, the KML the same polygons for Google Earth (:mod:`sprayplan.output.applied_kml`).
+no-spray zones and what of the footprint reached into their buffers) and the wind the
+autopilot reported (:mod:`sprayplan.vehicle.wind`; each run has its mean). The CSV has a row
+per run, the KML the same polygons for Google Earth (:mod:`sprayplan.output.applied_kml`),
+``applied.html`` the one printable page of it (:mod:`sprayplan.output.applied_html`).
 Times are wall-clock: a dry run at 10x shows when it ran, not simulated hours.
 """
 
@@ -25,6 +27,7 @@ import numpy as np
 from sprayplan.files import read_json, write_json_atomic, write_text_atomic
 from sprayplan.flight.applied import AppliedRecord, AppliedRun, applied_record
 from sprayplan.mission.model import MissionSpec
+from sprayplan.output.applied_html import applied_html
 from sprayplan.output.applied_kml import applied_kml
 from sprayplan.output.geojson import feature, polygon_geometry
 from sprayplan.rounding import num
@@ -40,6 +43,8 @@ CSV_FIELDS = (
     "dose_l_ha",
     "length_m",
     "area_m2",
+    "wind_m_s",
+    "wind_from_deg",
     "product",
     "batch",
     "operator",
@@ -68,7 +73,15 @@ def write_applied(folder: Path, spec: MissionSpec) -> AppliedRecord | None:
     following = mission and spec.flight.autopilot == "ardupilot"
     record = applied_record(spec, track, spray, done, int(plan.get("first_leg", 1)), following)
     began = _began(plan)
-    rows = [_row(spec, plan.get("sortie"), r, began, speedup) for r in record.runs]
+    winds = [
+        (_vehicle_s(e), float(e["north_m_s"]), float(e["east_m_s"]))
+        for e in events
+        if e.get("event") == "wind"
+    ]
+    rows = [
+        {**_row(spec, plan.get("sortie"), r, began, speedup), **_wind(winds, r.start_s, r.end_s)}
+        for r in record.runs
+    ]
     frame = spec.frame
     features = [
         feature(polygon_geometry(frame, r.footprint), **row)
@@ -85,6 +98,7 @@ def write_applied(folder: Path, spec: MissionSpec) -> AppliedRecord | None:
             "runs": len(record.runs),
             "no_spray_zones": [z.name for z in spec.no_spray_zones],
             "no_spray_intrusion_m2": num(record.no_spray_intrusion_m2),
+            "wind": _flight_wind(winds),
             **_who_and_what(spec),
         },
     }
@@ -92,12 +106,53 @@ def write_applied(folder: Path, spec: MissionSpec) -> AppliedRecord | None:
     # round them to 1e-6 degree, a tenth of a metre
     write_json_atomic(folder / "applied.geojson", document)
     write_text_atomic(folder / "applied.kml", applied_kml(document))
+    write_text_atomic(folder / "applied.html", applied_html(document, spec, folder.name))
     text = io.StringIO()
     writer = csv.DictWriter(text, CSV_FIELDS, lineterminator="\n")
     writer.writeheader()
     writer.writerows({k: "" if v is None else v for k, v in row.items()} for row in rows)
     write_text_atomic(folder / "applied.csv", text.getvalue())
     return record
+
+
+#: A run without a wind sample of its own takes the nearest this close (vehicle s).
+WIND_NEAR_S = 10.0
+
+
+def _wind(winds: list[tuple[float, float, float]], start_s: float, end_s: float) -> dict[str, Any]:
+    """The wind the autopilot reported over a run (vehicle seconds): the mean of its
+    samples (the nearest within :data:`WIND_NEAR_S` for a short run), its speed and the
+    direction it came from; None where it reported none."""
+    inside = [(n, e) for t, n, e in winds if start_s <= t <= end_s]
+    if not inside:
+        near = [(abs(t - 0.5 * (start_s + end_s)), n, e) for t, n, e in winds]
+        near = [w for w in near if w[0] <= WIND_NEAR_S + 0.5 * (end_s - start_s)]
+        inside = [min(near)[1:]] if near else []
+    if not inside:
+        return {"wind_m_s": None, "wind_from_deg": None}
+    north, east = np.mean(np.asarray(inside), axis=0)
+    return _speed_from(float(north), float(east))
+
+
+def _speed_from(north: float, east: float) -> dict[str, Any]:
+    """A wind velocity as its speed and the direction it comes from (deg, 0 = north)."""
+    return {
+        "wind_m_s": round(float(np.hypot(north, east)), 2),
+        "wind_from_deg": round(float(np.degrees(np.arctan2(-east, -north))) % 360.0, 1),
+    }
+
+
+def _flight_wind(winds: list[tuple[float, float, float]]) -> dict[str, Any] | None:
+    """The flight's wind, as reported: mean (speed, from) and strongest sample."""
+    if not winds:
+        return None
+    velocity = np.asarray([(n, e) for _, n, e in winds])
+    north, east = velocity.mean(axis=0)
+    return {
+        **_speed_from(float(north), float(east)),
+        "max_m_s": round(float(np.hypot(*velocity.T).max()), 2),
+        "samples": len(winds),
+    }
 
 
 def _who_and_what(spec: MissionSpec) -> dict[str, str | None]:

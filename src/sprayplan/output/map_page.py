@@ -79,7 +79,18 @@ html, body, #map { height: 100%; margin: 0; background: #f4f1ea; }
   background: linear-gradient(to right, hsl(240,85%,45%), hsl(120,85%,45%), hsl(0,85%,45%)); }
 .leaflet-tooltip table { border-collapse: collapse; }
 .leaflet-tooltip th { text-align: left; padding-right: 6px; font-weight: normal; color: #555; }
-@media print { .leaflet-control-layers { display: none; } }
+.sp-with-below #map { height: 62vh; }
+.sp-below { font: 12px/1.4 sans-serif; color: #222; padding: 8px 14px; background: #fff; }
+.sp-below h1 { font-size: 16px; margin: 4px 0; }
+.sp-below table { border-collapse: collapse; margin-top: 6px; }
+.sp-below th, .sp-below td { border: 1px solid #bbb; padding: 2px 6px; text-align: left; }
+.sp-below td.n { text-align: right; }
+@media print {
+  .leaflet-control-layers, .leaflet-control-zoom { display: none; }
+  .sp-with-below #map { height: 120mm; }
+  .sp-below { font-size: 9pt; padding: 0; }
+  @page { size: A4 portrait; margin: 12mm; }
+}
 """
 
 _PAGE_JS = r"""
@@ -181,8 +192,10 @@ def map_html(
     layers: Sequence[MapLayer],
     tiles_url: str | None = None,
     attribution: str = "",
+    below_html: str = "",
 ) -> str:
-    """The page (see the module docstring)."""
+    """The page (see the module docstring); ``below_html`` (escaped by the caller) goes
+    under a shorter map, as on a printed record."""
     data = {
         "title": title,
         "subtitle": subtitle,
@@ -204,13 +217,15 @@ def map_html(
             for layer in layers
         ],
     }
+    body = ' class="sp-with-below"' if below_html else ""
+    below = f'<section class="sp-below">{below_html}</section>\n' if below_html else ""
     return (
         '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
         '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
         f"<title>{html.escape(title)}</title>\n"
         f"<style>{_leaflet_css()}</style>\n<style>{_PAGE_CSS}</style>\n"
         f"<script>{_leaflet('leaflet.js').decode()}</script>\n"
-        '</head>\n<body>\n<div id="map"></div>\n'
+        f'</head>\n<body{body}>\n<div id="map"></div>\n{below}'
         f'<script type="application/json" id="sprayplan-data">{_script_json(data)}</script>\n'
         f"<script>{_PAGE_JS}</script>\n</body>\n</html>\n"
     )

@@ -148,6 +148,10 @@ class Vehicle(Protocol):
     def tank_percent(self, battery_id: int) -> AsyncIterator[float]:
         """The tank's level (%) from the battery monitor that reports it."""
 
+    def wind(self) -> AsyncIterator[tuple[float, float]]:
+        """The wind the autopilot estimates: its velocity north and east (m/s), as it
+        reports it (:mod:`sprayplan.vehicle.wind`)."""
+
     def status_texts(self) -> AsyncIterator[StatusText]: ...
     def health(self) -> AsyncIterator[Health]: ...
     def mission_progress(self) -> AsyncIterator[MissionProgress]: ...

@@ -11,7 +11,12 @@ from collections.abc import AsyncIterator, Awaitable
 from typing import Any, TypeVar
 
 from sprayplan.errors import VehicleError
-from sprayplan.flight.mavlink_ids import DO_REPEAT_SERVO, DO_SET_MODE, DO_SPRAYER
+from sprayplan.flight.mavlink_ids import (
+    DO_REPEAT_SERVO,
+    DO_SET_MODE,
+    DO_SPRAYER,
+    SET_MESSAGE_INTERVAL,
+)
 from sprayplan.vehicle.blocking_calls import DaemonCallExecutor
 from sprayplan.vehicle.interface import (
     CommandRefusedError,
@@ -135,6 +140,32 @@ class MavsdkVehicle:
         async for b in self._tel.subscribe_battery():
             if int(b.id) == battery_id:
                 yield float(b.remaining_percent)
+
+    async def wind(self) -> AsyncIterator[tuple[float, float]]:
+        """ArduPilot's WIND and PX4's WIND_COV (whichever comes), asked for at 1 Hz."""
+        from sprayplan.vehicle.wind import WIND_COV_ID, WIND_ID, from_wind_message
+
+        for msg_id in (WIND_ID, WIND_COV_ID):  # an autopilot that has one refuses the other
+            with contextlib.suppress(Exception):
+                await self._command_long(SET_MESSAGE_INTERVAL, float(msg_id), 1e6)
+        queue: asyncio.Queue[tuple[float, float]] = asyncio.Queue()
+
+        async def pump(name: str, convert: Any) -> None:
+            async for message in self._direct.subscribe_message(name):
+                queue.put_nowait(convert(json.loads(message.fields_json or "{}")))
+
+        tasks = [
+            asyncio.create_task(
+                pump("WIND", lambda f: from_wind_message(f["direction"], f["speed"]))
+            ),
+            asyncio.create_task(pump("WIND_COV", lambda f: (f["wind_x"], f["wind_y"]))),
+        ]
+        try:
+            while True:
+                yield await queue.get()
+        finally:
+            for task in tasks:
+                task.cancel()
 
     async def status_texts(self) -> AsyncIterator[StatusText]:
         async for s in self._tel.subscribe_status_text():

@@ -64,6 +64,7 @@ from sprayplan.vehicle.tank import (
     value_at,
 )
 from sprayplan.vehicle.waits import until_climbed, until_disarmed, within
+from sprayplan.vehicle.wind import follow_wind
 
 #: Attempts per mission transfer that times out as a whole.
 UPLOAD_ATTEMPTS = 3
@@ -199,7 +200,10 @@ async def fly_mission(
     seen: dict[str, Any] = {}
     clock = lambda: now_s() * speedup  # noqa: E731
     recorder = record_telemetry(vehicle, log, speedup, seen, clock, None, mission_ne(spec))
-    watchers = [asyncio.create_task(recorder)]
+    watchers = [
+        asyncio.create_task(recorder),
+        asyncio.create_task(follow_wind(vehicle, log, clock)),
+    ]
     tank = spec.spray.tank_level_battery
     if tank is not None:
         watchers.append(asyncio.create_task(follow_tank(vehicle, tank, seen, clock)))

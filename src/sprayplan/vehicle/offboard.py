@@ -88,6 +88,7 @@ from sprayplan.vehicle.tank import (
 )
 from sprayplan.vehicle.tracking import TrackingMonitor, cross_track_m
 from sprayplan.vehicle.waits import bounded, until_climbed, until_disarmed, within
+from sprayplan.vehicle.wind import follow_wind
 
 #: A progress line every this many setpoints.
 PROGRESS_EVERY = 10
@@ -138,7 +139,10 @@ async def fly_offboard(
     telemetry = record_telemetry(
         vehicle, log, clock_speedup, run.seen, clock, run.frames, mission_ne(spec)
     )
-    watchers = [asyncio.create_task(telemetry)]
+    watchers = [
+        asyncio.create_task(telemetry),
+        asyncio.create_task(follow_wind(vehicle, log, clock)),
+    ]
     tank = spec.spray.tank_level_battery
     if tank is not None:
         watchers.append(asyncio.create_task(follow_tank(vehicle, tank, run.seen, clock)))

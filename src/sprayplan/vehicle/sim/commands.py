@@ -126,7 +126,7 @@ def _home_position(sim: SimState, msg: Any) -> None:
 
 def _message_interval(sim: SimState, msg: Any) -> int:
     msg_id = int(msg.param1)
-    name = mav.mavlink_map[msg_id].msgname if msg_id in mav.mavlink_map else None
+    name = telemetry.MESSAGES[msg_id].msgname if msg_id in telemetry.MESSAGES else None
     if name is not None and msg.param2 > 0:
         sim.rates[name] = 1e6 / msg.param2
         sim.next_send.setdefault(name, sim.t_s)

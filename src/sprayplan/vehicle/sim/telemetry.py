@@ -14,6 +14,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as apm
 from pymavlink.dialects.v20 import common as mav
 
 from sprayplan.arrays import FloatArray
@@ -153,6 +154,32 @@ def _battery(sim: SimState) -> Any:
 TANK_BATTERY_ID = 1
 
 
+def _wind_ne(sim: SimState) -> tuple[float, float]:
+    """The wind blowing now (north, east m/s, the way it goes): steady, gusts, a gust fault;
+    the simulator reports it as its estimate (an autopilot's is noisier)."""
+    body, c = sim.body, sim.body.config
+    north = c.wind_m_s[0] + float(body.gust[0])
+    east = c.wind_m_s[1] + float(body.gust[1])
+    if body.extra_wind_m_s is not None:
+        north, east = north + body.extra_wind_m_s[0], east + body.extra_wind_m_s[1]
+    return north, east
+
+
+def _wind(sim: SimState) -> Any:
+    """ArduPilot's WIND: the direction the wind comes from (deg) and its speed."""
+    north, east = _wind_ne(sim)
+    from_deg = (math.degrees(math.atan2(-east, -north)) + 360.0) % 360.0
+    return apm.MAVLink_wind_message(from_deg, math.hypot(north, east), 0.0)
+
+
+def _wind_cov(sim: SimState) -> Any:
+    """PX4's WIND_COV: the wind's north and east velocity (m/s)."""
+    north, east = _wind_ne(sim)
+    return mav.MAVLink_wind_cov_message(
+        int(sim.t_s * 1e6), north, east, 0.0, 0.1, 0.1, float("nan"), 0.3, 0.3
+    )
+
+
 def _home_position(sim: SimState) -> Any:
     hl, hn, ha = _geodetic(sim, np.zeros(3))
     return mav.MAVLink_home_position_message(
@@ -193,6 +220,8 @@ ENCODERS: dict[str, Callable[[SimState], Any]] = {
     "BATTERY_STATUS": _battery,
     "HOME_POSITION": _home_position,
     "AUTOPILOT_VERSION": _autopilot_version,
+    "WIND": _wind,
+    "WIND_COV": _wind_cov,
 }
 
 
@@ -205,8 +234,12 @@ def send_by_name(sim: SimState, name: str) -> None:
 
 
 def send_by_id(sim: SimState, msg_id: int) -> None:
-    if msg_id in mav.mavlink_map:
-        send_by_name(sim, mav.mavlink_map[msg_id].msgname)
+    if msg_id in MESSAGES:
+        send_by_name(sim, MESSAGES[msg_id].msgname)
+
+
+#: The messages the simulator knows by id: common's and ArduPilot's own (WIND).
+MESSAGES = apm.mavlink_map
 
 
 def send_due(sim: SimState) -> None:
