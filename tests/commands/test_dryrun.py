@@ -89,7 +89,9 @@ def assert_applied_matches_truth(
         assert geojson_validator.validate_structure(document) == {}
         assert geojson_validator.validate_geometries(document)["invalid"] == {}
         for f in document["features"]:
-            parts.append(shapely.transform(shape(f["geometry"]), lambda c: frame.to_local(c)))
+            part = shapely.transform(shape(f["geometry"]), lambda c: frame.to_local(c))
+            assert part.is_valid, shapely.is_valid_reason(part)  # also back in metres
+            parts.append(part)
         liquid_l += document["record"]["liquid_l"]
         csv_rows = (folder / "applied.csv").read_text().splitlines()
         assert len(csv_rows) == 1 + len(document["features"])

@@ -57,6 +57,9 @@ def expected_counts(folder: Path) -> dict[str, int]:
             len(json.loads(f.read_text())["features"]) for f in flights
         )
         out["Flown track"] = len(flights)
+    if flights and (folder / "asflown.geojson").is_file():  # a dry run: the simulator's truth
+        out["Sprayed (simulator's truth)"] = 1
+        out["Flown track (simulator's truth)"] = len(flights)
     return out
 
 
@@ -121,6 +124,7 @@ def test_the_demo_dry_runs_page_shows_the_flown_track_and_the_sprayed_footprint(
 ) -> None:
     counts = assert_complete_offline_page(demo_dryrun / "map.html", demo_dryrun)
     assert counts["Sprayed (as applied)"] > 0 and counts["Flown track"] == 1
+    assert counts["Sprayed (simulator's truth)"] == 1
 
 
 def test_the_demo_plans_page_draws_every_layer_in_chromium_offline(demo_plan: Path) -> None:

@@ -45,6 +45,7 @@ from sprayplan.commands.sim import parse_faults
 from sprayplan.errors import VehicleError
 from sprayplan.files import write_bytes_atomic, write_json_atomic, write_text_atomic
 from sprayplan.flight.asflown import score, shortfalls, truth_in_mission_frame
+from sprayplan.output.asflown_geojson import asflown_geojson
 from sprayplan.output.map_files import folder_map
 from sprayplan.pipeline import Plan
 from sprayplan.rounding import clean
@@ -199,6 +200,7 @@ def _score(
             if left < reserve
         ]
     write_json_atomic(out / f"asflown{suffix}.json", clean({**result, "shortfalls": short}))
+    write_json_atomic(out / f"asflown{suffix}.geojson", asflown_geojson(plan.spec, truth))
     return truth, result, short
 
 

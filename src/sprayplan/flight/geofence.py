@@ -10,13 +10,12 @@ uploads this fence and sets the autopilot's fence action (``flight.fence_action`
 corridors (section V, checked on the Bernstein control points), and the vehicle within the
 tracking tolerance e of it; before take-off it stands within ``flight.home_tolerance_m``
 of home, or of the refill point for sorties (and not in an obstacle), and rises where it
-stands. In mission mode the autopilot
-rounds each waypoint within its acceptance radius (:data:`CORNER_CUT_M`), which may cut
-inside the corner between two corridors. The union of the corridors, the home disc and
-(mission mode) the corner-cut triangles is the **flown set** S; S grown by e holds every
-position of a flight that keeps its tolerance. The fence is built against that set, not
-against sample points, so a flight that keeps its tolerance never trips it, and one that
-leaves it towards an obstacle does at once.
+stands. In mission mode the autopilot rounds each waypoint within its acceptance radius
+(:data:`CORNER_CUT_M`), which may cut inside the corner between two corridors. The union
+of the corridors, the home disc and (mission mode) the corner-cut triangles is the
+**flown set** S; S grown by e holds every position of a flight that keeps its tolerance.
+The fence is built against that set, not against sample points, so a flight that keeps
+its tolerance never trips it, and one that leaves it towards an obstacle does at once.
 
 - **Exclusion** (one per obstacle): the obstacle grown by ``obstacle_clearance_m``, or by
   less where the flown set comes nearer (a home beside a shed: the join legs keep only e

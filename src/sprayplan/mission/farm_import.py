@@ -101,10 +101,12 @@ def mission_document(data: FarmData, like: Path | None = None) -> dict[str, Any]
         """An unnamed shape's name: the like mission's of the same outline, or ``what k``."""
         if name:
             return name
-        outline = shapely.Polygon(frame.to_local(np.asarray(ring)) if spec is None else
-                                  spec.frame.to_local(np.asarray(ring)))  # fmt: skip
-        same = [a.name for a in areas if a.polygon.hausdorff_distance(outline) < SAME_M]
-        return same[0] if same else f"{what} {k}"
+        if spec is not None:
+            outline = shapely.Polygon(spec.frame.to_local(np.asarray(ring)))
+            same = [a.name for a in areas if a.polygon.hausdorff_distance(outline) < SAME_M]
+            if same:
+                return str(same[0])
+        return f"{what} {k}"
 
     doc = {k: v for k, v in base.items() if k not in GEOMETRY_KEYS}
     doc["field"] = out(_one_field(data))

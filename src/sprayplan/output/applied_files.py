@@ -29,7 +29,7 @@ from sprayplan.flight.applied import AppliedRecord, AppliedRun, applied_record
 from sprayplan.mission.model import MissionSpec
 from sprayplan.output.applied_html import applied_html
 from sprayplan.output.applied_kml import applied_kml
-from sprayplan.output.geojson import feature, polygon_geometry
+from sprayplan.output.geojson import feature, snapped_polygon_geometry
 from sprayplan.rounding import num
 
 CSV_FIELDS = (
@@ -84,7 +84,7 @@ def write_applied(folder: Path, spec: MissionSpec) -> AppliedRecord | None:
     ]
     frame = spec.frame
     features = [
-        feature(polygon_geometry(frame, r.footprint), **row)
+        feature(snapped_polygon_geometry(frame, r.footprint), **row)
         for r, row in zip(record.runs, rows, strict=True)
     ]
     document = {
@@ -102,7 +102,7 @@ def write_applied(folder: Path, spec: MissionSpec) -> AppliedRecord | None:
             **_who_and_what(spec),
         },
     }
-    # the coordinates as polygon_geometry rounds them (to 1e-9 degree); clean() would
+    # the coordinates as snapped_polygon_geometry rounds them (to 1e-9 degree); clean() would
     # round them to 1e-6 degree, a tenth of a metre
     write_json_atomic(folder / "applied.geojson", document)
     write_text_atomic(folder / "applied.kml", applied_kml(document))

@@ -43,15 +43,26 @@ def _ring(frame: LocalFrame, points: Any) -> list[list[float]]:
 
 
 def polygon_geometry(frame: LocalFrame, geom: BaseGeometry) -> dict[str, Any] | None:
+    """A (multi)polygon in local metres as GeoJSON geometry in degrees (None if empty)."""
+    return _geometry(geom, lambda coords: _ring(frame, coords))
+
+
+def snapped_polygon_geometry(frame: LocalFrame, geom: BaseGeometry) -> dict[str, Any] | None:
+    """:func:`polygon_geometry` of a shape whose outline may come within the degrees'
+    rounding of itself (a footprint's pinches): snap-rounded to that grid in degrees
+    (GEOS keeps it valid there), so it is as valid written as it was in metres."""
+    degrees = shapely.transform(geom, lambda c: frame.to_geodetic(c))
+    snapped = shapely.set_precision(degrees, 10.0**-DEGREE_DECIMALS)
+    return _geometry(snapped, lambda coords: xy(np.asarray(coords), DEGREE_DECIMALS))
+
+
+def _geometry(geom: BaseGeometry, ring: Any) -> dict[str, Any] | None:
     polys = [
         orient(p, 1.0) for p in shapely.get_parts(geom) if isinstance(p, Polygon) and not p.is_empty
     ]
     if not polys:
         return None
-    coords = [
-        [_ring(frame, p.exterior.coords), *[_ring(frame, r.coords) for r in p.interiors]]
-        for p in polys
-    ]
+    coords = [[ring(p.exterior.coords), *[ring(r.coords) for r in p.interiors]] for p in polys]
     if len(coords) == 1:
         return {"type": "Polygon", "coordinates": coords[0]}
     return {"type": "MultiPolygon", "coordinates": coords}

@@ -3,8 +3,9 @@ folder (the plan and its flights' logs), or one flight's log folder (its plan is
 folder above it).
 
 Read from the files alone (``plan.json``, ``plan.geojson``, each flight's
-``telemetry.csv`` and ``applied.geojson``), so ``sprayplan view`` neither re-plans nor
-needs the mission file; a folder that is none of these is a one-line error naming it.
+``telemetry.csv`` and ``applied.geojson``, a dry run's ``asflown.geojson``), so
+``sprayplan view`` neither re-plans nor needs the mission file; a folder that is none of
+these is a one-line error naming it.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from typing import Any
 
 from sprayplan.errors import MissionError
 from sprayplan.geometry.frame import LocalFrame
-from sprayplan.output.map_layers import flight_layers, plan_layers
+from sprayplan.output.map_layers import flight_layers, plan_layers, truth_layers
 from sprayplan.output.map_page import map_html
 
 #: What a folder to view must hold, and what to give instead.
@@ -42,6 +43,9 @@ def folder_map(folder: Path, tiles_url: str | None = None, attribution: str = ""
         frame = LocalFrame(origin["lat_deg"], origin["lon_deg"], origin["alt_amsl_m"])
         radius = float(plan["parameters"]["spray_radius_m"])
         layers = plan_layers(geojson, frame, radius) + flight_layers(flights, frame)
+        truth = plan_dir / "asflown.geojson"  # a dry run's (of the flights it flew)
+        if flights and truth.is_file() and plan_dir == folder:
+            layers += truth_layers(_json(truth, folder))
         title = str(mission["name"])
         sorties = len(plan.get("sorties") or [])
         subtitle = (

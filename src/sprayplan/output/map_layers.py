@@ -5,7 +5,8 @@ of a plan folder needs no re-planning and shows exactly what was written. A flig
 from its log folders (``flight``, ``flight-2``, ...): the track the vehicle reported
 (:func:`sprayplan.output.applied_files.flown_track`) and the as-applied footprint
 (``applied.geojson``), drawn over the plan's own footprint (its spraying trajectory swept
-by ``spray_radius_m``, as the as-flown score sweeps it).
+by ``spray_radius_m``, as the as-flown score sweeps it); a dry run's also the simulator's
+truth (``asflown.geojson``: the true track and the ground the spray really reached).
 """
 
 from __future__ import annotations
@@ -154,6 +155,26 @@ def planned_footprint(
         return None
     swept = shapely.union_all([line.buffer(spray_radius_m, quad_segs=4) for line in lines])
     return feature(polygon_geometry(frame, swept.simplify(0.02)), kind="planned_footprint")
+
+
+def truth_layers(asflown: dict[str, Any]) -> list[MapLayer]:
+    """A dry run's simulator truth (``asflown.geojson``): the true footprint and track."""
+    feats = asflown["features"]
+    return [
+        MapLayer(
+            "Sprayed (simulator's truth)",
+            [f for f in feats if f["properties"].get("kind") == "true_footprint"],
+            {"color": "#6a1b9a", "weight": 1, "fillColor": "#ce93d8", "fillOpacity": 0.35},
+            shown=False,
+        ),
+        MapLayer(
+            "Flown track (simulator's truth)",
+            [f for f in feats if f["properties"].get("kind") == "true_track"],
+            {"color": "#6a1b9a", "weight": 1.5, "dashArray": "4 3"},
+            ("flight",),
+            shown=False,
+        ),
+    ]
 
 
 def flight_layers(folders: list[Path], frame: LocalFrame) -> list[MapLayer]:
