@@ -114,15 +114,21 @@ class PointMass:
         if speed > c.max_speed_m_s:
             v[:2] *= c.max_speed_m_s / speed
         v[2] = float(np.clip(v[2], -c.max_climb_m_s, c.max_climb_m_s))
-        wind = np.array([c.wind_m_s[0], c.wind_m_s[1], 0.0]) + self.gust
-        if self.extra_wind_m_s is not None:
-            wind[:2] += self.extra_wind_m_s
+        wind = self.wind_m_s()
         # wind pushes the airframe; the controller sees it as a disturbance on velocity
         self.position_m += (0.5 * (self.velocity_m_s + v) + 0.05 * wind) * dt
         self.velocity_m_s = v
         if self.position_m[2] > 0.0:  # the ground
             self.position_m[2] = 0.0
             self.velocity_m_s[2] = min(self.velocity_m_s[2], 0.0)
+
+    def wind_m_s(self) -> FloatArray:
+        """The wind blowing now (north, east, down; the way it goes): steady, its gusts and
+        a gust fault."""
+        wind = np.array([self.config.wind_m_s[0], self.config.wind_m_s[1], 0.0]) + self.gust
+        if self.extra_wind_m_s is not None:
+            wind[:2] += self.extra_wind_m_s
+        return wind
 
     def estimate(self) -> tuple[FloatArray, FloatArray]:
         """Position and velocity as the autopilot reports them (with estimate noise)."""

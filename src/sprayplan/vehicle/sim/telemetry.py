@@ -155,14 +155,10 @@ TANK_BATTERY_ID = 1
 
 
 def _wind_ne(sim: SimState) -> tuple[float, float]:
-    """The wind blowing now (north, east m/s, the way it goes): steady, gusts, a gust fault;
-    the simulator reports it as its estimate (an autopilot's is noisier)."""
-    body, c = sim.body, sim.body.config
-    north = c.wind_m_s[0] + float(body.gust[0])
-    east = c.wind_m_s[1] + float(body.gust[1])
-    if body.extra_wind_m_s is not None:
-        north, east = north + body.extra_wind_m_s[0], east + body.extra_wind_m_s[1]
-    return north, east
+    """The wind blowing now (north, east m/s), reported as the simulator's estimate (an
+    autopilot's is noisier)."""
+    north, east, _ = sim.body.wind_m_s()
+    return float(north), float(east)
 
 
 def _wind(sim: SimState) -> Any:
