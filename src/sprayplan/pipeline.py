@@ -82,8 +82,7 @@ class Plan:
     #: what the autopilot keeps the vehicle in (None with ``flight.fence_action: off``)
     fence: Geofence | None = None
     #: the flights from the refill point (home) and back a field larger than one tank or
-    #: battery needs
-    #: (:mod:`sprayplan.flight.sorties`); empty: one flight
+    #: battery needs (:mod:`sprayplan.flight.sorties`); empty: one flight
     sorties: tuple[Sortie, ...] = ()
     #: for one sortie's flight (:func:`flights_to_fly`): its number among the plan's sorties
     sortie: int | None = None

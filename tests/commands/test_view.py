@@ -163,6 +163,20 @@ def test_view_of_one_flights_log_and_a_basemap(demo_dryrun: Path, tmp_path: Path
     assert "tiles.example.org" not in (demo_dryrun / "map.html").read_text()
 
 
+def test_view_maps_only_the_flight_logs_sprayplan_names(demo_plan: Path, tmp_path: Path) -> None:
+    """A folder beside the plan called "flight-old" (the operator's own copy) is not one of
+    its flights: the page is the plan's alone."""
+    import shutil
+
+    folder = tmp_path / "plan"
+    shutil.copytree(demo_plan, folder)
+    (folder / "flight-old").mkdir()
+    (folder / "flight-old" / "events.json").write_text("[]")
+    assert main(["view", str(folder)]) == 0
+    names = {layer["name"] for layer in page_data(folder / "map.html")["layers"]}
+    assert "Flown track" not in names and "Trajectory" in names
+
+
 #: What a folder holds that is no plan folder, and what ``view`` says of it.
 NOT_PLANS = {
     "empty-folder": ({}, "no plan.json in"),

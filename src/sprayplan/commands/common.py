@@ -218,7 +218,7 @@ def carried_on(
     progress = progress_of(log.events, log.folder / "events.json")
     try:
         rest = flights_to_fly(prepared.plan, progress, prepared.written.sha256)
-    except MissionError:  # it ran dry after its last leg: nothing is left
+    except MissionError:  # its spray stopped at its last leg's end: nothing is left
         rest = []
     say(
         f"the tank ran dry on spray leg {dry['leg']}: the spray went off there, and the "

@@ -14,7 +14,8 @@ import html
 from typing import Any
 
 from sprayplan.mission.model import MissionSpec
-from sprayplan.output.geojson import feature, polygon_geometry
+from sprayplan.output.geojson import area_features
+from sprayplan.output.map_layers import APPLIED_STYLE, area_layers
 from sprayplan.output.map_page import MapLayer, map_html
 
 #: The per-run columns of the table: (property, heading).
@@ -33,30 +34,13 @@ COLUMNS = (
 
 def applied_html(document: dict[str, Any], spec: MissionSpec, flight: str) -> str:
     """The page of the record ``document`` (applied.geojson's) of ``flight``."""
-    frame = spec.frame
-
-    def polygons(kind: str, shapes: list[tuple[str, Any]]) -> list[dict[str, Any]]:
-        out = [feature(polygon_geometry(frame, g), kind=kind, name=n) for n, g in shapes]
-        return [f for f in out if f is not None]
-
-    zones = [(z.name, z.polygon) for z in spec.no_spray_zones]
-    buffers = [(z.name, z.polygon.buffer(z.buffer_m)) for z in spec.no_spray_zones if z.buffer_m]
-    layers = [
-        MapLayer("Field", polygons("field", [("field", spec.field)]),
-                 {"color": "#2e7d32", "weight": 2.5, "fill": False}, fit=True),
-        MapLayer("Obstacles", polygons("obstacle", [(a.name, a.polygon) for a in spec.obstacles]),
-                 {"color": "#4e342e", "fillColor": "#6d4c41", "weight": 1.5, "fillOpacity": 0.7},
-                 ("name",)),
-        MapLayer("No-spray buffers", polygons("no_spray_buffer", buffers),
-                 {"color": "#1565c0", "weight": 1, "dashArray": "3 3", "fillOpacity": 0.08},
-                 ("name",)),
-        MapLayer("No-spray zones", polygons("no_spray", zones),
-                 {"color": "#0d47a1", "fillColor": "#42a5f5", "weight": 1.5, "fillOpacity": 0.5},
-                 ("name",)),
-        MapLayer("Sprayed", document["features"],
-                 {"color": "#e65100", "weight": 0.5, "fillColor": "#ff9800", "fillOpacity": 0.5},
-                 tuple(k for k, _ in COLUMNS), fit=True),
-    ]  # fmt: skip
+    areas = area_layers(
+        area_features(spec), ("Field", "Obstacles", "No-spray buffers", "No-spray zones")
+    )
+    sprayed = MapLayer(
+        "Sprayed", document["features"], APPLIED_STYLE, tuple(k for k, _ in COLUMNS), fit=True
+    )
+    layers = [*areas, sprayed]
     record = document["record"]
     runs = [f["properties"] for f in document["features"]]
     title = f"Record of application: {record['mission']}"

@@ -26,6 +26,7 @@ from sprayplan.flight.path import FlightPath
 from sprayplan.flight.resume import spray_strips
 from sprayplan.flight.sorties import Sortie
 from sprayplan.geometry.frame import LocalFrame
+from sprayplan.mission.model import MissionSpec
 from sprayplan.planning.coverage import CoveragePlan
 from sprayplan.rounding import DEGREE_DECIMALS, num, xy
 
@@ -100,16 +101,11 @@ def _trajectory_features(
     return out
 
 
-def plan_geojson(
-    plan: CoveragePlan,
-    path: FlightPath | None = None,
-    fence: Geofence | None = None,
-    sorties: tuple[Sortie, ...] = (),
-) -> dict[str, Any]:
-    spec, frame = plan.spec, plan.spec.frame
-    feats: list[dict[str, Any] | None] = [
-        feature(polygon_geometry(frame, spec.field), kind="field")
-    ]
+def area_features(spec: MissionSpec) -> list[dict[str, Any]]:
+    """The mission's own areas: the field, each obstacle and its clearance (grown by
+    ``obstacle_clearance_m``), each no-spray zone and its buffer."""
+    frame = spec.frame
+    feats = [feature(polygon_geometry(frame, spec.field), kind="field")]
     clearance_m = spec.planning.obstacle_clearance_m
     for a in spec.obstacles:
         feats.append(feature(polygon_geometry(frame, a.polygon), kind="obstacle", name=a.name))
@@ -123,6 +119,17 @@ def plan_geojson(
         if z.buffer_m > 0:
             grown = polygon_geometry(frame, z.polygon.buffer(z.buffer_m, quad_segs=4))
             feats.append(feature(grown, kind="no_spray_buffer", name=z.name, m=z.buffer_m))
+    return [f for f in feats if f is not None]
+
+
+def plan_geojson(
+    plan: CoveragePlan,
+    path: FlightPath | None = None,
+    fence: Geofence | None = None,
+    sorties: tuple[Sortie, ...] = (),
+) -> dict[str, Any]:
+    spec, frame = plan.spec, plan.spec.frame
+    feats: list[dict[str, Any] | None] = [*area_features(spec)]
     feats.append(feature(polygon_geometry(frame, plan.targets.target), kind="target"))
     feats += [
         feature(

@@ -11,6 +11,9 @@ these is a one-line error naming it.
 from __future__ import annotations
 
 import json
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +28,11 @@ WHAT_TO_GIVE = "give a folder written by sprayplan plan, dry-run or fly (or one 
 
 def flight_folders(folder: Path) -> list[Path]:
     """The flight log folders in ``folder``, in flying order (flight, flight-2, ...)."""
-    found = [f for f in folder.glob("flight*") if (f / "events.json").is_file()]
+    found = [
+        f
+        for f in folder.glob("flight*")
+        if re.fullmatch(r"flight(-\d+)?", f.name) and (f / "events.json").is_file()
+    ]  # as sprayplan.vehicle.log.log_folder names them (a "flight-old" is someone else's)
     return sorted(found, key=lambda f: int(f.name.partition("-")[2] or 1))
 
 
@@ -37,27 +44,58 @@ def folder_map(folder: Path, tiles_url: str | None = None, attribution: str = ""
         plan_dir, flights = folder.parent, [folder]
     plan = _json(plan_dir / "plan.json", folder)
     geojson = _json(plan_dir / "plan.geojson", folder)
+    truth_file = plan_dir / "asflown.geojson"  # a dry run's (of the flights it flew)
+    with_truth = flights and plan_dir == folder and truth_file.is_file()
+    truth = _json(truth_file, folder) if with_truth else None
     try:
         mission = plan["mission"]
         origin = mission["origin"]
         frame = LocalFrame(origin["lat_deg"], origin["lon_deg"], origin["alt_amsl_m"])
-        radius = float(plan["parameters"]["spray_radius_m"])
-        layers = plan_layers(geojson, frame, radius) + flight_layers(flights, frame)
-        truth = plan_dir / "asflown.geojson"  # a dry run's (of the flights it flew)
-        if flights and truth.is_file() and plan_dir == folder:
-            layers += truth_layers(_json(truth, folder))
-        title = str(mission["name"])
-        sorties = len(plan.get("sorties") or [])
-        subtitle = (
-            f"{len(plan['pieces'])} pieces, planned flight {plan['trajectory']['duration_s']:.0f} s"
-            + (f" in {sorties} sorties" if sorties else "")
-            + (f"; {len(flights)} flight(s) logged" if flights else "; plan")
+        figures = PlanFigures(
+            str(mission["name"]),
+            float(plan["parameters"]["spray_radius_m"]),
+            len(plan["pieces"]),
+            float(plan["trajectory"]["duration_s"]),
+            len(plan.get("sorties") or []),
         )
+        return map_page(geojson, frame, figures, flights, truth, tiles_url, attribution)
     except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise MissionError.one(
             plan_dir / "plan.json", "view", f"not a plan sprayplan can read ({exc}); {WHAT_TO_GIVE}"
         ) from exc
-    return map_html(title, subtitle, layers, tiles_url, attribution)
+
+
+@dataclass(frozen=True, slots=True)
+class PlanFigures:
+    """What the page says of its plan (plan.json's, or the plan's own when just planned)."""
+
+    name: str
+    spray_radius_m: float
+    pieces: int
+    flight_s: float
+    sorties: int
+
+
+def map_page(
+    geojson: dict[str, Any],
+    frame: LocalFrame,
+    figures: PlanFigures,
+    flights: Sequence[Path] = (),
+    truth: dict[str, Any] | None = None,
+    tiles_url: str | None = None,
+    attribution: str = "",
+) -> str:
+    """The page of a plan (its plan.geojson), the flights logged in ``flights`` and a dry
+    run's ``truth`` (its asflown.geojson)."""
+    layers = plan_layers(geojson, frame, figures.spray_radius_m) + flight_layers(flights, frame)
+    if truth is not None:
+        layers += truth_layers(truth)
+    subtitle = (
+        f"{figures.pieces} pieces, planned flight {figures.flight_s:.0f} s"
+        + (f" in {figures.sorties} sorties" if figures.sorties else "")
+        + (f"; {len(flights)} flight(s) logged" if flights else "; plan")
+    )
+    return map_html(figures.name, subtitle, layers, tiles_url, attribution)
 
 
 def _json(path: Path, folder: Path) -> Any:

@@ -3,7 +3,7 @@
 A plan's layers come from its ``plan.geojson`` (every feature has a ``kind``), so the page
 of a plan folder needs no re-planning and shows exactly what was written. A flight's come
 from its log folders (``flight``, ``flight-2``, ...): the track the vehicle reported
-(:func:`sprayplan.output.applied_files.flown_track`) and the as-applied footprint
+(:func:`sprayplan.output.flown_track.flown_track`) and the as-applied footprint
 (``applied.geojson``), drawn over the plan's own footprint (its spraying trajectory swept
 by ``spray_radius_m``, as the as-flown score sweeps it); a dry run's also the simulator's
 truth (``asflown.geojson``: the true track and the ground the spray really reached).
@@ -12,7 +12,7 @@ truth (``asflown.geojson``: the true track and the ground the spray really reach
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +21,7 @@ import shapely
 from shapely.geometry import LineString
 
 from sprayplan.geometry.frame import LocalFrame
-from sprayplan.output.applied_files import flown_track
+from sprayplan.output.flown_track import flown_track
 from sprayplan.output.geojson import feature, polygon_geometry
 from sprayplan.output.map_page import MapLayer
 from sprayplan.rounding import DEGREE_DECIMALS, xy
@@ -76,6 +76,20 @@ _PLAN_LAYERS: tuple[_Spec, ...] = (
 )  # fmt: skip
 
 _TRAJECTORY_TIP = ("sortie", "leg", "piece", "speed_m_s", "spray", "start_s")
+#: The as-applied footprint, on the map page and on the printable record.
+APPLIED_STYLE = {"color": "#e65100", "weight": 0.5, "fillColor": "#ff9800", "fillOpacity": 0.45}
+
+
+def _layer(spec: _Spec, feats: list[Feature]) -> MapLayer:
+    name, chosen, style, tooltip, shown = spec
+    return MapLayer(
+        name, [f for f in feats if chosen(f)], style, tooltip, shown, fit=name == "Field"
+    )
+
+
+def area_layers(feats: list[Feature], names: Sequence[str]) -> list[MapLayer]:
+    """The plan's layers called ``names`` (as :func:`plan_layers` draws them), of ``feats``."""
+    return [_layer(spec, feats) for spec in _PLAN_LAYERS if spec[0] in names]
 
 
 def plan_layers(
@@ -83,10 +97,7 @@ def plan_layers(
 ) -> list[MapLayer]:
     """The plan's layers (see the module docstring) from its plan.geojson."""
     feats: list[Feature] = geojson["features"]
-    layers = [
-        MapLayer(name, [f for f in feats if chosen(f)], style, tooltip, shown, fit=name == "Field")
-        for name, chosen, style, tooltip, shown in _PLAN_LAYERS
-    ]
+    layers = [_layer(spec, feats) for spec in _PLAN_LAYERS]
     trajectory = [f for f in feats if f["properties"].get("kind") == "trajectory"]
     sprayed = planned_footprint(trajectory, frame, spray_radius_m)
     layers.append(
@@ -177,7 +188,7 @@ def truth_layers(asflown: dict[str, Any]) -> list[MapLayer]:
     ]
 
 
-def flight_layers(folders: list[Path], frame: LocalFrame) -> list[MapLayer]:
+def flight_layers(folders: Sequence[Path], frame: LocalFrame) -> list[MapLayer]:
     """The flights logged in ``folders`` (in order): the track each flew and the as-applied
     footprint (none without a flight)."""
     if not folders:
@@ -206,7 +217,7 @@ def flight_layers(folders: list[Path], frame: LocalFrame) -> list[MapLayer]:
         MapLayer(
             "Sprayed (as applied)",
             applied,
-            {"color": "#e65100", "weight": 0.5, "fillColor": "#ff9800", "fillOpacity": 0.45},
+            APPLIED_STYLE,
             ("flight", "sortie", "run", "leg", "dose_l_ha", "liquid_l", "area_m2", "started_local"),
         ),
         MapLayer(

@@ -24,7 +24,7 @@ from sprayplan.files import (
     write_text_atomic,
 )
 from sprayplan.output.geojson import plan_geojson
-from sprayplan.output.map_files import folder_map
+from sprayplan.output.map_files import PlanFigures, map_page
 from sprayplan.output.mission_files import qgc_plan, wpl_text
 from sprayplan.output.plan_json import plan_document
 from sprayplan.output.report import plan_report
@@ -67,7 +67,7 @@ def write_plan(plan: Plan, out_dir: Path, *, plot: bool = True) -> WrittenPlan:
         folders (or the working directory) is written file by file instead.
     plot
         Also draw plan.png and profile.png (matplotlib; the slowest file) and write
-        map.html (:mod:`sprayplan.output.map_files`).
+        map.html (:mod:`sprayplan.output.map_files`, from the plan.geojson written).
 
     Returns
     -------
@@ -125,7 +125,14 @@ def _write_files(plan: Plan, out_dir: Path, plot: bool) -> WrittenPlan:
             plan_figure_png(plan.coverage, plan.path, plan.fence, plan.sorties),
         )
         write_bytes_atomic(out_dir / "profile.png", profile_figure_png(spec, plan.schedule))
-        write_text_atomic(out_dir / "map.html", folder_map(out_dir))  # from the files above
+        figures = PlanFigures(
+            spec.name,
+            spec.vehicle.spray_radius_m,
+            len(plan.coverage.pieces),
+            plan.path.trajectory.duration_s,
+            len(plan.sorties),
+        )
+        write_text_atomic(out_dir / "map.html", map_page(geojson, spec.frame, figures))
     return WrittenPlan(out_dir, sha, report)
 
 
