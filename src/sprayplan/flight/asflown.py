@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import shapely
 from shapely.geometry import LineString, Point
+from shapely.geometry.base import BaseGeometry
 
 from sprayplan.arrays import BoolArray, FloatArray
 from sprayplan.flight.footprint_report import dose_figures, track_footprint
@@ -34,9 +35,18 @@ def truth_in_mission_frame(truth: FloatArray, home_m: tuple[float, float]) -> Fl
     return out
 
 
-def _runs(mask: BoolArray) -> list[tuple[int, int]]:
+def runs(mask: BoolArray) -> list[tuple[int, int]]:
+    """The stretches [a, b) where ``mask`` holds, in order."""
     edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(int), 0]))
     return list(zip(edges[0::2], edges[1::2], strict=True))
+
+
+def true_footprint(truth: FloatArray, spray_radius_m: float) -> BaseGeometry:
+    """Where the spray really reached: the truth's spraying stretches swept by
+    ``spray_radius_m`` (a stretch of one row, a disc; empty if it never sprayed)."""
+    xy = truth[:, [2, 1]]  # east, north = local ENU x, y
+    lines = [xy[a:b] if b - a > 1 else xy[a : a + 1] for a, b in runs(truth[:, 7] > 0)]
+    return track_footprint(lines, spray_radius_m)
 
 
 def spray_leg_lines(plan: CoveragePlan) -> list[LineString | Point]:
@@ -97,13 +107,12 @@ def score(
     v = spec.vehicle
     xy = truth[:, [2, 1]]  # east, north = local ENU x, y
     on = truth[:, 7] > 0
-    lines = [xy[a:b] if b - a > 1 else xy[a : a + 1] for a, b in _runs(on)]
-    footprint = track_footprint(lines, v.spray_radius_m)
+    footprint = true_footprint(truth, v.spray_radius_m)
     target = plan.sprayable
-    missed = target.difference(footprint).area if lines else target.area
+    missed = target.difference(footprint).area if on.any() else target.area
     zones = [z.polygon.buffer(z.buffer_m) for z in spec.no_spray_zones]
     intrusion = (
-        float(footprint.intersection(shapely.union_all(zones)).area) if zones and lines else 0.0
+        float(footprint.intersection(shapely.union_all(zones)).area) if zones and on.any() else 0.0
     )
     paths = [path] if isinstance(path, FlightPath) else list(path)
     planned = np.vstack(

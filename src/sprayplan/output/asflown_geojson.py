@@ -2,9 +2,9 @@
 
 The simulator's truth (``truth.csv``, in the mission frame) as RFC 7946 features: the
 track of each flight (kind ``true_track``, simplified within :data:`TRACK_TOLERANCE_M`)
-and the ground its spray reached (kind ``true_footprint``: the spraying stretches swept
-by ``spray_radius_m``, as the as-flown score sweeps them). The map page draws them over
-the plan (:mod:`sprayplan.output.map_layers`).
+and the ground its spray reached (kind ``true_footprint``:
+:func:`sprayplan.flight.asflown.true_footprint`, the footprint the as-flown score is of).
+The map page draws them over the plan (:mod:`sprayplan.output.map_layers`).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import numpy as np
 from shapely.geometry import LineString
 
 from sprayplan.arrays import FloatArray
-from sprayplan.flight.footprint_report import track_footprint
+from sprayplan.flight.asflown import runs, true_footprint
 from sprayplan.mission.model import MissionSpec
 from sprayplan.output.geojson import feature, polygon_geometry
 from sprayplan.rounding import DEGREE_DECIMALS, xy
@@ -24,24 +24,17 @@ from sprayplan.rounding import DEGREE_DECIMALS, xy
 TRACK_TOLERANCE_M = 0.05
 
 
-def _runs(mask: Any) -> list[tuple[int, int]]:
-    edges = np.flatnonzero(np.diff(np.r_[0, np.asarray(mask).astype(int), 0]))
-    return list(zip(edges[0::2], edges[1::2], strict=True))
-
-
 def asflown_geojson(spec: MissionSpec, truth: FloatArray) -> dict[str, Any]:
     """The features of ``truth`` (t, north, east, down, ..., spray; the mission frame)."""
     frame = spec.frame
     feats: list[dict[str, Any] | None] = []
-    for k, (a, b) in enumerate(_runs(truth[:, 3] < -0.5), start=1):  # airborne stretches
+    for k, (a, b) in enumerate(runs(truth[:, 3] < -0.5), start=1):  # airborne stretches
         if b - a < 2:
             continue
         line = LineString(truth[a:b][:, [2, 1]]).simplify(TRACK_TOLERANCE_M)
         coords = xy(frame.to_geodetic(np.asarray(line.coords)), DEGREE_DECIMALS)
         feats.append(feature({"type": "LineString", "coordinates": coords}, kind="true_track",
                              flight=k))  # fmt: skip
-    sprayed = [truth[a:b][:, [2, 1]] for a, b in _runs(truth[:, 7] > 0) if b - a > 1]
-    if sprayed:
-        footprint = track_footprint(sprayed, spec.vehicle.spray_radius_m)
-        feats.append(feature(polygon_geometry(frame, footprint), kind="true_footprint"))
+    footprint = true_footprint(truth, spec.vehicle.spray_radius_m)  # as the score sweeps it
+    feats.append(feature(polygon_geometry(frame, footprint), kind="true_footprint"))
     return {"type": "FeatureCollection", "features": [f for f in feats if f is not None]}

@@ -20,6 +20,7 @@ from matplotlib.path import Path as MplPath
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
+from sprayplan.flight.asflown import true_footprint
 from sprayplan.flight.footprint_report import track_footprint, track_pieces
 from sprayplan.flight.geofence import Geofence
 from sprayplan.flight.path import FlightPath
@@ -184,12 +185,9 @@ def asflown_figure_png(plan: CoveragePlan, path: FlightPath, truth_mission: np.n
         _patch(ax, a.polygon, facecolor="#555555", edgecolor="#222222", lw=0.8)
     _patch(ax, plan.sprayable, facecolor="#cde8c4", edgecolor="#4c8a3f", lw=0.5)
     xy = truth_mission[:, [2, 1]]
-    on = truth_mission[:, 7] > 0
-    edges = np.flatnonzero(np.diff(np.r_[0, on.astype(int), 0]))
-    lines = [xy[a:b] for a, b in zip(edges[0::2], edges[1::2], strict=True) if b > a]
     _patch(
         ax,
-        track_footprint(lines, spec.vehicle.spray_radius_m),
+        true_footprint(truth_mission, spec.vehicle.spray_radius_m),
         facecolor="#8fd3c8",
         edgecolor="none",
         alpha=0.45,
