@@ -33,7 +33,7 @@ from sprayplan.flight.footprint_report import (
     footprint_figures,
 )
 from sprayplan.flight.geofence import Geofence, plan_fence
-from sprayplan.flight.mavlink_items import MissionPlan, mission_items
+from sprayplan.flight.mavlink_items import MissionPlan, check_item_limit, mission_items
 from sprayplan.flight.mission_flight import MissionPrediction, predict_mission
 from sprayplan.flight.path import FlightPath, check_flight_path
 from sprayplan.flight.resume import (
@@ -45,7 +45,13 @@ from sprayplan.flight.resume import (
     unfinished,
 )
 from sprayplan.flight.schedule import FlightSchedule, spray_intervals
-from sprayplan.flight.sorties import Sortie, carried_sorties, needs_sorties, plan_sorties
+from sprayplan.flight.sorties import (
+    Sortie,
+    SortieReason,
+    carried_sorties,
+    plan_sorties,
+    sortie_reasons,
+)
 from sprayplan.mission.model import MissionSpec
 from sprayplan.planning.coverage import CoveragePlan, PlanChecks, check_plan, plan_coverage
 
@@ -88,6 +94,8 @@ class Plan:
     sortie: int | None = None
     #: for a sortie carried on after a tank ran dry: where from (logged, for ``--resume``)
     carried: CarriedFrom | None = None
+    #: why the field is flown as sorties (the tank, the battery, the mission's items)
+    sortie_reasons: tuple[SortieReason, ...] = ()
 
     @property
     def planned_flight_time_s(self) -> float:
@@ -167,8 +175,10 @@ def plan_mission(
         away_from_home_s(path.trajectory, coverage.route),
     )
     check_footprint(figures)
-    sorties = plan_sorties(coverage, path, schedule) if needs_sorties(spec, schedule) else ()
-    mission, problem = _mission_items(coverage)
+    reasons = sortie_reasons(coverage, schedule)
+    sorties = plan_sorties(coverage, path, schedule) if reasons else ()
+    # a field of sorties flies their missions, never its whole one
+    mission, problem = _mission_items(coverage, flown=not sorties)
     return Plan(
         spec,
         coverage,
@@ -182,6 +192,7 @@ def plan_mission(
         mission_flight=_mission_flight(spec, mission),
         fence=_fence_over(spec, coverage, *(s.coverage for s in sorties)),
         sorties=sorties,
+        sortie_reasons=reasons,
     )
 
 
@@ -217,7 +228,8 @@ def _flown_as(
 ) -> Plan:
     """``plan`` flying another route of its own (a sortie, a resumed flight): that route's
     trajectory, schedule and mission items."""
-    mission, problem = _mission_items(coverage)
+    sortie = more.get("sortie")
+    mission, problem = _mission_items(coverage, f"sortie {sortie}'s mission" if sortie else None)
     return dataclasses.replace(
         plan,
         spec=coverage.spec,  # a sortie's: taking off at the refill point
@@ -241,15 +253,21 @@ def _mission_flight(spec: MissionSpec, mission: MissionPlan | None) -> MissionPr
 
 def sortie_missions(plan: Plan) -> list[MissionPlan | None]:
     """Each sortie's own mission items (None where they cannot be built, as for the plan)."""
-    return [_mission_items(s.coverage)[0] for s in plan.sorties]
+    return [_mission_items(s.coverage, f"sortie {s.index}'s mission")[0] for s in plan.sorties]
 
 
-def _mission_items(coverage: CoveragePlan) -> tuple[MissionPlan | None, str | None]:
-    """The mission items, or why there are none; fatal only when the mission is what flies."""
+def _mission_items(
+    coverage: CoveragePlan, what: str | None = "the mission", *, flown: bool = True
+) -> tuple[MissionPlan | None, str | None]:
+    """The mission items that fit one upload, or why there are none; fatal only when the
+    mission is what flies (mission mode, and ``flown``: not the whole of a field of
+    sorties). ``what`` names the mission in the item limit's message."""
     try:
-        return mission_items(coverage), None
+        mission = mission_items(coverage)
+        check_item_limit(mission, coverage.spec.flight.mission_item_limit, what or "the mission")
+        return mission, None
     except PlanningError as exc:
-        if coverage.spec.flight.mode == "mission":
+        if coverage.spec.flight.mode == "mission" and flown:
             raise
         return None, str(exc)
 

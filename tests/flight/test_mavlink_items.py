@@ -28,7 +28,13 @@ from sprayplan.flight.mavlink_ids import (
     NAV_RETURN_TO_LAUNCH,
     NAV_TAKEOFF,
 )
-from sprayplan.flight.mavlink_items import Item, MissionPlan, mission_items
+from sprayplan.flight.mavlink_items import (
+    Item,
+    MissionPlan,
+    check_item_limit,
+    fits_vehicle,
+    mission_items,
+)
 from sprayplan.mission import MissionSpec, load_mission
 from sprayplan.output.mission_files import qgc_plan, wpl_text
 from sprayplan.planning.coverage import plan_coverage
@@ -156,15 +162,14 @@ def test_items_per_autopilot() -> None:
     assert state == [k % 2 == 0 for k in range(len(state))]
 
 
-def test_item_limit_is_enforced_with_a_clear_error() -> None:
-    spec = load_mission(MISSIONS / "demo.yaml")
-    small = dataclasses.replace(
-        spec, flight=dataclasses.replace(spec.flight, mission_item_limit=50)
-    )
+def test_item_limit_is_checked_per_upload_with_a_clear_error() -> None:
+    mission = mission_items(plan_coverage(load_mission(MISSIONS / "demo.yaml")))
+    assert fits_vehicle(mission, mission.stored_items)
+    assert not fits_vehicle(mission, mission.stored_items - 1)
     with pytest.raises(
-        PlanningError, match=r"flight.mission_item_limit: the mission needs \d+ items"
+        PlanningError, match=r"flight.mission_item_limit: sortie 2's mission needs \d+ items"
     ):
-        mission_items(plan_coverage(small))
+        check_item_limit(mission, 50, "sortie 2's mission")
 
 
 def test_px4_spray_actuator_beyond_slot_4_is_refused() -> None:

@@ -5,6 +5,7 @@ flight would."""
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -212,3 +213,58 @@ def test_a_restart_continues_at_the_logged_sorties_first_unfinished_leg_then_the
     ]:
         with pytest.raises(MissionError, match=why):
             flights_to_fly(plan, bad, "sha")
+
+
+def in_mission_mode(spec: MissionSpec, **flight: Any) -> MissionSpec:
+    return dataclasses.replace(
+        spec, flight=dataclasses.replace(spec.flight, mode="mission", **flight)
+    )
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_a_mission_too_long_for_one_upload_is_flown_as_sorties_that_each_fit(
+    autopilot: str,
+) -> None:
+    """The demo's single mission holds about 190 items: with 80 an upload, mission mode
+    splits it into sorties whose missions each fit, spraying every strip once, and says
+    why; the whole mission is never uploaded (so it is not refused for its size)."""
+    whole = plan_mission(in_mission_mode(DEMO, autopilot=autopilot))
+    assert whole.mission is not None and whole.mission.stored_items > 80
+    plan = plan_mission(in_mission_mode(DEMO, autopilot=autopilot, mission_item_limit=80))
+    assert plan.sortie_reasons == ("mission items",)
+    from sprayplan.pipeline import sortie_missions
+
+    missions = sortie_missions(plan)
+    assert len(missions) >= 3 and all(m is not None for m in missions)
+    assert all(m.stored_items <= 80 for m in missions if m is not None)
+    legs = [(s.first_leg, s.last_leg) for s in plan.sorties]
+    assert legs[0][0] == 1 and legs[-1][1] == len(whole.schedule.spray_intervals_s)
+    assert all(b[0] == a[1] + 1 for a, b in itertools.pairwise(legs))  # no strip cut
+    # each sortie but the last is full: another strip's items (6 or more) would not fit
+    assert all(m is not None and m.stored_items > 80 - 6 for m in missions[:-1])
+
+
+def test_three_sorties_of_a_tank_are_checked_each_against_the_item_limit() -> None:
+    """The tank makes three sorties; the whole field's mission needs more items than an
+    upload holds, each sortie's fewer: planned (the limit is per upload)."""
+    tank = by_tank().spec.vehicle.tank_l
+    whole = plan_mission(in_mission_mode(with_vehicle(tank_l=tank), autopilot="ardupilot"))
+    from sprayplan.pipeline import sortie_missions
+
+    biggest = max(m.stored_items for m in sortie_missions(whole) if m is not None)
+    assert whole.mission is not None
+    limit = (biggest + whole.mission.stored_items) // 2  # between a sortie's and the whole
+    plan = plan_mission(
+        in_mission_mode(with_vehicle(tank_l=tank), autopilot="ardupilot", mission_item_limit=limit)
+    )
+    # the whole is over the limit too, but its three sorties of a tank each fit
+    assert len(plan.sorties) == 3 and plan.sortie_reasons == ("tank", "mission items")
+    assert plan.mission is None and "items" in (plan.mission_problem or "")
+
+
+def test_a_strip_whose_mission_alone_is_over_the_limit_is_refused_in_one_line() -> None:
+    with pytest.raises(PlanningError) as caught:
+        plan_mission(in_mission_mode(DEMO, mission_item_limit=10))
+    assert caught.value.stage == "sorties"
+    assert "spray leg 1 alone needs a mission of" in str(caught.value)
+    assert "the vehicle holds 10" in str(caught.value)

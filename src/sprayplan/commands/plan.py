@@ -107,7 +107,8 @@ def summary_table(report: dict[str, Any], out: Path) -> Table:
     at = len(rows) - 2
     if sorties:
         where = "home" if refill is None else "the refill point"
-        rows.insert(at, ("sorties", f"{len(sorties)}, from {where} and back (refill between)"))
+        why = _sortie_why(report)
+        rows.insert(at, ("sorties", f"{len(sorties)}, from {where} and back (refill between){why}"))
     for k, s in enumerate(sorties):
         battery = (
             f", lands with {s['battery_left_percent']:.0f} %"
@@ -115,13 +116,14 @@ def summary_table(report: dict[str, Any], out: Path) -> Table:
             else ""
         )
         liquid = f"{s['liquid_l']:.1f} L, " if s["liquid_l"] is not None else ""
+        items = f", {s['mission_items']} items" if s.get("mission_items") is not None else ""
         first, last = s["spray_legs"]
         rows.insert(
             at + 1 + k,
             (
                 f"  sortie {s['sortie']}",
                 f"legs {first}-{last}: {s['area_m2']:.0f} m², {liquid}"
-                f"{s['flight_time_s']:.0f} s{battery}",
+                f"{s['flight_time_s']:.0f} s{battery}{items}",
             ),
         )
     energy = report.get("energy")
@@ -158,3 +160,15 @@ def run(args: argparse.Namespace) -> int:
         for note in report["decomposition_notes"]:
             print(f"note: {note}", file=sys.stderr)
     return 0
+
+
+def _sortie_why(report: dict[str, Any]) -> str:
+    """What made the field sorties, for the summary: ``: the tank, 250 mission items``."""
+    limit = report.get("mission_item_limit")
+    said = {
+        "tank": "the tank",
+        "battery": "the battery",
+        "mission items": f"{limit} mission items an upload" if limit else "the mission items",
+    }
+    reasons = [said[r] for r in report.get("sortie_reasons") or [] if r in said]
+    return f"; by {' and '.join(reasons)}" if reasons else ""

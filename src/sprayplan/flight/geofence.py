@@ -46,6 +46,7 @@ from shapely.geometry.base import BaseGeometry
 from shapely.geometry.polygon import orient
 
 from sprayplan.arrays import FloatArray
+from sprayplan.geometry.offset import grown_at_least
 from sprayplan.mission.model import MissionSpec
 from sprayplan.planning.route import Leg
 
@@ -138,7 +139,7 @@ def plan_fence(
         return None
     e = spec.vehicle.tracking_tolerance_m
     flown = flown_set(spec, legs, homes_m)
-    vehicle = flown.buffer(e + FENCE_GAP_M, join_style="mitre")
+    vehicle = grown_at_least(flown, e + FENCE_GAP_M)
     inclusion = _one_polygon(shapely.union_all([spec.field, vehicle]))
     zones = [FenceZone("inclusion", "field", _ring(inclusion), 0.0)]
     budget = MAX_VERTICES - len(zones[0].polygon_m)

@@ -14,8 +14,11 @@ corners within their acceptance radius). Around each spray stretch:
 Spray commands per autopilot (vehicle-facts): PX4 MAV_CMD_DO_SET_ACTUATOR (187) with the
 spray on actuator slots 1-4 and NaN in the unused ones (slots 5 and 6 travel in integer
 fields and cannot be NaN); ArduPilot MAV_CMD_DO_SPRAYER (216), its sprayer driving the pump
-with ground speed. Take-off first; land, return or hold last (``flight.end``). The count is
-checked against ``flight.mission_item_limit`` (ArduPilot's home takes item 0).
+with ground speed. Take-off first; land, return or hold last (``flight.end``). What one
+upload may hold is ``flight.mission_item_limit`` (ArduPilot's home takes item 0): each
+flight's own mission is checked against it (:func:`check_item_limit`), and a field whose
+single mission would not fit is flown as sorties that each do
+(:mod:`sprayplan.flight.sorties`).
 """
 
 from __future__ import annotations
@@ -163,12 +166,21 @@ def mission_items(plan: CoveragePlan) -> MissionPlan:
         ),
     }[flight.end]
     items.append(end)
-    mission = MissionPlan(flight.autopilot, hlat, hlon, frame.alt_amsl_m, tuple(items))
-    if mission.stored_items > flight.mission_item_limit:
+    return MissionPlan(flight.autopilot, hlat, hlon, frame.alt_amsl_m, tuple(items))
+
+
+def fits_vehicle(mission: MissionPlan, limit: int) -> bool:
+    """Whether the vehicle stores ``mission`` (``flight.mission_item_limit``)."""
+    return mission.stored_items <= limit
+
+
+def check_item_limit(mission: MissionPlan, limit: int, what: str = "the mission") -> None:
+    """A PlanningError when the vehicle cannot store ``mission`` (one upload): ``what``
+    names it (a sortie's mission, say)."""
+    if not fits_vehicle(mission, limit):
         raise PlanningError(
-            f"flight.mission_item_limit: the mission needs {mission.stored_items} items and the "
-            f"vehicle holds {flight.mission_item_limit}; fly in offboard mode, raise the limit "
-            "if the vehicle stores more, or split the field into smaller missions",
+            f"flight.mission_item_limit: {what} needs {mission.stored_items} items and the "
+            f"vehicle holds {limit}; fly in offboard mode, or raise the limit if the vehicle "
+            "stores more",
             stage="mission items",
         )
-    return mission

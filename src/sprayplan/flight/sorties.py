@@ -1,9 +1,11 @@
 """A field larger than one tank or one battery, flown as sorties from the refill point
 and back.
 
-When the single flight would spray more than ``vehicle.tank_l`` or take more than the
-battery gives above ``vehicle.reserve_percent`` (:mod:`sprayplan.flight.energy`), the
-route is split into sorties, in flying order: each leaves the refill point
+When the single flight would spray more than ``vehicle.tank_l``, take more than the
+battery gives above ``vehicle.reserve_percent`` (:mod:`sprayplan.flight.energy`), or, in
+mission mode, need more mission items than the vehicle stores in one upload
+(``flight.mission_item_limit``: each sortie's mission is uploaded alone), the route is
+split into sorties, in flying order: each leaves the refill point
 (``vehicle.refill_point``, default home; the route's own join legs from home, or the
 refill point's own into open ground, :mod:`sprayplan.planning.home_join`), takes
 the obstacle-free transit (the plan's own visibility graph of the transit space) to its
@@ -21,7 +23,9 @@ of the estimate, moved back by what the sortie's own schedule says it overran, a
 over the part already sprayed, spray off) and sprays from the cut on. Both parts end at
 the cut point, so the dose a strip gets is the same as uncut: a disc swept to the cut and
 one swept from it add up to the one swept through. A sortie that does not fit the battery
-above its reserve gives back strips from its end. Each sortie is loaded with what it
+above its reserve gives back strips from its end; in mission mode a sortie takes no more
+strips than its mission's items allow (counted on its route, before its trajectory is
+planned: the items follow the route alone). Each sortie is loaded with what it
 sprays. A part is never shorter than :data:`MIN_CUT_M`: a tank that cannot spray that much
 is refused, naming the strip.
 """
@@ -29,6 +33,7 @@ is refused, naming the strip.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Literal
 
 import numpy as np
 from shapely import LineString, Point
@@ -37,6 +42,7 @@ from sprayplan.errors import PlanningError
 from sprayplan.flight.energy import EnergyUse, energy_use
 from sprayplan.flight.followable import followable_path
 from sprayplan.flight.footprint_report import liquid_l
+from sprayplan.flight.mavlink_items import fits_vehicle, mission_items
 from sprayplan.flight.path import FlightPath, check_flight_path
 from sprayplan.flight.resume import spray_strips, strip_end, transit_legs
 from sprayplan.flight.schedule import FlightSchedule
@@ -63,13 +69,32 @@ class Sortie:
     energy: EnergyUse | None
 
 
-def needs_sorties(spec: MissionSpec, schedule: FlightSchedule) -> bool:
-    """Whether the single flight needs more than one tank or one battery."""
+#: Why a field is flown as sorties (:func:`sortie_reasons`).
+SortieReason = Literal["tank", "battery", "mission items"]
+
+
+def sortie_reasons(plan: CoveragePlan, schedule: FlightSchedule) -> tuple[SortieReason, ...]:
+    """Why the single flight of ``plan`` (flying ``schedule``) cannot be flown in one:
+    more than one tank, more than one battery, or (mission mode) more mission items than
+    one upload holds; empty when it can."""
+    spec = plan.spec
     liquid, tank = liquid_l(spec, schedule), spec.vehicle.tank_l
     use = energy_use(spec, schedule)
-    return (liquid is not None and tank is not None and liquid > tank) or (
-        use is not None and not use.fits
-    )
+    reasons: list[SortieReason] = []
+    if liquid is not None and tank is not None and liquid > tank:
+        reasons.append("tank")
+    if use is not None and not use.fits:
+        reasons.append("battery")
+    if not _items_fit(plan):
+        reasons.append("mission items")
+    return tuple(reasons)
+
+
+def _items_fit(flown: CoveragePlan) -> bool:
+    """Whether the mission of ``flown`` fits one upload (always, outside mission mode:
+    no mission is uploaded)."""
+    flight = flown.spec.flight
+    return flight.mode != "mission" or fits_vehicle(mission_items(flown), flight.mission_item_limit)
 
 
 #: A strip is cut between sorties only where both parts are at least this long (m).
@@ -159,19 +184,22 @@ def _greedy(
     sorties: list[Sortie] = []
     overhead_l = 0.0  # what the last sortie sprayed over its runs' estimate
     while k < len(parts):
-        last = k
+        most = _most_runs(plan, graph, k, parts)  # the mission items' bound
+        last = k if tank is not None else most
         if tank is not None:
-            while last + 1 < len(parts) and sum(q for _, q in parts[k : last + 2]) <= tank:
+            while last + 1 <= most and sum(q for _, q in parts[k : last + 2]) <= tank:
                 last += 1
         sortie = None
         if tank is not None:  # where the tank runs out in a strip, the strip is cut there
             alone = parts[k][1] > tank
             run = k if alone else last + 1
             left = tank - (0.0 if alone else sum(q for _, q in parts[k : last + 1])) - overhead_l
-            for _ in range(CUT_TRIES if run < len(parts) else 0):
+            for _ in range(CUT_TRIES if run <= most and run < len(parts) else 0):
                 cut = _cut(plan, run, parts, left)
                 if cut is None:
                     break
+                if not _items_fit(_sortie_route(cut[0], graph, k, run, cut[1])):
+                    break  # the cut's own items do not fit: the strip waits for the next
                 trial = _sortie(cut[0], graph, k, run, first_index + len(sorties), cut[1], like)
                 if trial.liquid_l is not None:
                     estimate = sum(q for _, q in cut[1][k : run + 1])
@@ -183,21 +211,59 @@ def _greedy(
                     break  # the battery, not the tank: fewer strips instead
                 # the estimate was short: cut sooner by what it overran
                 left -= (trial.liquid_l - tank) / CUT_MARGIN
+        # the most runs from k that fit the battery too: from what the tank takes, one
+        # fewer at a time (a strip or two at most); without a tank, halving the runs tried
+        index = first_index + len(sorties)
+        fitting: Sortie | None = None
+        lo, hi = k - 1, last + 1  # runs k..lo fit (none known: k - 1), k..hi do not
+        tried = last
         while sortie is None:
-            trial = _sortie(plan, graph, k, last, first_index + len(sorties), parts, like)
+            trial = _sortie(plan, graph, k, tried, index, parts, like)
             if _fits(trial, tank):
-                sortie = trial
-            elif last == k:
+                lo, fitting = tried, trial
+            else:
+                hi = tried
+            if hi - lo > 1:
+                tried = hi - 1 if tank is not None else (lo + hi) // 2
+            elif fitting is None:
                 raise PlanningError(
                     f"spray leg {parts[k][0]} alone needs more than a sortie can give "
                     f"({_shortfall(trial, tank)}); use a larger tank or battery",
                     stage="sorties",
                 )
             else:
-                last -= 1
+                sortie, last = fitting, lo
         sorties.append(sortie)
         k = last + 1
     return tuple(sorties)
+
+
+def _most_runs(
+    plan: CoveragePlan, graph: TransitGraph, k: int, parts: list[tuple[int, float]]
+) -> int:
+    """The last run (0-based) a sortie starting at run ``k`` may fly for its mission to
+    fit one upload (the last run of all outside mission mode); a PlanningError when not
+    even run ``k`` alone fits."""
+    last = len(parts) - 1
+    if _items_fit(_sortie_route(plan, graph, k, last, parts)):
+        return last
+    lo, hi = k - 1, last  # runs k..lo fit (lo = k - 1: none tried yet), k..hi do not
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if _items_fit(_sortie_route(plan, graph, k, mid, parts)):
+            lo = mid
+        else:
+            hi = mid
+    if lo < k:
+        mission = mission_items(_sortie_route(plan, graph, k, k, parts))
+        limit = plan.spec.flight.mission_item_limit
+        raise PlanningError(
+            f"flight.mission_item_limit: spray leg {parts[k][0]} alone needs a mission of "
+            f"{mission.stored_items} items and the vehicle holds {limit}; raise the limit "
+            "if the vehicle stores more, or fly in offboard mode",
+            stage="sorties",
+        )
+    return lo
 
 
 def _fits(sortie: Sortie, tank: float | None) -> bool:
@@ -269,7 +335,7 @@ def _split(strip: list[Leg], at_m: float, c: float, part: int) -> tuple[list[Leg
 
 def _shortfall(sortie: Sortie, tank: float | None) -> str:
     if tank is not None and sortie.liquid_l is not None and sortie.liquid_l > tank:
-        return f"{sortie.liquid_l:.1f} L, the tank holds {tank:g} L"
+        return f"{sortie.liquid_l:.3g} L, the tank holds {tank:g} L"
     use = sortie.energy
     assert use is not None
     reserve = 100.0 * (1.0 - use.usable_wh / use.battery_wh)
@@ -304,6 +370,32 @@ def _sortie(
 ) -> Sortie:
     """Runs ``k`` to ``last`` (0-based) as one flight from the mission's take-off point
     (its home, or refill point: see :func:`_from_refill`) and back."""
+    flown = _sortie_route(plan, graph, k, last, parts)
+    path, schedule, _ = followable_path(flown, like)
+    check_flight_path(flown, path)
+    if len(schedule.spray_intervals_s) != last - k + 1:
+        raise PlanningError(
+            f"sortie {index} has {len(schedule.spray_intervals_s)} spray legs where it should "
+            f"fly {last - k + 1}; please report this mission",
+            stage="sorties",
+        )
+    spec = plan.spec
+    return Sortie(
+        index, parts[k][0], parts[last][0], flown, path, schedule, liquid_l(spec, schedule),
+        energy_use(spec, schedule),
+    )  # fmt: skip
+
+
+def _sortie_route(
+    plan: CoveragePlan,
+    graph: TransitGraph,
+    k: int,
+    last: int,
+    parts: list[tuple[int, float]],
+) -> CoveragePlan:
+    """``plan`` with the route of a sortie flying runs ``k`` to ``last`` (0-based): from
+    the take-off point by the transit space to the first, the plan's legs to the end of
+    the last, and back."""
     legs = plan.route.legs
     join = plan.home_join.path_m
     own = np.array_equal(join[0], plan.route.home_m)  # the route's own ways in and out
@@ -334,17 +426,4 @@ def _sortie(
         body += transit_legs(graph, legs[end - 1].end_m, join[-1], c, parts[last][0], "sorties")
         body += join_legs(join[::-1], c)
     route = Route(join[0], tuple(body), plan.route.pieces)
-    flown = replace(plan, route=route)
-    path, schedule, _ = followable_path(flown, like)
-    check_flight_path(flown, path)
-    if len(schedule.spray_intervals_s) != last - k + 1:
-        raise PlanningError(
-            f"sortie {index} has {len(schedule.spray_intervals_s)} spray legs where it should "
-            f"fly {last - k + 1}; please report this mission",
-            stage="sorties",
-        )
-    spec = plan.spec
-    return Sortie(
-        index, parts[k][0], parts[last][0], flown, path, schedule, liquid_l(spec, schedule),
-        energy_use(spec, schedule),
-    )  # fmt: skip
+    return replace(plan, route=route)

@@ -12,7 +12,7 @@ from sprayplan.flight.footprint_report import flight_summary
 from sprayplan.flight.path import FlightPath
 from sprayplan.geometry.corridor import corridor_reach_m
 from sprayplan.output.plan_json import polygons
-from sprayplan.pipeline import Plan
+from sprayplan.pipeline import Plan, sortie_missions
 from sprayplan.planning.coverage import CoveragePlan, PlanChecks
 from sprayplan.rounding import clean
 
@@ -161,9 +161,13 @@ def plan_report(plan: Plan) -> dict[str, Any]:
     flight["mission_flight"] = mission_flight(plan)
     flight["geofence"] = geofence_summary(plan)
     flight["energy"] = energy_summary(plan)
+    missions = sortie_missions(plan)
+    flight["sortie_reasons"] = list(plan.sortie_reasons)
+    flight["mission_item_limit"] = plan.spec.flight.mission_item_limit
     flight["sorties"] = [
         {
             "sortie": s.index,
+            "mission_items": None if mission is None else mission.stored_items,
             "spray_legs": [s.first_leg, s.last_leg],
             "liquid_l": s.liquid_l,
             "flight_time_s": s.schedule.duration_s,
@@ -173,7 +177,7 @@ def plan_report(plan: Plan) -> dict[str, Any]:
             # its strips' swath: their length by the strip width 2R
             "area_m2": s.coverage.route.length_m("SPRAY") * 2.0 * plan.spec.sweep_half_width_m,
         }
-        for s in plan.sorties
+        for s, mission in zip(plan.sorties, missions, strict=True)
     ]
     flight["refill_point"] = refill_summary(plan)
     return report_document(plan.coverage, plan.checks, plan.path, flight)

@@ -53,6 +53,7 @@ from shapely.geometry.base import BaseGeometry
 
 from sprayplan.arrays import FloatArray, IntArray
 from sprayplan.geometry.corridor import corridor_reach_m
+from sprayplan.geometry.offset import grown_at_least
 from sprayplan.mission.model import MissionSpec
 
 #: Radius of the disc (or capsule) around a cluster of 1-2 (or collinear) points when
@@ -253,7 +254,7 @@ def grow_keepout(poly: BaseGeometry, distance_m: float) -> BaseGeometry:
     """A keep-out: ``poly`` grown by at least ``distance_m`` everywhere (mitred corners)."""
     if distance_m <= 0:
         return poly
-    return poly.buffer(distance_m, join_style="mitre", mitre_limit=MITRE_LIMIT)
+    return grown_at_least(poly, distance_m, MITRE_LIMIT)
 
 
 def _shrink(area: BaseGeometry, distance_m: float) -> BaseGeometry:
