@@ -150,8 +150,8 @@ def bench_cluster_100k(runs: int) -> Record:
 def bench_decompose_150(runs: int) -> Record:
     poly = star(5, 150)
     base = statistics.median(timed(lambda: hertel_mehlhorn(poly), runs))
-    result = convex_partition(poly, time_limit_s=1.0)
-    t = timed(lambda: convex_partition(poly, time_limit_s=1.0), runs)
+    result = convex_partition(poly)
+    t = timed(lambda: convex_partition(poly), runs)
     med = statistics.median(t)
     return measured(
         "exact_decomposition_150_vertices",

@@ -34,7 +34,8 @@ from sprayplan.flight.footprint_report import (
 )
 from sprayplan.flight.geofence import Geofence, plan_fence
 from sprayplan.flight.mavlink_items import MissionPlan, check_item_limit, mission_items
-from sprayplan.flight.mission_flight import MissionPrediction, predict_mission
+from sprayplan.flight.mission_check import CheckedMission, checked_mission
+from sprayplan.flight.mission_flight import MissionPrediction, prediction_of
 from sprayplan.flight.path import FlightPath, check_flight_path
 from sprayplan.flight.resume import (
     CarriedFrom,
@@ -96,6 +97,9 @@ class Plan:
     carried: CarriedFrom | None = None
     #: why the field is flown as sorties (the tank, the battery, the mission's items)
     sortie_reasons: tuple[SortieReason, ...] = ()
+    #: a mission flight's items with the autopilot's predicted path through them, held
+    #: to the trajectory's promises (:mod:`sprayplan.flight.mission_check`)
+    mission_check: CheckedMission | None = None
 
     @property
     def planned_flight_time_s(self) -> float:
@@ -178,7 +182,8 @@ def plan_mission(
     reasons = sortie_reasons(coverage, schedule)
     sorties = plan_sorties(coverage, path, schedule) if reasons else ()
     # a field of sorties flies their missions, never its whole one
-    mission, problem = _mission_items(coverage, flown=not sorties)
+    whole = _mission_of(coverage, flown=not sorties)
+    flown = [(s.coverage, s.mission) for s in sorties] or [(coverage, whole.checked)]
     return Plan(
         spec,
         coverage,
@@ -186,13 +191,14 @@ def plan_mission(
         path,
         schedule,
         figures,
-        mission,
-        problem,
+        whole.mission,
+        whole.problem,
         prediction,
-        mission_flight=_mission_flight(spec, mission),
-        fence=_fence_over(spec, coverage, *(s.coverage for s in sorties)),
+        mission_flight=whole.prediction,
+        fence=_fence_over(spec, *flown),
         sorties=sorties,
         sortie_reasons=reasons,
+        mission_check=whole.checked,
     )
 
 
@@ -205,12 +211,14 @@ def sortie_plan(
     """One sortie of ``plan`` as a plan to fly (its own route, trajectory, schedule and
     mission items), in ``fence`` (None: the plan's, which covers every planned sortie);
     ``carried``: where the sorties it is one of were carried on from."""
+    flown = _mission_of(sortie.coverage, f"sortie {sortie.index}'s mission", sortie.mission)
     return _flown_as(
         plan,
         sortie.coverage,
         sortie.path,
         sortie.schedule,
         sortie.first_leg,
+        flown,
         sorties=(),
         sortie=sortie.index,
         carried=carried,
@@ -224,52 +232,71 @@ def _flown_as(
     path: FlightPath,
     schedule: FlightSchedule,
     first_leg: int,
+    mission: _Mission,
     **more: Any,
 ) -> Plan:
     """``plan`` flying another route of its own (a sortie, a resumed flight): that route's
     trajectory, schedule and mission items."""
-    sortie = more.get("sortie")
-    mission, problem = _mission_items(coverage, f"sortie {sortie}'s mission" if sortie else None)
     return dataclasses.replace(
         plan,
         spec=coverage.spec,  # a sortie's: taking off at the refill point
         coverage=coverage,
         path=path,
         schedule=schedule,
-        mission=mission,
-        mission_problem=problem,
+        mission=mission.mission,
+        mission_problem=mission.problem,
         first_leg=first_leg,
-        mission_flight=_mission_flight(coverage.spec, mission),
+        mission_flight=mission.prediction,
+        mission_check=mission.checked,
         **more,
     )
 
 
-def _mission_flight(spec: MissionSpec, mission: MissionPlan | None) -> MissionPrediction | None:
-    """The autopilot's navigation through the items, for a mission flight."""
-    if mission is None or spec.flight.mode != "mission":
-        return None
-    return predict_mission(mission, spec.frame, spec.vehicle.spray_altitude_m, spec.home_m)
-
-
 def sortie_missions(plan: Plan) -> list[MissionPlan | None]:
     """Each sortie's own mission items (None where they cannot be built, as for the plan)."""
-    return [_mission_items(s.coverage, f"sortie {s.index}'s mission")[0] for s in plan.sorties]
+    return [
+        _mission_of(s.coverage, f"sortie {s.index}'s mission", s.mission).mission
+        for s in plan.sorties
+    ]
 
 
-def _mission_items(
-    coverage: CoveragePlan, what: str | None = "the mission", *, flown: bool = True
-) -> tuple[MissionPlan | None, str | None]:
+@dataclass(frozen=True, slots=True, eq=False)
+class _Mission:
+    """A flight's mission items (None: ``problem`` says why there are none) and, for a
+    mission flight, their predicted path, checked."""
+
+    mission: MissionPlan | None
+    problem: str | None
+    checked: CheckedMission | None
+
+    @property
+    def prediction(self) -> MissionPrediction | None:
+        return None if self.checked is None else prediction_of(self.checked)
+
+
+def _mission_of(
+    coverage: CoveragePlan,
+    what: str | None = None,
+    checked: CheckedMission | None = None,
+    *,
+    flown: bool = True,
+) -> _Mission:
     """The mission items that fit one upload, or why there are none; fatal only when the
     mission is what flies (mission mode, and ``flown``: not the whole of a field of
-    sorties). ``what`` names the mission in the item limit's message."""
+    sorties), and then checked on the autopilot's own path (``checked``: already so).
+    ``what`` names the mission in the item limit's message."""
+    mission_mode = coverage.spec.flight.mode == "mission"
     try:
-        mission = mission_items(coverage)
-        check_item_limit(mission, coverage.spec.flight.mission_item_limit, what or "the mission")
-        return mission, None
+        if checked is None and mission_mode and flown:
+            checked = checked_mission(coverage)
+        mission = checked.mission if checked is not None else mission_items(coverage)
+        limit = coverage.spec.flight.mission_item_limit
+        check_item_limit(mission, limit, what or "the mission")
+        return _Mission(mission, None, checked)
     except PlanningError as exc:
-        if coverage.spec.flight.mode == "mission" and flown:
+        if mission_mode and flown:
             raise
-        return None, str(exc)
+        return _Mission(None, str(exc), None)
 
 
 def resume_plan(plan: Plan, progress: LogProgress, plan_sha256: str) -> Plan:
@@ -286,13 +313,15 @@ def resume_plan(plan: Plan, progress: LogProgress, plan_sha256: str) -> Plan:
     """
     first_leg = first_unfinished(progress, plan_sha256)
     resumed = resume_from(plan.coverage, plan.path, plan.schedule, first_leg)
+    mission = _mission_of(resumed.plan)
     return _flown_as(
         plan,
         resumed.plan,
         resumed.path,
         resumed.schedule,
         first_leg,
-        fence=plan_fence(resumed.plan.spec, resumed.plan.route.legs),
+        mission,
+        fence=_fence_over(plan.spec, (resumed.plan, mission.checked)),
     )
 
 
@@ -343,14 +372,18 @@ def flights_to_fly(plan: Plan, progress: LogProgress | None, plan_sha256: str) -
     resumed = resume_from(
         sortie.coverage, sortie.path, sortie.schedule, left[0] - sortie.first_leg + 1
     )
+    mission = _mission_of(resumed.plan, f"sortie {sortie.index}'s mission")
     # one fence over what is left to fly, kept on the vehicle from one flight to the next
-    fence = _fence_over(plan.spec, resumed.plan, *(s.coverage for s in after))
+    fence = _fence_over(
+        plan.spec, (resumed.plan, mission.checked), *((s.coverage, s.mission) for s in after)
+    )
     rest = _flown_as(
         plan,
         resumed.plan,
         resumed.path,
         resumed.schedule,
         left[0],
+        mission,
         sorties=(),
         sortie=sortie.index,
         carried=progress.carried,
@@ -380,12 +413,16 @@ def _sortie_flights(
     """Those sorties as flights (the plan's own, or carried on from ``carried``), in
     ``fence``, or the plan's for its own sorties, or one over those carried on."""
     if carried is not None and fence is None:
-        fence = _fence_over(plan.spec, *(s.coverage for s in chosen))
+        fence = _fence_over(plan.spec, *((s.coverage, s.mission) for s in chosen))
     return [sortie_plan(plan, s, carried, fence) for s in chosen]
 
 
-def _fence_over(spec: MissionSpec, *flown: CoveragePlan) -> Geofence | None:
-    """One fence over every route of ``flown`` (kept on the vehicle from one sortie to the
-    next)."""
-    legs = [leg for plan in flown for leg in plan.route.legs]
-    return plan_fence(spec, legs, tuple(plan.spec.home_m for plan in flown))
+def _fence_over(
+    spec: MissionSpec, *flown: tuple[CoveragePlan, CheckedMission | None]
+) -> Geofence | None:
+    """One fence over every route of ``flown`` and, for mission flights, the autopilot's
+    predicted path through its items (kept on the vehicle from one sortie to the next)."""
+    legs = [leg for plan, _ in flown for leg in plan.route.legs]
+    homes = tuple(plan.spec.home_m for plan, _ in flown)
+    paths = tuple(checked.path.off_the_legs() for _, checked in flown if checked is not None)
+    return plan_fence(spec, legs, homes, paths)

@@ -16,7 +16,7 @@ from sprayplan.flight.followable import followable_path
 from sprayplan.flight.resume import resume_from
 from sprayplan.mission import MissionSpec, load_mission
 from sprayplan.planning.coverage import CoveragePlan, check_plan, plan_coverage
-from sprayplan.planning.sweep import leg_footprint, strip_count, width_at
+from sprayplan.planning.sweep import FOOTPRINT_QUAD_SEGS, leg_footprint, strip_count, width_at
 from tests.conftest import MISSIONS
 from tests.strategies import TEMPLATE, make_spec, scenes
 
@@ -36,7 +36,10 @@ def assert_plan_guarantees(plan: CoveragePlan) -> None:
     for leg in spray:
         off = rng.uniform(-1, 1, (2, 2))
         off *= c / np.maximum(np.linalg.norm(off, axis=1, keepdims=True), 1e-12)
-        shifted.append(leg_footprint(np.array([leg.start_m, leg.end_m]) + off, r_m + c))
+        # the true disc of R + c (a polygon round it: an inscribed one dips a few mm
+        # inside it, which a shift of c can bring onto the target's edge)
+        reach = (r_m + c) / math.cos(math.pi / (4 * FOOTPRINT_QUAD_SEGS))
+        shifted.append(leg_footprint(np.array([leg.start_m, leg.end_m]) + off, reach))
     missed = plan.sprayable.difference(shapely.union_all(shifted))
     assert missed.area <= 1e-6 * max(plan.sprayable.area, 1.0)
     # pieces: convex, disjoint, their union is the target

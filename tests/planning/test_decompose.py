@@ -74,7 +74,7 @@ def brute_force_minimum(poly: Polygon) -> int:
 @given(poly=star_polygons(5, 10))
 def test_exact_matches_brute_force(poly: Polygon) -> None:
     assume(poly.is_valid and poly.area >= 1)
-    result = exact_partition(poly, time_limit_s=10.0)
+    result = exact_partition(poly, node_limit=100_000)
     assert result is not None and result.optimal
     assert_partition(poly, result.pieces)
     assert len(result.pieces) == brute_force_minimum(poly)
@@ -95,7 +95,7 @@ def test_exact_matches_brute_force_with_collinear_vertices(poly: Polygon | None)
 def test_exact_never_worse_than_hertel_mehlhorn(seed: int) -> None:
     poly = star_polygon(seed, 16)
     hm = hertel_mehlhorn(poly)
-    best = convex_partition(poly, time_limit_s=10.0)
+    best = convex_partition(poly, node_limit=100_000)
     assert_partition(poly, hm.pieces)
     assert_partition(poly, best.pieces)
     assert len(best.pieces) <= len(hm.pieces)
@@ -137,7 +137,7 @@ def test_known_answer_l_shape_and_cross() -> None:
 def test_polygons_with_holes(holes: list[Polygon]) -> None:
     poly = Polygon(box(0, 0, 10, 10).exterior, [h.exterior for h in holes])
     hm = hertel_mehlhorn(poly)
-    best = convex_partition(poly, time_limit_s=10.0)
+    best = convex_partition(poly, node_limit=100_000)
     assert_partition(poly, hm.pieces)
     assert_partition(poly, best.pieces)
     assert len(best.pieces) <= len(hm.pieces)
@@ -149,7 +149,7 @@ def test_polygons_with_holes(holes: list[Polygon]) -> None:
 
 def test_square_hole_needs_four_pieces() -> None:
     poly = Polygon(box(0, 0, 10, 10).exterior, [box(4, 4, 6, 6).exterior])
-    assert len(convex_partition(poly, time_limit_s=10.0).pieces) == 4
+    assert len(convex_partition(poly, node_limit=100_000).pieces) == 4
 
 
 def test_convex_input_is_one_piece_and_collinear_points_are_ignored() -> None:
@@ -160,7 +160,7 @@ def test_convex_input_is_one_piece_and_collinear_points_are_ignored() -> None:
 
 def test_holes_without_proof_say_so() -> None:
     poly = Polygon(star_polygon(1, 30).exterior, [box(-1, -1, 1, 1).exterior])
-    result = convex_partition(poly, time_limit_s=1e-6)
+    result = convex_partition(poly, node_limit=0)
     assert not result.optimal and result.method in ("hole_cuts", "hertel_mehlhorn")
     assert "did not prove" in result.note
     assert_partition(poly, result.pieces)
@@ -170,8 +170,8 @@ def test_holes_without_proof_say_so() -> None:
 @pytest.mark.parametrize("n", [12, 16, 20])
 def test_hole_cuts_reach_the_proven_minimum(n: int) -> None:
     poly = Polygon(star_polygon(1, n).exterior, [box(-1, -1, 1, 1).exterior])
-    proven = integer_program_partition(poly, time_limit_s=60.0)
-    best = convex_partition(poly, time_limit_s=1e-6)  # no time for the 0/1 program
+    proven = integer_program_partition(poly, node_limit=1_000_000)
+    best = convex_partition(poly, node_limit=0)  # no work for the 0/1 program
     assert proven is not None
     assert_partition(poly, best.pieces)
     assert len(best.pieces) == len(proven.pieces)
@@ -191,7 +191,7 @@ def test_dynamic_program_agrees_with_integer_program(seed: int) -> None:
     """Two independent exact methods agree beyond what brute force can check."""
     poly = star_polygon(seed, 16)
     dp = exact_partition(poly)
-    ip = integer_program_partition(poly, time_limit_s=60.0)
+    ip = integer_program_partition(poly, node_limit=1_000_000)
     assert dp is not None and ip is not None
     assert_partition(poly, dp.pieces)
     assert len(dp.pieces) == len(ip.pieces)

@@ -740,8 +740,8 @@ def test_a_tank_that_reads_empty_after_the_last_leg_is_no_dry_run(
     assert error is None
     last = [e["t_s"] for e in nominal if e["event"] == "leg_done"][-1]
     landing = next(e["t_s"] for e in nominal if e["event"] in ("end_land", "mission_done"))
-    assert landing > last + 1.5
-    vehicle = FakeVehicle(spec, tank=60.0, tank_dry_at_s=last + 1.0)
+    assert landing > last + 1.0  # room for the sensor's 2 Hz between them
+    vehicle = FakeVehicle(spec, tank=60.0, tank_dry_at_s=0.5 * (last + landing))
     events, error = fly(tmp_path / "empty", vehicle, mode)
     assert error is None
     assert "tank_empty" not in kinds(events)

@@ -33,6 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--format", choices=("text", "json"), default="text", help="output format")
     parser.add_argument("--autopilot", choices=("px4", "ardupilot"), default=None)
+    parser.add_argument(
+        "--mode", choices=("offboard", "mission"), default=None, help="default: flight.mode"
+    )
     parser.add_argument("--no-plot", action="store_true", help="skip plan.png")
 
 
@@ -76,6 +79,18 @@ def summary_table(report: dict[str, Any], out: Path) -> Table:
             (
                 f"mission flight time ({mission['autopilot']})",
                 f"{mission['flight_time_s']:.0f} s (its own waypoint navigation)",
+            ),
+        )
+    checked = report.get("mission_path")
+    if checked is not None:
+        stops = checked["stops"] + checked["smaller_acceptance_radii"]
+        rows.insert(
+            -2,
+            (
+                "min clearance (mission path)",
+                f"{checked['obstacle_min_clearance_m']:.2f} m, the autopilot's own path "
+                f"({checked['model']})"
+                + (f"; {stops} corners slowed or stopped to keep it" if stops else ""),
             ),
         )
     refill = report.get("refill_point")
@@ -148,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
     spec = load(args.mission)
     progress = PlanProgress(args.format != "json" and Console(stderr=True).is_terminal)
     try:
-        plan = plan_mission(spec, autopilot=args.autopilot, progress=progress.stage)
+        plan = plan_mission(spec, autopilot=args.autopilot, mode=args.mode, progress=progress.stage)
         progress.stage("files")
         report = write_plan(plan, out, plot=not args.no_plot).report
     finally:

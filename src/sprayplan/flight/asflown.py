@@ -69,7 +69,9 @@ def distance_to(polyline: FloatArray, points: FloatArray) -> FloatArray:
 
 #: A complete flight counts as flown as planned only with at least this as-flown coverage...
 MIN_ASFLOWN_COVERAGE = 0.995
-#: ...and at most this much spray (s) reaching the ground away from the spray legs.
+#: ...and at most this much spray reaching the ground away from the spray legs, in
+#: seconds of full flow (a pump whose flow follows the speed, slowing in a turn after a
+#: strip, lays only a fraction of it).
 MAX_SPRAY_OFF_TARGET_S = 1.0
 
 
@@ -87,7 +89,9 @@ def shortfalls(result: dict[str, Any], whole_target: bool = True) -> list[str]:
         out.append(f"{result['no_spray_intrusion_m2']:.2f} m² sprayed inside no-spray zones")
     late = result["spray_on_over_transit_s"]
     if late > MAX_SPRAY_OFF_TARGET_S:
-        out.append(f"{late:.1f} s of spray over transits (more than {MAX_SPRAY_OFF_TARGET_S:g} s)")
+        out.append(
+            f"{late:.1f} s of full flow over transits (more than {MAX_SPRAY_OFF_TARGET_S:g} s)"
+        )
     return out
 
 
@@ -132,6 +136,18 @@ def score(
     spray_legs = shapely.union_all([leg.buffer(near) for leg in spray_leg_lines(plan)])
     dt = np.diff(truth[:, 0], append=truth[-1, 0])
     away = on & ~shapely.contains_xy(spray_legs, xy[:, 0], xy[:, 1])
+    # the least true distance to an obstacle, and to the field edge (negative: outside),
+    # while airborne
+    obstacles = shapely.union_all([a.polygon for a in spec.obstacles])
+    up = shapely.points(xy[airborne]) if airborne.any() else None
+    clearance = (
+        float(np.min(shapely.distance(obstacles, up)))
+        if up is not None and not obstacles.is_empty
+        else math.inf
+    )
+    inside = shapely.contains_xy(spec.field, xy[airborne, 0], xy[airborne, 1])
+    edge = shapely.distance(spec.field.exterior, up) if up is not None else np.array([math.inf])
+    field_margin = float(np.min(np.where(inside, edge, -edge))) if up is not None else math.inf
     moving = np.flatnonzero(np.hypot(truth[:, 4], truth[:, 5]) > 0.1)
     flight = float(truth[moving[-1], 0] - truth[moving[0], 0]) if len(moving) else 0.0
     return {
@@ -148,7 +164,10 @@ def score(
         "planned_flight_time_s": (
             schedule.duration_s if planned_flight_time_s is None else planned_flight_time_s
         ),
-        "spray_on_over_transit_s": float(np.sum(dt[away])),
+        # seconds of full flow laid away from every spray leg
+        "spray_on_over_transit_s": float(np.sum(dt[away] * truth[away, 7])),
+        "min_obstacle_clearance_m": clearance,
+        "min_field_margin_m": field_margin,
         "spray_time_s": float(np.sum(dt[on])),
         "application_rate": _applied(spec, truth, on & ~away, dt),
     }

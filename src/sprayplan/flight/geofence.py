@@ -11,8 +11,9 @@ corridors (section V, checked on the Bernstein control points), and the vehicle 
 tracking tolerance e of it; before take-off it stands within ``flight.home_tolerance_m``
 of home, or of the refill point for sorties (and not in an obstacle), and rises where it
 stands. In mission mode the autopilot rounds each waypoint within its acceptance radius
-(:data:`CORNER_CUT_M`), which may cut inside the corner between two corridors. The union
-of the corridors, the home disc and (mission mode) the corner-cut triangles is the
+(:data:`CORNER_CUT_M`), which may cut inside the corner between two corridors, and flies
+the path :mod:`sprayplan.flight.mission_path` predicts. The union of the corridors, the
+home disc and (mission mode) the corner-cut triangles and the predicted path is the
 **flown set** S; S grown by e holds every position of a flight that keeps its tolerance.
 The fence is built against that set, not against sample points, so a flight that keeps
 its tolerance never trips it, and one that leaves it towards an obstacle does at once.
@@ -96,10 +97,12 @@ def flown_set(
     spec: MissionSpec,
     legs: tuple[Leg, ...] | list[Leg],
     homes_m: tuple[tuple[float, float], ...] = (),
+    mission_paths: tuple[BaseGeometry, ...] = (),
 ) -> BaseGeometry:
     """Where the planned track may be (see the module docstring): the corridors, the home
     disc (and one about each of ``homes_m``: the refill point of sorties) and, in mission
-    mode, the corners an autopilot may cut."""
+    mode, the corners an autopilot may cut and ``mission_paths``, where its predicted path
+    through the items goes (:mod:`sprayplan.flight.mission_path`)."""
     parts: list[BaseGeometry] = [Polygon(leg.corridor_m) for leg in legs]
     # where the vehicle may stand at take-off: the home disc, less what no vehicle stands
     # in (the obstacles, with the tolerance and the gap about them)
@@ -112,6 +115,7 @@ def flown_set(
             cut = _corner_cut(a, b)
             if cut is not None:
                 parts.append(cut)
+        parts += list(mission_paths)
     return shapely.union_all(parts)
 
 
@@ -132,13 +136,15 @@ def plan_fence(
     spec: MissionSpec,
     legs: tuple[Leg, ...] | list[Leg],
     homes_m: tuple[tuple[float, float], ...] = (),
+    mission_paths: tuple[BaseGeometry, ...] = (),
 ) -> Geofence | None:
     """The fence of a plan whose routes have ``legs`` (taking off at home and at
-    ``homes_m``); None with ``fence_action: off``."""
+    ``homes_m``; in mission mode flown along ``mission_paths``); None with
+    ``fence_action: off``."""
     if spec.flight.fence_action == "off":
         return None
     e = spec.vehicle.tracking_tolerance_m
-    flown = flown_set(spec, legs, homes_m)
+    flown = flown_set(spec, legs, homes_m, mission_paths)
     vehicle = grown_at_least(flown, e + FENCE_GAP_M)
     inclusion = _one_polygon(shapely.union_all([spec.field, vehicle]))
     zones = [FenceZone("inclusion", "field", _ring(inclusion), 0.0)]

@@ -5,11 +5,12 @@ which lies inside its own corridor by construction, so the mission's path keeps 
 corridor guarantee (how the autopilot rounds a waypoint is its own; PX4 and ArduPilot cut
 corners within their acceptance radius). Around each spray stretch:
 
+- the straight run into a strip (its lead-in) is flown at the spray speed (DO_CHANGE_SPEED
+  where it starts), so the vehicle is at that speed where the spray starts;
 - a waypoint ``latency_s x spray_speed`` before the stretch starts (on the leg leading in),
-  then DO_CHANGE_SPEED to the spray speed and spray on, so the liquid lands where the
-  stretch begins; spray off is issued the same distance before the stretch ends, then the
-  transit speed is restored;
-- a strip so short that one point covers it gets spray on before the point and off at it.
+  then spray on, so the liquid lands where the stretch begins; spray off once the
+  stretch's end is reached (the vehicle brakes for the turn there: an off point ahead of
+  the end stopped the liquid up to a metre short of it), then the transit speed.
 
 Spray commands per autopilot (vehicle-facts): PX4 MAV_CMD_DO_SET_ACTUATOR (187) with the
 spray on actuator slots 1-4 and NaN in the unused ones (slots 5 and 6 travel in integer
@@ -24,7 +25,8 @@ single mission would not fit is flown as sorties that each do
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -41,6 +43,7 @@ from sprayplan.flight.mavlink_ids import (
     NAV_TAKEOFF,
     NAV_WAYPOINT,
 )
+from sprayplan.mission.model import MissionSpec
 from sprayplan.planning.coverage import CoveragePlan
 from sprayplan.planning.route import Leg
 
@@ -89,7 +92,34 @@ def _straight_on(a: Leg, b: Leg) -> bool:
     return bool(np.dot(da, db) > math.cos(math.radians(STRAIGHT_ON_DEG)))
 
 
-def mission_items(plan: CoveragePlan) -> MissionPlan:
+@dataclass(frozen=True, slots=True)
+class WaypointTweak:
+    """What one waypoint is given so that the autopilot's own path through it keeps the
+    plan's promises (:mod:`sprayplan.flight.mission_check`): a stop there (param1, the
+    hold in seconds) and, on PX4, its acceptance radius (param2, m; None: the rule's)."""
+
+    hold_s: float = 0.0
+    radius_m: float | None = None
+
+
+#: PX4's acceptance radius (param2, m) at transit waypoints: its multicopter default
+#: (``NAV_ACC_RAD``), written on every waypoint so the vehicle's own setting does not count.
+PX4_TRANSIT_ACCEPTANCE_M = 2.0
+
+
+def px4_spray_radius_m(spec: MissionSpec) -> float:
+    """PX4's acceptance radius where the spray switches or is on (m): PX4 counts a
+    waypoint reached, and runs its spray item, on entering the radius, and rounds the
+    corner within it; within the corridor half-width c (0.1-0.5 m) both stay inside the
+    strip's own corridors."""
+    return float(min(0.5, max(0.1, spec.vehicle.corridor_half_width_m)))
+
+
+def mission_items(
+    plan: CoveragePlan, tweaks: Mapping[int, WaypointTweak] | None = None
+) -> MissionPlan:
+    """The route as mission items; ``tweaks`` by waypoint number (0-based, in item order)
+    give waypoints a stop or (PX4) an acceptance radius of their own."""
     spec = plan.spec
     v, spray, flight = spec.vehicle, spec.spray, spec.flight
     actuator = spray.output_for(flight.autopilot)
@@ -144,15 +174,18 @@ def mission_items(plan: CoveragePlan) -> MissionPlan:
                 items.append(waypoint(leg.start_m))
             spraying = True
         if spraying and (nxt is None or nxt.kind != "SPRAY"):
-            if is_spray and leg.length_m > lead_m:
-                d = (leg.end_m - leg.start_m) / leg.length_m
-                items.append(waypoint(leg.end_m - d * lead_m))
-            items.append(nozzle(False))
+            # off once the stretch's end is reached: the autopilot brakes for the turn
+            # there, so an off point a latency's distance ahead would stop the liquid
+            # short of the end (ArduCopter's flow follows its speed, so what lands in
+            # the turn keeps the dose)
             if leg.length_m > 0:
                 items.append(waypoint(leg.end_m))
+            items.append(nozzle(False))
             items.append(speed(v.max_speed_m_s))
             spraying = False
         elif not spraying and nxt is not None and nxt.kind == "SPRAY":
+            if leg.lead_in:  # the straight run into a strip, at the spray speed throughout
+                items.append(speed(v.spray_speed_m_s))
             continue  # its end is the next stretch's start, written with the lead-in
         elif leg.length_m > 0:
             items.append(waypoint(leg.end_m))
@@ -166,7 +199,72 @@ def mission_items(plan: CoveragePlan) -> MissionPlan:
         ),
     }[flight.end]
     items.append(end)
+    items = _waypoint_params(_one_speed_each(items), spec, tweaks or {})
     return MissionPlan(flight.autopilot, hlat, hlon, frame.alt_amsl_m, tuple(items))
+
+
+def _one_speed_each(items: list[Item]) -> list[Item]:
+    """Speed changes that another follows before any waypoint dropped (the last wins)."""
+    out: list[Item] = []
+    for it in items:
+        if it.command == DO_CHANGE_SPEED:
+            for j in range(len(out) - 1, -1, -1):
+                if out[j].is_nav:
+                    break
+                if out[j].command == DO_CHANGE_SPEED:
+                    del out[j]
+                    break
+        out.append(it)
+    return out
+
+
+def _waypoint_params(
+    items: list[Item], spec: MissionSpec, tweaks: Mapping[int, WaypointTweak]
+) -> list[Item]:
+    """Each waypoint's hold (param1) from ``tweaks``, and on PX4 its acceptance radius
+    (param2): the tweak's, else :func:`px4_spray_radius_m` where the spray switches after
+    it or is on, else :data:`PX4_TRANSIT_ACCEPTANCE_M`."""
+    px4 = spec.flight.autopilot == "px4"
+    out: list[Item] = []
+    number = -1
+    spraying = False
+    for j, it in enumerate(items):
+        if it.command in (DO_SPRAYER, DO_SET_ACTUATOR):
+            spraying = _turns_on(it, spec)
+        if it.command != NAV_WAYPOINT:
+            out.append(it)
+            continue
+        number += 1
+        tweak = tweaks.get(number, WaypointTweak())
+        radius = 0.0
+        if px4:
+            switches = any(
+                later.command in (DO_SPRAYER, DO_SET_ACTUATOR)
+                for later in _do_items_after(items, j)
+            )
+            rule = px4_spray_radius_m(spec) if switches or spraying else PX4_TRANSIT_ACCEPTANCE_M
+            radius = tweak.radius_m if tweak.radius_m is not None else rule
+        params = (tweak.hold_s, radius, 0.0, NAN)
+        out.append(replace(it, params=params))
+    return out
+
+
+def _do_items_after(items: list[Item], j: int) -> list[Item]:
+    """The DO items after item ``j``, up to the next navigation item."""
+    out = []
+    for it in items[j + 1 :]:
+        if it.is_nav:
+            break
+        out.append(it)
+    return out
+
+
+def _turns_on(it: Item, spec: MissionSpec) -> bool:
+    if it.command == DO_SPRAYER:
+        return it.params[0] >= 1.0
+    slot = spec.spray.output_for("px4") - 1
+    value = it.params[slot] if 0 <= slot < 4 else NAN
+    return not math.isnan(value) and value == spec.spray.on_value
 
 
 def fits_vehicle(mission: MissionPlan, limit: int) -> bool:

@@ -3,24 +3,20 @@
 In mission mode the vehicle does not fly sprayplan's trajectory but its own legs between
 the waypoints, and with ArduCopter's jerk-limited legs the short legs around each strip
 end cost far more time than the trajectory's smooth turns (the nospray mission: 397 s on
-ArduCopter SITL against 277 s of trajectory). :func:`predict_mission` steps ArduCopter's
-waypoint navigation (:mod:`sprayplan.flight.wpnav`, with ArduCopter's default ``WPNAV_*``
-parameters) through the items, which is what the report and the dry run state as the
-planned flight time (within 4 % of the SITL's on the shipped missions). PX4's mission
-navigation is not modelled (no PX4 SITL could be run here to check a model against): a
-PX4 mission keeps the trajectory's time, which it may exceed.
+ArduCopter SITL against 277 s of trajectory). The checked mission's predicted path
+(:mod:`sprayplan.flight.mission_path`: ArduCopter's waypoint navigation, with its default
+``WPNAV_*`` parameters, stepped through the items) gives what the report and the dry run
+state as the planned flight time (within 4 % of the SITL's on the shipped missions). PX4's
+mission navigation is modelled only as far as its documented geometry goes (where it
+turns, not how fast: no PX4 SITL could be run here to fit a speed model against), so a PX4
+mission keeps the trajectory's time, which it may exceed.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
-from sprayplan.flight.mavlink_ids import DO_CHANGE_SPEED, NAV_WAYPOINT
-from sprayplan.flight.mavlink_items import MissionPlan
-from sprayplan.flight.wpnav import Waypoint, WpnavLimits, fly_waypoints
-from sprayplan.geometry.frame import LocalFrame
+from sprayplan.flight.mission_check import CheckedMission
 
 
 @dataclass(frozen=True, slots=True)
@@ -34,26 +30,10 @@ class MissionPrediction:
     waypoints: int
 
 
-def predict_mission(
-    mission: MissionPlan, frame: LocalFrame, altitude_m: float, home_m: tuple[float, float]
-) -> MissionPrediction | None:
-    """ArduCopter's flight through ``mission`` from the take-off point ``home_m`` (local
-    east, north) at ``altitude_m``; None for an autopilot whose navigation is not
-    modelled."""
-    if mission.autopilot != "ardupilot":
+def prediction_of(checked: CheckedMission) -> MissionPrediction | None:
+    """The flight time of a checked mission, where the autopilot's speeds are modelled
+    (ArduPilot); None for PX4."""
+    path = checked.path
+    if path.autopilot != "ardupilot":
         return None
-    limits = WpnavLimits()
-    speed = limits.speed_m_s
-    waypoints: list[Waypoint] = []
-    for it in mission.items:
-        if it.command == DO_CHANGE_SPEED and it.params[1] > 0:
-            if waypoints:
-                waypoints[-1] = Waypoint(waypoints[-1].position_m, it.params[1])
-            else:
-                speed = it.params[1]
-        elif it.command == NAV_WAYPOINT:
-            east, north = frame.to_local([[it.lon_deg, it.lat_deg]])[0]
-            waypoints.append(Waypoint(np.array([north, east, -altitude_m])))
-    start = np.array([home_m[1], home_m[0], -altitude_m])
-    trace = fly_waypoints(start, speed, waypoints, limits)
-    return MissionPrediction(mission.autopilot, round(trace.duration_s, 2), len(waypoints))
+    return MissionPrediction(path.autopilot, round(path.flight_time_s, 2), len(path.waypoints))

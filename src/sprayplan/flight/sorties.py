@@ -43,6 +43,7 @@ from sprayplan.flight.energy import EnergyUse, energy_use
 from sprayplan.flight.followable import followable_path
 from sprayplan.flight.footprint_report import liquid_l
 from sprayplan.flight.mavlink_items import fits_vehicle, mission_items
+from sprayplan.flight.mission_check import CheckedMission, checked_mission, mission_liquid_l
 from sprayplan.flight.path import FlightPath, check_flight_path
 from sprayplan.flight.resume import spray_strips, strip_end, transit_legs
 from sprayplan.flight.schedule import FlightSchedule
@@ -67,6 +68,9 @@ class Sortie:
     schedule: FlightSchedule
     liquid_l: float | None
     energy: EnergyUse | None
+    #: in mission mode, its mission held to the plan's promises on the autopilot's own
+    #: path (:mod:`sprayplan.flight.mission_check`); None otherwise
+    mission: CheckedMission | None = None
 
 
 #: Why a field is flown as sorties (:func:`sortie_reasons`).
@@ -184,58 +188,119 @@ def _greedy(
     sorties: list[Sortie] = []
     overhead_l = 0.0  # what the last sortie sprayed over its runs' estimate
     while k < len(parts):
-        most = _most_runs(plan, graph, k, parts)  # the mission items' bound
-        last = k if tank is not None else most
-        if tank is not None:
-            while last + 1 <= most and sum(q for _, q in parts[k : last + 2]) <= tank:
-                last += 1
-        sortie = None
-        if tank is not None:  # where the tank runs out in a strip, the strip is cut there
-            alone = parts[k][1] > tank
-            run = k if alone else last + 1
-            left = tank - (0.0 if alone else sum(q for _, q in parts[k : last + 1])) - overhead_l
-            for _ in range(CUT_TRIES if run <= most and run < len(parts) else 0):
-                cut = _cut(plan, run, parts, left)
-                if cut is None:
-                    break
-                if not _items_fit(_sortie_route(cut[0], graph, k, run, cut[1])):
-                    break  # the cut's own items do not fit: the strip waits for the next
-                trial = _sortie(cut[0], graph, k, run, first_index + len(sorties), cut[1], like)
-                if trial.liquid_l is not None:
-                    estimate = sum(q for _, q in cut[1][k : run + 1])
-                    overhead_l = max(0.0, trial.liquid_l - estimate)
-                if _fits(trial, tank):
-                    plan, parts, sortie, last = cut[0], cut[1], trial, run
-                    break
-                if trial.liquid_l is None or trial.liquid_l <= tank:
-                    break  # the battery, not the tank: fewer strips instead
-                # the estimate was short: cut sooner by what it overran
-                left -= (trial.liquid_l - tank) / CUT_MARGIN
-        # the most runs from k that fit the battery too: from what the tank takes, one
-        # fewer at a time (a strip or two at most); without a tank, halving the runs tried
         index = first_index + len(sorties)
-        fitting: Sortie | None = None
-        lo, hi = k - 1, last + 1  # runs k..lo fit (none known: k - 1), k..hi do not
-        tried = last
-        while sortie is None:
-            trial = _sortie(plan, graph, k, tried, index, parts, like)
-            if _fits(trial, tank):
-                lo, fitting = tried, trial
-            else:
-                hi = tried
-            if hi - lo > 1:
-                tried = hi - 1 if tank is not None else (lo + hi) // 2
-            elif fitting is None:
-                raise PlanningError(
-                    f"spray leg {parts[k][0]} alone needs more than a sortie can give "
-                    f"({_shortfall(trial, tank)}); use a larger tank or battery",
-                    stage="sorties",
-                )
-            else:
-                sortie, last = fitting, lo
+        budget = tank
+        for _ in range(MISSION_TRIES):
+            picked = _pick(plan, graph, parts, k, index, budget, overhead_l, like)
+            sortie = picked.sortie
+            if spec.flight.mode != "mission":
+                break
+            # what flies is the mission: its own path sprays a little more than the
+            # trajectory (the liquid laid in the turns after the strips)
+            checked = checked_mission(sortie.coverage)
+            sortie = replace(sortie, mission=checked)
+            liquid = mission_liquid_l(spec, checked.path)
+            if tank is None or liquid is None or budget is None:
+                break
+            if liquid <= MISSION_TANK_SHARE * tank:
+                break
+            # cut sooner by what it overran, and a step more (the cut is by length, the
+            # liquid is not quite in proportion)
+            budget -= 1.5 * (liquid - MISSION_TANK_SHARE * tank) + 0.005 * tank
+        else:
+            raise PlanningError(
+                f"sortie {index}'s mission sprays more than the tank holds however its "
+                f"strips are cut ({tank:g} L); use a larger tank, or fly in offboard mode",
+                stage="sorties",
+            )
+        plan, parts, overhead_l = picked.plan, picked.parts, picked.overhead_l
         sorties.append(sortie)
-        k = last + 1
+        k = picked.last + 1
     return tuple(sorties)
+
+
+#: Tries at a mission-mode sortie whose mission sprays more than the tank (each with the
+#: tank's budget less what it overran).
+MISSION_TRIES = 3
+#: The share of the tank a mission-mode sortie's predicted liquid may take: its path is a
+#: model of the autopilot's (within a percent of the simulator's liquid), and a tank that
+#: runs dry before the last strip's end leaves a gap.
+MISSION_TANK_SHARE = 0.98
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class _Picked:
+    """A sortie chosen by :func:`_pick`, and the plan and runs as they are after it."""
+
+    plan: CoveragePlan
+    parts: list[tuple[int, float]]
+    sortie: Sortie
+    last: int
+    overhead_l: float
+
+
+def _pick(
+    plan: CoveragePlan,
+    graph: TransitGraph,
+    parts: list[tuple[int, float]],
+    k: int,
+    index: int,
+    tank: float | None,
+    overhead_l: float,
+    like: tuple[CoveragePlan, FlightPath],
+) -> _Picked:
+    """The sortie ``index`` from run ``k`` (0-based): as many runs as fit ``tank`` (the
+    tank, or what is left of it for a mission's own extra), the mission's items and the
+    battery, the run where the tank runs out cut there (see the module docstring)."""
+    most = _most_runs(plan, graph, k, parts)  # the mission items' bound
+    last = k if tank is not None else most
+    if tank is not None:
+        while last + 1 <= most and sum(q for _, q in parts[k : last + 2]) <= tank:
+            last += 1
+    sortie = None
+    if tank is not None:  # where the tank runs out in a strip, the strip is cut there
+        alone = parts[k][1] > tank
+        run = k if alone else last + 1
+        left = tank - (0.0 if alone else sum(q for _, q in parts[k : last + 1])) - overhead_l
+        for _ in range(CUT_TRIES if run <= most and run < len(parts) else 0):
+            cut = _cut(plan, run, parts, left)
+            if cut is None:
+                break
+            if not _items_fit(_sortie_route(cut[0], graph, k, run, cut[1])):
+                break  # the cut's own items do not fit: the strip waits for the next
+            trial = _sortie(cut[0], graph, k, run, index, cut[1], like)
+            if trial.liquid_l is not None:
+                estimate = sum(q for _, q in cut[1][k : run + 1])
+                overhead_l = max(0.0, trial.liquid_l - estimate)
+            if _fits(trial, tank):
+                plan, parts, sortie, last = cut[0], cut[1], trial, run
+                break
+            if trial.liquid_l is None or trial.liquid_l <= tank:
+                break  # the battery, not the tank: fewer strips instead
+            # the estimate was short: cut sooner by what it overran
+            left -= (trial.liquid_l - tank) / CUT_MARGIN
+    # the most runs from k that fit the battery too: from what the tank takes, one
+    # fewer at a time (a strip or two at most); without a tank, halving the runs tried
+    fitting: Sortie | None = None
+    lo, hi = k - 1, last + 1  # runs k..lo fit (none known: k - 1), k..hi do not
+    tried = last
+    while sortie is None:
+        trial = _sortie(plan, graph, k, tried, index, parts, like)
+        if _fits(trial, tank):
+            lo, fitting = tried, trial
+        else:
+            hi = tried
+        if hi - lo > 1:
+            tried = hi - 1 if tank is not None else (lo + hi) // 2
+        elif fitting is None:
+            raise PlanningError(
+                f"spray leg {parts[k][0]} alone needs more than a sortie can give "
+                f"({_shortfall(trial, tank)}); use a larger tank or battery",
+                stage="sorties",
+            )
+        else:
+            sortie, last = fitting, lo
+    return _Picked(plan, parts, sortie, last, overhead_l)
 
 
 def _most_runs(

@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sprayplan.arrays import FloatArray
+from sprayplan.arrays import FloatArray, IntArray
 
 #: Tabulation step of a leg's profile (s).
 TABLE_STEP_S = 0.002
@@ -94,14 +94,15 @@ def _speed_up(speed_m_s: float, limits: WpnavLimits) -> tuple[float, float]:
     rise = _rise_s(top, limits)[0]
     if speed_m_s >= top * rise:
         return top, rise + speed_m_s / top
-    lo, hi = 0.0, top  # the acceleration never holds: its rise and fall give the speed
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if mid * _rise_s(mid, limits)[0] > speed_m_s:
-            hi = mid
-        else:
-            lo = mid
-    return lo, 2.0 * _rise_s(lo, limits)[0]
+    # the acceleration never holds: its rise and fall give the speed, a * rise(a) = v,
+    # solved in closed form on whichever side of the jerk limit a lies
+    jerk, snap = limits.jerk_m_s3, limits.snap_m_s4
+    ramp = jerk * math.pi / (2.0 * snap)
+    a = (speed_m_s / (2.0 * math.sqrt(math.pi / (2.0 * snap)))) ** (2.0 / 3.0)
+    if a >= jerk * ramp:  # the jerk reaches its limit: a (ramp + a / jerk) = v
+        a = 0.5 * jerk * (-ramp + math.sqrt(ramp * ramp + 4.0 * speed_m_s / jerk))
+    a = min(a, top)
+    return a, 2.0 * _rise_s(a, limits)[0]
 
 
 def _speed_for(length_m: float, speed_m_s: float, limits: WpnavLimits) -> float:
@@ -396,11 +397,16 @@ class Navigator:
 
 @dataclass(frozen=True, slots=True)
 class NavTrace:
-    """The target's flight through a mission's waypoints: times, positions (K, 3)."""
+    """The target's flight through a mission's waypoints: times (K,), positions and
+    velocities (K, 3) local NED; ``corner`` (K,): the waypoint whose corner the target is
+    rounding (-1: on a straight leg, or stopped); ``reached_s`` (W,): when each waypoint
+    counted as reached (the mission runs its DO items then)."""
 
     t_s: FloatArray
     position_m: FloatArray
     velocity_m_s: FloatArray
+    corner: IntArray
+    reached_s: FloatArray
 
     @property
     def duration_s(self) -> float:
@@ -410,10 +416,12 @@ class NavTrace:
 @dataclass(frozen=True, slots=True)
 class Waypoint:
     """A mission waypoint, with the DO_CHANGE_SPEED that follows it (run when it is
-    reached), if any."""
+    reached), if any; ``hold_s`` > 0: the vehicle stops there and waits that long before
+    it counts as reached (ArduCopter's NAV_WAYPOINT delay, param1: no corner is cut)."""
 
     position_m: FloatArray
     speed_after_m_s: float | None = None
+    hold_s: float = 0.0
 
 
 def fly_waypoints(
@@ -424,28 +432,55 @@ def fly_waypoints(
     step_s: float = 0.02,
 ) -> NavTrace:
     """The target from ``start_m`` through ``waypoints``, passing through all but the
-    last, as AUTO steps it: the prediction of a mission flight."""
+    last (and those it holds at), as AUTO steps it: the prediction of a mission flight."""
     nav = Navigator(limits, np.asarray(start_m, dtype=np.float64).copy(), speed_m_s)
     times, rows, vels = [0.0], [nav.position_m.copy()], [nav.velocity_m_s.copy()]
+    corners = [-1]
+    reached_s: list[float] = []
     if waypoints:
         nav.go(waypoints[0].position_m, _then(waypoints, 0))
     k, t = 0, 0.0
-    while k < len(waypoints):
-        reached = nav.step(step_s)
-        t += step_s
+
+    def sample(corner: int) -> None:
         times.append(t)
         rows.append(nav.position_m.copy())
         vels.append(nav.velocity_m_s.copy())
+        corners.append(corner)
+
+    while k < len(waypoints):
+        reached = nav.step(step_s)
+        t += step_s
+        turning = nav.after is not None and nav.after.t_s > 0.0
+        sample(k if turning else (k - 1 if nav.before is not None else -1))
         if not reached:
             continue
+        held = waypoints[k].hold_s
+        for _ in range(math.ceil(held / step_s) if held > 0 else 0):  # stopped there
+            t += step_s
+            nav.step(step_s)
+            sample(-1)
+        reached_s.append(t)
         speed = waypoints[k].speed_after_m_s
         if speed is not None:
             nav.set_speed(speed)
         k += 1
         if k < len(waypoints):
-            nav.advance(_then(waypoints, k))
-    return NavTrace(np.array(times), np.array(rows), np.array(vels))
+            if nav.after is None:  # it stopped at the last: a leg from where it is
+                nav.go(waypoints[k].position_m, _then(waypoints, k))
+            else:
+                nav.advance(_then(waypoints, k))
+    return NavTrace(
+        np.array(times),
+        np.array(rows),
+        np.array(vels),
+        np.array(corners, dtype=np.int64),
+        np.array(reached_s),
+    )
 
 
 def _then(waypoints: Sequence[Waypoint], k: int) -> FloatArray | None:
-    return waypoints[k + 1].position_m if k + 1 < len(waypoints) else None
+    """The waypoint after ``k`` when the vehicle passes ``k`` on its way there (None: it
+    stops at ``k``: the last, or one it holds at)."""
+    if k + 1 >= len(waypoints) or waypoints[k].hold_s > 0:
+        return None
+    return waypoints[k + 1].position_m

@@ -159,6 +159,7 @@ def plan_report(plan: Plan) -> dict[str, Any]:
     flight["mission_export"] = mission_export(plan)
     flight["predicted_tracking"] = predicted_tracking(plan)
     flight["mission_flight"] = mission_flight(plan)
+    flight["mission_path"] = mission_path(plan)
     flight["geofence"] = geofence_summary(plan)
     flight["energy"] = energy_summary(plan)
     missions = sortie_missions(plan)
@@ -228,6 +229,26 @@ def geofence_summary(plan: Plan) -> dict[str, Any] | None:
             if not z.inclusion
         ],
         "gap_to_flight_m": fence.clearance_m,
+    }
+
+
+def mission_path(plan: Plan) -> dict[str, Any] | None:
+    """What the autopilot's predicted path through a mission flight's items keeps (see
+    :mod:`sprayplan.flight.mission_check`): over all its sorties, for a field of them."""
+    checked = [s.mission for s in plan.sorties if s.mission is not None]
+    if not plan.sorties and plan.mission_check is not None:
+        checked = [plan.mission_check]
+    if not checked:
+        return None
+    figures = [c.figures for c in checked]
+    return {
+        "model": figures[0].model,
+        "obstacle_min_clearance_m": min(f.obstacle_clearance_m for f in figures),
+        "field_min_margin_m": min(f.field_margin_m for f in figures),
+        "coverage_ratio": min(f.coverage_ratio for f in figures),
+        "stops": sum(f.stops for f in figures),
+        "smaller_acceptance_radii": sum(f.radii for f in figures),
+        "missions": len(figures),
     }
 
 

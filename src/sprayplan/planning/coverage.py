@@ -24,7 +24,7 @@ from shapely.geometry.base import BaseGeometry
 from sprayplan.errors import PlanningError
 from sprayplan.geometry.corridor import corridor_reach_m
 from sprayplan.mission.model import MissionSpec
-from sprayplan.planning.decompose import Decomposition, convex_partition
+from sprayplan.planning.decompose import NODE_LIMIT, Decomposition, convex_partition
 from sprayplan.planning.home_join import HomeJoin, join_home
 from sprayplan.planning.regions import (
     DUST_AREA_M2,
@@ -37,10 +37,11 @@ from sprayplan.planning.route import Route, plan_route
 from sprayplan.planning.sweep import LegSpace, StripPath, leg_footprint, sweep_piece
 from sprayplan.planning.transit import TransitGraph
 
-#: Time limit per target part with holes for proving a minimum partition (s). Holes make
-#: the problem NP-hard; past this the best of the hole cuts and Hertel-Mehlhorn is kept,
-#: with a note in the report.
-DECOMPOSE_TIME_LIMIT_S = 0.2
+#: Branch-and-bound nodes per target part with holes for proving a minimum partition.
+#: Holes make the problem NP-hard; past this the best of the hole cuts and
+#: Hertel-Mehlhorn is kept, with a note in the report. A bound on work, not on time: the
+#: plan is the same on a loaded machine.
+DECOMPOSE_NODE_LIMIT = NODE_LIMIT
 
 Progress = Callable[[str], None]
 
@@ -125,7 +126,7 @@ def plan_coverage(
     say("decomposition")
     t = time.perf_counter()
     decompositions = tuple(
-        convex_partition(part, DECOMPOSE_TIME_LIMIT_S) for part in targets.target.geoms
+        convex_partition(part, DECOMPOSE_NODE_LIMIT) for part in targets.target.geoms
     )
     timings["decomposition_s"] = time.perf_counter() - t
 

@@ -103,6 +103,18 @@ def leg_footprint(path_m: FloatArray, r_m: float) -> BaseGeometry:
     return footprint([path_m], r_m, FOOTPRINT_QUAD_SEGS)
 
 
+def legs_footprint(path_m: FloatArray, r_m: float) -> BaseGeometry:
+    """The union of each segment's :func:`leg_footprint` along a strip path: what the
+    route's SPRAY legs cover (:func:`sprayplan.planning.coverage.check_plan` checks it
+    leg by leg). A polyline's own buffer rounds its joints with other chords, and on a
+    path of many short bends the two differed by 5e-4 m² (a generated scene)."""
+    if len(path_m) < 3:
+        return leg_footprint(path_m, r_m)
+    return shapely.union_all(
+        [leg_footprint(path_m[k : k + 2], r_m) for k in range(len(path_m) - 1)]
+    )
+
+
 def width_at(piece: Polygon, angle_rad: float) -> float:
     """Extent of the piece across the sweep direction."""
     v = _rotate(np.asarray(piece.exterior.coords), angle_rad)[:, 1]
@@ -301,7 +313,7 @@ def strip_path(
         clipped = start[None, :]
     path: FloatArray = clipped
     for _ in range(MAX_BENDS + 1):
-        residual = polygon.difference(leg_footprint(path, r_m))
+        residual = polygon.difference(legs_footprint(path, r_m))
         for g in given_up:
             residual = residual.difference(g)
         parts = [g for g in shapely.get_parts(residual) if g.area > DUST_AREA_M2]
@@ -317,11 +329,11 @@ def strip_path(
             given_up.append(zone.buffer(1e-9))
             continue
         path = np.vstack([bend[::-1], path]) if at_start else np.vstack([path, bend])
-    final = polygon.difference(leg_footprint(path, r_m))
+    final = polygon.difference(legs_footprint(path, r_m))
     for g in given_up:
         final = final.difference(g)
     path = _soften_ends(path, polygon, r_m, allowed, _drop_dust(final).area)
-    final = polygon.difference(leg_footprint(path, r_m))
+    final = polygon.difference(legs_footprint(path, r_m))
     return StripPath(polygon, angle_rad, path, _drop_dust(final))
 
 
@@ -348,7 +360,7 @@ def _soften_ends(
                 continue
             candidate = np.vstack([p[:-2], corner, t])
             forward = candidate[::-1] if at_start else candidate
-            left = _drop_dust(polygon.difference(leg_footprint(forward, r_m))).area
+            left = _drop_dust(polygon.difference(legs_footprint(forward, r_m))).area
             if allowed.holds(candidate[-2], t) and left <= uncovered_m2 + DUST_AREA_M2:
                 path = forward
                 break

@@ -28,8 +28,9 @@ from sprayplan.flight.mavlink_ids import FRAME_GLOBAL
 from sprayplan.geometry.frame import LocalFrame
 from sprayplan.mission.model import MissionSpec
 from sprayplan.vehicle.acks import until_acked
-from sprayplan.vehicle.interface import CommandTimeoutError, RawItem, Vehicle
+from sprayplan.vehicle.interface import RawItem, Vehicle
 from sprayplan.vehicle.log import FlightLog
+from sprayplan.vehicle.params import set_checked
 
 FENCE_INCLUSION = 5001
 FENCE_EXCLUSION = 5002
@@ -150,23 +151,6 @@ async def _arm_ardupilot(vehicle: Vehicle, spec: MissionSpec, log: FlightLog) ->
 
 
 async def _set(vehicle: Vehicle, name: str, value: float, log: FlightLog) -> None:
-    """Set a parameter and check what the vehicle reads back."""
-    try:
-        back = await until_acked(
-            f"set {name}",
-            lambda: vehicle.set_param(name, value),
-            log,
-            FENCE_ATTEMPTS,
-            CommandTimeoutError,
-        )
-    except Exception as exc:
-        raise refused(
-            f"{name} could not be set to {value:g} ({exc})",
-            f"set {name} {value:g} in the ground station, or set flight.fence_action: off",
-        ) from exc
-    if back is None or abs(back - value) > 1e-6:
-        raise refused(
-            f"{name} reads {back} after setting {value:g}",
-            f"set {name} {value:g} in the ground station",
-        )
-    log.event("param_set", name=name, value=value)
+    """Set a fence parameter and check what the vehicle reads back."""
+    otherwise = f"set {name} {value:g} in the ground station, or set flight.fence_action: off"
+    await set_checked(vehicle, name, value, log, "fence", otherwise)

@@ -32,6 +32,7 @@ from sprayplan.vehicle.acks import until_acked
 from sprayplan.vehicle.fence_upload import install_fence
 from sprayplan.vehicle.interface import FIX_3D, RTK_FIXED, SPRAYPLAN_SYSID, Vehicle, first
 from sprayplan.vehicle.log import FlightLog
+from sprayplan.vehicle.params import set_checked
 from sprayplan.vehicle.spray_output import DEFAULT_PWM, SprayWiring
 from sprayplan.vehicle.waits import bounded, until_healthy, within
 
@@ -121,7 +122,7 @@ async def _param(vehicle: Vehicle, name: str) -> float | None:
     return None if value is None else float(value)
 
 
-async def ardupilot_wiring(vehicle: Vehicle, spec: MissionSpec) -> SprayWiring:
+async def ardupilot_wiring(vehicle: Vehicle, spec: MissionSpec, log: FlightLog) -> SprayWiring:
     """The pump's servo checked against the vehicle's parameters (see
     :mod:`sprayplan.vehicle.spray_output`)."""
     servo = spec.spray.output_for("ardupilot")
@@ -160,14 +161,55 @@ async def ardupilot_wiring(vehicle: Vehicle, spec: MissionSpec) -> SprayWiring:
         )
     if spec.flight.mode == "offboard":
         await ardupilot_link_failsafe(vehicle)
+    if spec.flight.mode == "mission":
+        await mission_sprayer(vehicle, spec, log)
+    return SprayWiring.of(spec, pwm, servo)
+
+
+#: ArduPilot's largest SPRAY_PUMP_RATE (% of the pump's range per m/s).
+MAX_PUMP_RATE = 100.0
+
+
+def pump_rate(spec: MissionSpec) -> float:
+    """The SPRAY_PUMP_RATE a mission flight needs: full flow (the plan's pump flow) at the
+    spray speed, so the dose holds at every speed flown below it."""
+    return round(100.0 / spec.vehicle.spray_speed_m_s, 3)
+
+
+async def mission_sprayer(vehicle: Vehicle, spec: MissionSpec, log: FlightLog) -> None:
+    """In a mission ArduCopter's sprayer runs the pump at SPRAY_PUMP_RATE percent per m/s
+    of ground speed (at least SPRAY_PUMP_MIN, from SPRAY_SPEED_MIN on). The plan's dose
+    is full flow at the spray speed: SPRAY_PUMP_RATE is set to 100 / spray_speed_m_s
+    where the vehicle has another (a pump rate of 30 with 3 m/s strips sprayed 10 % under
+    the dose, 46 % of the length within 10 % of it), and the speed gate and minimum
+    must be 0 (the pump would start metres into every strip, or run on where the vehicle
+    slows at a strip's end)."""
     gate = await _param(vehicle, "SPRAY_SPEED_MIN")
-    if spec.flight.mode == "mission" and gate:
+    if gate:
         raise refused(
             f"SPRAY_SPEED_MIN is {gate:g} cm/s: ArduCopter slows below that where a strip "
             "starts, and the pump would start metres into every strip",
             f"set SPRAY_SPEED_MIN 0 (the flow follows the speed anyway) ({ARDUPILOT_PARAMS_FILE})",
         )
-    return SprayWiring.of(spec, pwm, servo)
+    least = await _param(vehicle, "SPRAY_PUMP_MIN")
+    if least:
+        raise refused(
+            f"SPRAY_PUMP_MIN is {least:g} %: where the vehicle slows at a strip's end the "
+            "pump would run on above the flow for its speed, over the dose",
+            f"set SPRAY_PUMP_MIN 0 ({ARDUPILOT_PARAMS_FILE})",
+        )
+    want = pump_rate(spec)
+    if want > MAX_PUMP_RATE:
+        raise refused(
+            f"spray_speed_m_s {spec.vehicle.spray_speed_m_s:g}: full flow under 1 m/s needs "
+            f"SPRAY_PUMP_RATE {want:g}, over ArduPilot's {MAX_PUMP_RATE:g}",
+            "spray at 1 m/s or faster, or fly in offboard mode",
+        )
+    have = await _param(vehicle, "SPRAY_PUMP_RATE")
+    if have is None or abs(have - want) > 1e-3 * want:
+        otherwise = f"set SPRAY_PUMP_RATE {want:g} (100 / spray_speed_m_s) in the ground station"
+        await set_checked(vehicle, "SPRAY_PUMP_RATE", want, log, "preflight", otherwise)
+        log.event("pump_rate", was=have, now=want, spray_speed_m_s=spec.vehicle.spray_speed_m_s)
 
 
 async def ardupilot_link_failsafe(vehicle: Vehicle) -> None:
@@ -229,7 +271,7 @@ async def check_vehicle(
     is installed (:mod:`sprayplan.vehicle.fence_upload`).
     The pump's wiring; a VehicleError of one line (what, and what to do) when not."""
     wiring = await (
-        ardupilot_wiring(vehicle, spec)
+        ardupilot_wiring(vehicle, spec, log)
         if spec.flight.autopilot == "ardupilot"
         else px4_wiring(vehicle, spec)
     )

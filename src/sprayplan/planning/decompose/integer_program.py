@@ -93,8 +93,14 @@ def angle_rows(
     return a, np.asarray(lbs, dtype=np.float64)
 
 
-def integer_program_partition(poly: Polygon, time_limit_s: float) -> Decomposition | None:
-    """Minimum convex partition by the 0/1 program (holes allowed); None if not proven."""
+#: Rounds of crossing cuts at most (each adds the crossings the last solution used).
+MAX_ROUNDS = 30
+
+
+def integer_program_partition(poly: Polygon, node_limit: int) -> Decomposition | None:
+    """Minimum convex partition by the 0/1 program (holes allowed); None if not proven
+    within ``node_limit`` branch-and-bound nodes over all rounds (a bound on work, so the
+    answer never depends on the machine's load)."""
     t0 = time.perf_counter()
     poly, verts, reflex = prepared(poly)
     if not reflex.any():
@@ -112,8 +118,8 @@ def integer_program_partition(poly: Polygon, time_limit_s: float) -> Decompositi
         partners[int(d2)].append(k)
     active: set[int] = set()  # crossing constraints in the model, by row of ``crossings``
     c = np.ones(m)
-    while True:
-        left = time_limit_s - (time.perf_counter() - t0)
+    left = node_limit
+    for _ in range(MAX_ROUNDS):
         if left <= 0:
             return None
         all_cons = constraints
@@ -129,10 +135,11 @@ def integer_program_partition(poly: Polygon, time_limit_s: float) -> Decompositi
             constraints=all_cons,
             integrality=np.ones(m),
             bounds=Bounds(0, 1),
-            options={"time_limit": left, "disp": False},
+            options={"node_limit": left, "disp": False},
         )
         if res.status != 0 or res.x is None:
             return None
+        left -= max(1, int(getattr(res, "mip_node_count", 0) or 0))
         picked = res.x > 0.5
         violated = picked[crossings[:, 0]] & picked[crossings[:, 1]] if len(crossings) else []
         if not np.any(violated):
@@ -144,3 +151,4 @@ def integer_program_partition(poly: Polygon, time_limit_s: float) -> Decompositi
         for row in np.flatnonzero(violated):
             for d in crossings[row]:
                 active.update(partners[int(d)])
+    return None

@@ -71,6 +71,7 @@ FLAVOR_PARAMS: dict[str, dict[str, float]] = {
         **{f"PWM_MAIN_FUNC{n}": 0.0 for n in range(5, 9)},
         "PWM_MAIN_FUNC5": 301.0,
         "GF_ACTION": 2.0,  # PX4's default: Hold on a breach
+        "NAV_ACC_RAD": 2.0,  # multicopters' acceptance radius (rc.mc_defaults)
     },
 }
 

@@ -8,8 +8,9 @@ through waypoints, speed changes and spray commands in order, land or return;
 MISSION_CURRENT on every change and at 1 Hz, MISSION_ITEM_REACHED for every navigation
 item reached. The ArduPilot flavour keeps home at seq 0 and starts at 1, and flies its
 waypoints as ArduCopter's waypoint navigation does (:mod:`sprayplan.flight.wpnav`:
-jerk-limited legs, corners rounded by blending the next leg in); the PX4 flavour steers
-towards each waypoint and passes it within the acceptance radius.
+jerk-limited legs, corners rounded by blending the next leg in; a waypoint delay stops
+it there), the PX4 flavour round each corner on an arc within its acceptance radius
+(:mod:`sprayplan.flight.px4nav`).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from sprayplan.flight.mavlink_ids import DO_SET_ACTUATOR, NAV_COMMANDS
+from sprayplan.flight.px4nav import Px4Carrot, Px4Waypoint
 from sprayplan.flight.wpnav import Navigator, WpnavLimits
 from sprayplan.geometry.frame import LocalFrame
 from sprayplan.vehicle.sim.config import SimConfig
@@ -74,6 +76,10 @@ class MissionStore:
     nav: Navigator | None = None
     nav_seq: int = -1
     nav_t_s: float = -math.inf
+    #: a waypoint's delay (param1) under way: until when the vehicle waits on it
+    hold_until_s: float | None = None
+    # PX4's: the target along the chords, and its last step
+    carrot: Px4Carrot | None = None
 
     def set_speed(self, speed_m_s: float) -> None:
         """DO_CHANGE_SPEED, as a command or a mission item."""
@@ -265,12 +271,15 @@ def fly(sim: MissionHost, store: MissionStore) -> None:
     if it.command == mav.MAV_CMD_NAV_WAYPOINT and sim.config.flavor == "ardupilot":
         _wpnav(sim, store, goal)
         return
+    if it.command == mav.MAV_CMD_NAV_WAYPOINT:
+        _px4_waypoints(sim, store)
+        return
     if it.command == mav.MAV_CMD_NAV_LOITER_UNLIM:
         sim.target = Target(position_m=goal)
         return
     d = goal - p
     dist = float(np.linalg.norm(d))
-    if dist <= max(float(it.param2), ACCEPTANCE_M) * 0.5 + 0.05:
+    if dist <= ACCEPTANCE_M * 0.5 + 0.05:
         _reached(sim, store)
         return
     if dist <= CAPTURE_M:  # the last metre on the position loop: it converges, never orbits
@@ -278,6 +287,37 @@ def fly(sim: MissionHost, store: MissionStore) -> None:
         return
     speed = min(store.speed_m_s, math.sqrt(2.0 * sim.body.config.max_accel_m_s2 * 0.5 * dist) + 0.3)
     sim.target = Target(position_m=None, velocity_m_s=d / dist * speed)
+
+
+def _px4_waypoints(sim: MissionHost, store: MissionStore) -> None:
+    """PX4's waypoints: a target along the legs and the arcs its acceptance radii round
+    the corners with (:mod:`sprayplan.flight.px4nav`), from where the vehicle is when it starts on
+    them."""
+    dt = 1.0 / sim.config.physics_hz
+    carrot = store.carrot
+    resumed = sim.t_s - store.nav_t_s > 1.5 * dt
+    if carrot is None or resumed or store.current not in carrot.seqs()[carrot.next :]:
+        run = []
+        for it in store.items[store.current :]:
+            if it.command in NAV_COMMANDS and it.command != mav.MAV_CMD_NAV_WAYPOINT:
+                break
+            if it.command != mav.MAV_CMD_NAV_WAYPOINT:
+                continue
+            radius = float(it.param2) if it.param2 > 0 else sim.params["NAV_ACC_RAD"]
+            hold = float(it.param1) if math.isfinite(it.param1) else 0.0
+            run.append(Px4Waypoint(it.seq, _local(sim, it)[:2], radius, hold))
+        carrot = Px4Carrot(sim.body.position_m[:2].copy(), run)
+        store.carrot = carrot
+    store.nav_t_s = sim.t_s
+    alt = -float(store.items[store.current].z)
+    xy, v, a, reached = carrot.step(dt, store.speed_m_s, sim.t_s)
+    sim.target = Target(
+        position_m=np.array([xy[0], xy[1], alt]),
+        velocity_m_s=np.array([v[0], v[1], 0.0]),
+        accel_m_s2=np.array([a[0], a[1], 0.0]),
+    )
+    if reached:
+        _reached(sim, store)
 
 
 def _wpnav(sim: MissionHost, store: MissionStore, goal: np.ndarray) -> None:
@@ -299,6 +339,12 @@ def _wpnav(sim: MissionHost, store: MissionStore, goal: np.ndarray) -> None:
             store.nav = nav
         store.nav_seq = store.current
     store.nav_t_s = sim.t_s
+    if store.hold_until_s is not None:  # on the waypoint, waiting out its delay
+        nav.step(dt)
+        if sim.t_s >= store.hold_until_s:
+            store.hold_until_s = None
+            _reached(sim, store)
+        return
     reached = nav.step(dt)
     sim.target = Target(
         position_m=nav.position_m.copy(),
@@ -306,12 +352,19 @@ def _wpnav(sim: MissionHost, store: MissionStore, goal: np.ndarray) -> None:
         accel_m_s2=nav.accel_m_s2.copy(),
     )
     if reached:
-        _reached(sim, store)
+        delay = float(store.items[store.current].param1)
+        if delay > 0:  # ArduCopter waits whole seconds after arriving, then goes on
+            store.hold_until_s = sim.t_s + delay
+        else:
+            _reached(sim, store)
 
 
 def _next_waypoint(sim: MissionHost, store: MissionStore) -> np.ndarray | None:
     """The waypoint after the current one if the vehicle passes through towards it (the
-    next navigation item is a waypoint), else None: it stops at the current one."""
+    next navigation item is a waypoint, and the current one has no delay), else None: it
+    stops at the current one."""
+    if float(store.items[store.current].param1) > 0:
+        return None
     for it in store.items[store.current + 1 :]:
         if it.command in NAV_COMMANDS:
             return _local(sim, it) if it.command == mav.MAV_CMD_NAV_WAYPOINT else None
