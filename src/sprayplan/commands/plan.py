@@ -93,6 +93,22 @@ def summary_table(report: dict[str, Any], out: Path) -> Table:
                 + (f"; {stops} corners slowed or stopped to keep it" if stops else ""),
             ),
         )
+        share = checked["dose_share_within_10_percent"]
+        planned = (report.get("application_rate") or {}).get("share_within_10_percent")
+        rows.insert(
+            -2,
+            (
+                "dose in mission mode",
+                f"within 10 % over {100 * share:.0f} % of the sprayed length"
+                + (
+                    f" (offboard: {100 * planned:.0f} %; the autopilot flies short strips "
+                    "and their ends below the spray speed, and its pump follows the speed "
+                    "late: fly offboard for the dose)"
+                    if share < MISSION_DOSE_SHARE and planned is not None
+                    else ""
+                ),
+            ),
+        )
     refill = report.get("refill_point")
     for join, label, point in (
         (report.get("home_join"), "from home to open ground", "home"),
@@ -175,6 +191,11 @@ def run(args: argparse.Namespace) -> int:
         for note in report["decomposition_notes"]:
             print(f"note: {note}", file=sys.stderr)
     return 0
+
+
+#: Below this share of the sprayed length within 10 % of the dose, the summary points a
+#: mission-mode plan to offboard flight.
+MISSION_DOSE_SHARE = 0.9
 
 
 def _sortie_why(report: dict[str, Any]) -> str:

@@ -93,6 +93,9 @@ class MissionFigures:
     obstacle_clearance_m: float
     field_margin_m: float  # the least from the vehicle to the field edge (negative: outside)
     coverage_ratio: float
+    #: of the sprayed length, the share whose dose is within 10 % of the plan's (see
+    #: :func:`mission_dose_share`)
+    dose_share: float
     stops: int  # waypoints the vehicle stops at to keep a promise
     radii: int  # PX4 waypoints given a smaller acceptance radius than the rule's
     flight_time_s: float
@@ -325,6 +328,7 @@ def _figures(
         clearance,
         edge,
         float(coverage),
+        mission_dose_share(spec, path),
         sum(1 for t in tweaks.values() if t.hold_s > 0),
         sum(1 for t in tweaks.values() if t.hold_s == 0 and t.radius_m is not None),
         path.flight_time_s,
@@ -349,3 +353,24 @@ def mission_liquid_l(spec: MissionSpec, path: MissionPath) -> float | None:
     # sample latency_s earlier
     shift = np.interp(path.t_s - spec.spray.latency_s, path.t_s, fraction)
     return float(np.sum(shift[path.wet] * dt[path.wet])) * flow / 60.0
+
+
+def mission_dose_share(spec: MissionSpec, path: MissionPath) -> float:
+    """Of the length the predicted path sprays, the share where the dose is within 10 % of
+    the plan's. The liquid landing now left the pump ``latency_s`` ago: ArduPilot's sprayer
+    pumped for the speed then (its rate set for full flow at the spray speed), PX4's
+    actuator full flow, so the dose against the plan's is min(spray speed, speed then) /
+    speed now, or spray speed / speed now. Where the autopilot speeds up or slows (short
+    strips, which its own navigation never flies at the spray speed, and their ends) it
+    strays; offboard, sprayplan leads the flow by the latency and holds the dose."""
+    speed = path.speed_m_s
+    aim = spec.vehicle.spray_speed_m_s
+    then = np.interp(path.t_s - spec.spray.latency_s, path.t_s, speed)
+    pumped = np.minimum(aim, then) if path.autopilot == "ardupilot" else np.full(len(speed), aim)
+    moving = path.wet & (speed > 1e-3)
+    if not moving.any():
+        return 1.0
+    ratio = pumped[moving] / speed[moving]
+    dt = np.diff(path.t_s, append=path.t_s[-1])[moving]
+    weight = speed[moving] * dt
+    return float(np.sum(weight[np.abs(ratio - 1.0) <= 0.1]) / np.sum(weight))

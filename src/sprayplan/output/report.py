@@ -246,6 +246,7 @@ def mission_path(plan: Plan) -> dict[str, Any] | None:
         "obstacle_min_clearance_m": min(f.obstacle_clearance_m for f in figures),
         "field_min_margin_m": min(f.field_margin_m for f in figures),
         "coverage_ratio": min(f.coverage_ratio for f in figures),
+        "dose_share_within_10_percent": min(f.dose_share for f in figures),
         "stops": sum(f.stops for f in figures),
         "smaller_acceptance_radii": sum(f.radii for f in figures),
         "missions": len(figures),

@@ -50,6 +50,9 @@ MODES = ("offboard", "mission")
 PLACES = ("corner", "edge", "outside")
 #: Room kept free round every obstacle when placing the next (m): a transit fits between.
 OBSTACLE_GAP_M = 8.0
+#: Room between home (or the refill point) and any obstacle (m): more than the largest
+#: clearance drawn with the tracking tolerance.
+HOME_ROOM_M = 4.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -375,7 +378,8 @@ def _strips_liquid_l(doc: dict[str, Any], points_csv: str | None) -> float:
 
 def _place(rng: np.random.Generator, field: Polygon, blocked: Polygon, where: str) -> np.ndarray:
     """Home or the refill point: near a field corner, on an edge, or 5-40 m outside it,
-    never in or beside an obstacle."""
+    never in an obstacle nor within :data:`HOME_ROOM_M` of one (a home beside a shed is a
+    case of its own, with join legs that keep less than the clearance by design)."""
     corners = np.asarray(field.exterior.coords)[:-1]
     centre = np.asarray(field.centroid.coords[0])
     for _ in range(50):
@@ -386,6 +390,6 @@ def _place(rng: np.random.Generator, field: Polygon, blocked: Polygon, where: st
             edge = _edge_point(rng, field)
             out = (edge - centre) / np.linalg.norm(edge - centre)
             p = edge + out * (rng.uniform(5.0, 40.0) if where == "outside" else -1.5)
-        if blocked.is_empty or Point(p).distance(blocked) > 2.0:
+        if blocked.is_empty or Point(p).distance(blocked) > HOME_ROOM_M:
             return np.asarray(p)
     return np.asarray(field.representative_point().coords[0])
