@@ -332,9 +332,11 @@ def flights_to_fly(plan: Plan, progress: LogProgress | None, plan_sha256: str) -
     A plan of sorties continues at the logged sortie's first unfinished leg (re-routed from
     home, as :func:`resume_plan` does, or the sortie as planned when none of it was done),
     then flies the sorties after it; a logged sortie flown to its end continues with the
-    next one. A flight whose tank ran dry continues with the rest of the plan from where
-    its spray stopped, as new sorties (:func:`sprayplan.flight.sorties.carried_sorties`)
-    numbered on from it; a log of one of those is resumed among them.
+    next one. A flight whose tank ran dry, or that stopped in a leg (aborted, or its
+    ground station killed), continues with the rest of the plan from where its spray is
+    proven to have stopped (:mod:`sprayplan.flight.resume`), as new sorties
+    (:func:`sprayplan.flight.sorties.carried_sorties`) numbered on from it; a log of one of
+    those is resumed among them.
 
     Raises
     ------
@@ -346,8 +348,8 @@ def flights_to_fly(plan: Plan, progress: LogProgress | None, plan_sha256: str) -
     if progress is None:
         return [sortie_plan(plan, s) for s in plan.sorties] or [plan]
     left = unfinished(progress, plan_sha256)
-    if progress.dry is not None:
-        leg, stopped_xy_m = progress.dry
+    if progress.stop is not None:  # a tank ran dry, or a leg was cut short: from there
+        leg, stopped_xy_m = progress.stop
         finished = leg in progress.done  # it ran dry in the transit after that leg
         origin = (leg + 1, None) if finished else (leg, stopped_xy_m)
         carried: CarriedFrom = (*origin, (progress.sortie or 1) + 1)

@@ -165,7 +165,8 @@ def add_resume_argument(parser: argparse.ArgumentParser) -> None:
         type=Path,
         default=None,
         metavar="LOG",
-        help="continue the flight logged in LOG (a flight folder) from its first unfinished leg",
+        help="continue the flight logged in LOG (a flight folder, finished, aborted or with "
+        "its ground station killed) from where its spray is proven to have stopped",
     )
 
 

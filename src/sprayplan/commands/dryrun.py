@@ -125,6 +125,8 @@ def run(args: argparse.Namespace) -> int:
     # a resumed run keeps the interrupted run's score: flight-2 writes truth-2.csv and
     # asflown-2.json (a fresh run replaces them, as the quick start expects)
     suffix = log_folder(out).name.removeprefix("flight") if args.resume is not None else ""
+    # the truth as it comes too: a run killed before the end keeps it (truth.csv.part)
+    sim.journal_truth(out / f"truth{suffix}.csv.part")
     landed: list[float] = []  # the battery (%) each sortie landed with
 
     def say(text: str) -> None:

@@ -204,7 +204,8 @@ def mission_items(
 
 
 def _one_speed_each(items: list[Item]) -> list[Item]:
-    """Speed changes that another follows before any waypoint dropped (the last wins)."""
+    """Speed changes that another follows before any waypoint dropped (the last wins),
+    and those to the speed already set."""
     out: list[Item] = []
     for it in items:
         if it.command == DO_CHANGE_SPEED:
@@ -214,6 +215,9 @@ def _one_speed_each(items: list[Item]) -> list[Item]:
                 if out[j].command == DO_CHANGE_SPEED:
                     del out[j]
                     break
+            now = next((o.params[1] for o in reversed(out) if o.command == DO_CHANGE_SPEED), None)
+            if now == it.params[1]:
+                continue
         out.append(it)
     return out
 

@@ -1,10 +1,27 @@
-"""Continuing an interrupted flight from the first spray leg it did not finish.
+"""Continuing an interrupted flight from where its spray is proven to have stopped.
 
 A flight log names the plan it flew (``plan`` event: the SHA-256 of its ``plan.json``)
 and every spray leg flown to its end (``leg_done``, numbered from 1 in flying order; a leg
 is a spray run of the schedule: a strip, or a pulse on a point). The log is read by
 :func:`sprayplan.vehicle.log.read_progress` into a :class:`LogProgress`; this module only
 decides what is left and re-routes (no file I/O).
+
+**What a log proves sprayed.** While a leg sprays, the flight journals a ``sprayed``
+event every :data:`SPRAYED_EVERY_S` (and one when its spray goes off), flushed to disk at
+once: the point the liquid reached then (offboard: the planned track at the setpoint
+being streamed, the stream leading the spray by its latency; mission mode: the vehicle's
+own global position, its spray-on item passed a latency before). A leg cut short (an
+abort, a lost link, a ground station killed or out of battery, read from its journal) is
+proven sprayed from its start to its last ``sprayed`` point, and the rest of the plan is
+carried on from there, the strip cut at that point, as after a tank that ran dry
+(:func:`sprayplan.flight.sorties.carried_sorties`): nothing before it is sprayed again.
+What may have been sprayed past it is at most one interval at the spray speed when the
+ground station and the vehicle stopped together (a dry run killed), or, when the vehicle
+flew on alone: offboard on ArduPilot the pump's keep-alive lapse
+(:data:`sprayplan.vehicle.spray_output.HOLD_S`), on PX4 until its offboard-loss failsafe
+holds (its pump runs on: PX4's residual risk, see :mod:`sprayplan.vehicle.spray_output`);
+in mission mode the autopilot flies its mission on until its link failsafe
+(``FS_GCS_TIMEOUT``), which the journal cannot see.
 
 Resuming re-routes rather than replays: the new route is an obstacle-free transit (the
 plan's own visibility graph of the transit space) from home to the start of the first
@@ -33,6 +50,8 @@ from sprayplan.planning.transit import TransitGraph
 #: Where sorties carried on after a tank ran dry start: the spray leg, where the spray
 #: stopped along it (mission x, y in m; None: its start), and the first sortie's number.
 CarriedFrom = tuple[int, tuple[float, float] | None, int]
+#: While a leg sprays, a ``sprayed`` event this often (vehicle seconds).
+SPRAYED_EVERY_S = 0.25
 
 
 @dataclass(frozen=True, slots=True)
@@ -49,6 +68,17 @@ class LogProgress:
     dry: tuple[int, tuple[float, float] | None] | None = None
     #: for a flight of the sorties carried on after a tank ran dry: where they start
     carried: CarriedFrom | None = None
+    #: the leg the flight stopped in, and where its spray is proven to have reached
+    #: (mission x east, y north, m: the last ``sprayed`` event of a leg not done)
+    stopped: tuple[int, tuple[float, float] | None] | None = None
+    #: read from the journal of a ground station that died (no events.json)
+    killed: bool = False
+
+    @property
+    def stop(self) -> tuple[int, tuple[float, float] | None] | None:
+        """Where the rest of the plan is carried on from: where the tank ran dry, else
+        where a leg cut short was proven sprayed to; None: from its first leg undone."""
+        return self.dry if self.dry is not None else self.stopped
 
 
 def unfinished(progress: LogProgress, sha256: str) -> list[int]:

@@ -17,12 +17,19 @@ import numpy as np
 
 from sprayplan.arrays import FloatArray
 from sprayplan.errors import MissionError
-from sprayplan.files import read_json, write_json_atomic
+from sprayplan.files import InputFileError, read_json, read_text, write_json_atomic
 from sprayplan.flight.resume import LogProgress
 from sprayplan.mission.model import MissionSpec
 from sprayplan.rounding import clean
 from sprayplan.vehicle.frame_offset import FrameTracker
 from sprayplan.vehicle.interface import GlobalPosition, Vehicle
+
+#: Telemetry rows between flushes of telemetry.csv.part (a second at the position rate):
+#: a flight killed before finish() keeps its track but for the last of them.
+TELEMETRY_FLUSH_ROWS = 10
+#: The journal a flight writes as it goes, and the events file finish() writes.
+JOURNAL = "events.jsonl.part"
+EVENTS = "events.json"
 
 #: north/east/down: the vehicle's local frame; global_*: the global position in the mission
 #: frame; offset_*: the frame offset followed then (both empty when not known)
@@ -54,9 +61,10 @@ class FlightLog:
         self._telemetry = self.folder / "telemetry.csv.part"
         self._rows = self._telemetry.open("w", encoding="utf-8", newline="\n")
         self._rows.write(TELEMETRY_HEADER + "\n")
+        self._since_flush = 0
         # every event also goes at once to a journal, one JSON line each, so that a flight
         # killed before finish() still says what happened
-        self._journal_path = self.folder / "events.jsonl.part"
+        self._journal_path = self.folder / JOURNAL
         self._journal = self._journal_path.open("w", encoding="utf-8", newline="\n")
 
     def elapsed_s(self) -> float:
@@ -73,6 +81,10 @@ class FlightLog:
 
     def row(self, values: list[Any]) -> None:
         self._rows.write(",".join(str(v) for v in values) + "\n")
+        self._since_flush += 1
+        if self._since_flush >= TELEMETRY_FLUSH_ROWS:  # a killed flight keeps its track
+            self._rows.flush()
+            self._since_flush = 0
 
     def finish(self) -> None:
         """Close the telemetry and write the events atomically (also after an abort)."""
@@ -80,7 +92,7 @@ class FlightLog:
             self._rows.flush()
             self._rows.close()
             self._telemetry.replace(self.folder / "telemetry.csv")
-        write_json_atomic(self.folder / "events.json", clean(self.events))
+        write_json_atomic(self.folder / EVENTS, clean(self.events))
         if not self._journal.closed:
             self._journal.close()
             self._journal_path.unlink(missing_ok=True)
@@ -201,15 +213,47 @@ async def record_telemetry(
 
 def read_progress(log: Path) -> LogProgress:
     """What a flight folder (or its ``events.json``) says was flown; a MissionError naming
-    the file when it is not a readable flight log."""
-    events_file = log / "events.json" if log.is_dir() else log
+    the file when it is not a readable flight log.
+
+    A flight whose ground station died (killed, a flat laptop) never wrote events.json:
+    its journal (``events.jsonl.part``, an event a line, each flushed as it happened) is
+    read instead, up to its last whole line."""
+    events_file = log / EVENTS if log.is_dir() else log
     what_to_do = "give the flight folder of a sprayplan fly or dry-run"
+    journal = events_file.parent / JOURNAL
+    if not events_file.exists() and journal.exists():
+        return progress_of(read_journal(journal), journal, killed=True)
     events = read_json(events_file, "--resume", f"not a readable flight log; {what_to_do}")
     return progress_of(events, events_file)
 
 
-def progress_of(events: Any, source: Path) -> LogProgress:
-    """What a flight's events (as ``events.json`` holds them) say was flown."""
+def read_journal(path: Path) -> list[dict[str, Any]]:
+    """The events of a flight's journal, up to its last whole line (a line cut short by
+    the kill is left out); a MissionError naming the file when there is nothing to read."""
+    what_to_do = "give the flight folder of a sprayplan fly or dry-run"
+    text = read_text_or_error(path, what_to_do)
+    events: list[dict[str, Any]] = []
+    for line in text.splitlines():
+        try:
+            entry = json.loads(line)
+        except ValueError:
+            break  # the last line, cut short
+        if isinstance(entry, dict):
+            events.append(entry)
+    return events
+
+
+def read_text_or_error(path: Path, what_to_do: str) -> str:
+    try:
+        return read_text(path, "flight journal")
+    except InputFileError as exc:
+        raise MissionError.one(path, "--resume", f"{exc}; {what_to_do}") from exc
+
+
+def progress_of(events: Any, source: Path, killed: bool = False) -> LogProgress:
+    """What a flight's events (as ``events.json`` holds them; ``killed``: its journal,
+    the ground station having died) say was flown (see :mod:`sprayplan.flight.resume`
+    for how a leg's sprayed stretch is read from them)."""
     what_to_do = "give the flight folder of a sprayplan fly or dry-run"
     try:
         plan = next((e for e in events if e.get("event") == "plan"), None)
@@ -222,6 +266,13 @@ def progress_of(events: Any, source: Path) -> LogProgress:
         sortie = plan.get("sortie")
         dry = next((e for e in events if e.get("event") == "tank_empty"), None)
         carried = plan.get("carried")
+        sprayed = [e for e in events if e.get("event") == "sprayed"]
+        last = sprayed[-1] if sprayed else None
+        stopped = (
+            (int(last["leg"]), _xy(last["xy_m"]))
+            if last is not None and int(last["leg"]) not in done
+            else None
+        )
         return LogProgress(
             source,
             plan.get("sha256"),
@@ -230,6 +281,8 @@ def progress_of(events: Any, source: Path) -> LogProgress:
             None if sortie is None else int(sortie),
             None if dry is None else (int(dry["leg"]), _xy(dry["stopped_xy_m"])),
             None if carried is None else (int(carried[0]), _xy(carried[1]), int(carried[2])),
+            stopped,
+            killed,
         )
     except (ValueError, TypeError, KeyError, AttributeError, IndexError) as exc:
         raise MissionError.one(

@@ -36,6 +36,7 @@ from sprayplan.flight.mavlink_ids import (
     NAV_WAYPOINT,
 )
 from sprayplan.flight.mavlink_items import Item, MissionPlan
+from sprayplan.flight.resume import SPRAYED_EVERY_S
 from sprayplan.mission.model import MissionSpec
 from sprayplan.vehicle.acks import (
     explained,
@@ -130,6 +131,8 @@ class _Progress:
     sprays: dict[int, float] = field(default_factory=dict)
     dry: bool = False  # the tank ran dry: the spray kept off, no leg done after it
     moved: asyncio.Event = field(default_factory=asyncio.Event)
+    #: when (vehicle clock) the mission passed the spray-on item of the leg being flown
+    on_since: float | None = None
 
 
 async def upload_verified(
@@ -239,7 +242,12 @@ async def fly_mission(
         if tank is not None:
             dry = _DryWatch(vehicle, wiring, log, seen, clock, state, ons, first_leg)
             watchers.append(asyncio.create_task(dry.run()))
-        left_for = await _follow(vehicle, ends, first_leg, seen, log, progress, state)
+        watchers.append(
+            asyncio.create_task(
+                _journal_sprayed(log, seen, clock, state, first_leg, spec.spray.latency_s, speedup)
+            )
+        )
+        left_for = await _follow(vehicle, ends, first_leg, seen, log, progress, state, clock)
         if left_for is not None:
             # the spray off before the autopilot's reason is waited for (the wind-down
             # repeats it until acknowledged)
@@ -287,6 +295,30 @@ async def fly_mission(
 END_GRACE_S = 1.0
 
 
+async def _journal_sprayed(
+    log: FlightLog,
+    seen: dict[str, Any],
+    clock: Callable[[], float],
+    state: _Progress,
+    first_leg: int,
+    latency_s: float,
+    speedup: float,
+) -> None:
+    """While a leg's liquid lands (its spray-on item passed a latency ago, its off item
+    not yet), where: the vehicle's own global position, every :data:`SPRAYED_EVERY_S`;
+    what a resume after an interruption takes as sprayed (:mod:`sprayplan.flight.resume`)."""
+    while True:
+        since = state.on_since
+        where = seen.get("global_ne")
+        fresh = clock() - float(seen.get("global_at_s", -math.inf)) <= 2.0 * SPRAYED_EVERY_S
+        landing = since is not None and clock() - since >= latency_s
+        if landing and not state.dry and where is not None and fresh:
+            north, east = (float(x) for x in where)
+            leg = first_leg + state.legs_done
+            log.event("sprayed", leg=leg, xy_m=[round(east, 3), round(north, 3)])
+        await asyncio.sleep(SPRAYED_EVERY_S / speedup)
+
+
 async def _follow(
     vehicle: Vehicle,
     ends: list[int],
@@ -295,6 +327,7 @@ async def _follow(
     log: FlightLog,
     progress: Callable[[str], None] | None,
     state: _Progress,
+    clock: Callable[[], float],
 ) -> str | None:
     """Follow the progress to the end, logging the legs done; the mode the vehicle left
     MISSION for, if it did before the end (:mod:`sprayplan.vehicle.takeover`).
@@ -313,6 +346,7 @@ async def _follow(
                 if seq in state.sprays:  # (with the tank dry, nothing reaches the ground)
                     fraction = 0.0 if state.dry else state.sprays[seq]
                     log.event("spray_item", item=seq, fraction=fraction)
+                    state.on_since = clock() if fraction > 0 else None
             state.current = at.current
             state.moved.set()
             # a leg flown after the tank ran dry is not done (the next sortie sprays it)

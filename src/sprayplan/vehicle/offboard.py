@@ -54,6 +54,7 @@ from typing import Any
 import numpy as np
 
 from sprayplan.errors import VehicleError
+from sprayplan.flight.resume import SPRAYED_EVERY_S
 from sprayplan.flight.schedule import MIN_FLOW_FRACTION, FlightSchedule, SprayCommand
 from sprayplan.mission.model import MissionSpec
 from sprayplan.vehicle.acks import (
@@ -251,6 +252,9 @@ class _Run:
     mode: ModeWatch = field(default_factory=lambda: ModeWatch("OFFBOARD"))
     link_lost: bool = False
     dry: bool = False  # the tank ran dry: the rest is flown with the spray off
+    #: since when the spray has been on (clock; None: off), and the last ``sprayed``
+    sprayed_since: float | None = None
+    sprayed_at: float = -np.inf
 
     @property
     def offset(self) -> np.ndarray:
@@ -323,10 +327,27 @@ class _Run:
             if progress is not None and stream.k % PROGRESS_EVERY == 0:
                 progress(self._status_line(stream, phase, leg, error))
             self._issue_spray(stream, s, phase)
+            self._journal_sprayed(stream, leg)
             if stream.warp is None and stream.k == len(times) - 1:
                 break
             await asyncio.sleep(max(0.0, self._until_next_tick(stream) / self.speedup))
         self.log.event("stream_done", setpoints=stream.k + 1)
+
+    def _journal_sprayed(self, stream: _Stream, leg: int) -> None:
+        """While a leg's liquid lands (its spray on for a latency), where: the planned
+        track at the setpoint streamed now, every :data:`SPRAYED_EVERY_S`; what a resume
+        after an interruption takes as sprayed (:mod:`sprayplan.flight.resume`)."""
+        now = self.clock()
+        if not self.spray_on or self.dry or leg < self.first_leg:
+            self.sprayed_since = None
+            return
+        if self.sprayed_since is None:
+            self.sprayed_since = now
+        landed = now - self.sprayed_since >= self.spec.spray.latency_s
+        if landed and now - self.sprayed_at >= SPRAYED_EVERY_S:
+            self.sprayed_at = now
+            north, east = self.schedule.position_ned_m[stream.k, :2]
+            self.log.event("sprayed", leg=leg, xy_m=[round(east, 3), round(north, 3)])
 
     def _mission_position(self, local_age_s: float) -> np.ndarray | None:
         """Where the vehicle is in the mission frame, if known now: its global position

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 
@@ -46,6 +46,17 @@ class SimAutopilot(SimState):
         super().__init__(config, link)
         self.truth: list[tuple[float, ...]] = []
         self._next_truth = 0.0
+        self._journal: TextIO | None = None
+        self._journal_path: Path | None = None
+
+    def journal_truth(self, path: Path) -> None:
+        """Append every truth row to ``path`` as it comes, flushed at once, so a run
+        killed before :meth:`write_truth` keeps its truth (a dry run's
+        ``truth.csv.part``); :meth:`write_truth` removes it once the whole is written."""
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._journal = path.open("w", encoding="utf-8", newline="\n")
+        self._journal.write(TRUTH_HEADER + "\n")
+        self._journal_path = path
 
     def handle(self, msg: Any) -> None:
         """Act on one message from the ground station (from no other system: .peers)."""
@@ -78,7 +89,11 @@ class SimAutopilot(SimState):
         if self.t_s + 1e-9 >= self._next_truth:
             self._next_truth = max(self._next_truth + 1.0 / TRUTH_HZ, self.t_s)
             p, v = self.body.position_m, self.body.velocity_m_s
-            self.truth.append((self.t_s, *p, *v, self.spray_fraction(self.t_s)))
+            row = (self.t_s, *p, *v, self.spray_fraction(self.t_s))
+            self.truth.append(row)
+            if self._journal is not None:  # each row at once: a kill loses none of it
+                self._journal.write(",".join(f"{x:.6f}" for x in row) + "\n")
+                self._journal.flush()
         telemetry.send_due(self)
 
     def truth_array(self) -> FloatArray:
@@ -93,6 +108,10 @@ class SimAutopilot(SimState):
                 np.savetxt(
                     handle, np.round(np.asarray(self.truth), 6) + 0.0, delimiter=",", fmt="%.6f"
                 )
+        if self._journal is not None and self._journal_path is not None:
+            self._journal.close()
+            self._journal_path.unlink(missing_ok=True)
+            self._journal = None
 
     def run(self, speedup: float = 1.0, stop: Any = None, duration_s: float | None = None) -> None:
         """Step in real time divided by ``speedup`` until ``stop`` is set or time is up."""

@@ -1,0 +1,165 @@
+"""Scoring flights that were interrupted and resumed, from the simulator's truth.
+
+An interrupted field is flown in parts (a killed dry run, then ``--resume`` of its
+journal); together they must cover it as one flight would, and spray nothing twice but
+what an interruption cannot know about. :func:`resumed_figures` measures both from the
+truth of every part: the coverage of the sprayable target by their sprayed footprints
+together, and, strip by strip, the length of it the nozzle crossed with the liquid on in
+more than one part, times the strip width 2R (a strip's footprint reaches into its
+neighbours' by design, so areas of overlapping footprints would count what is meant).
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString
+
+from sprayplan.arrays import FloatArray
+from sprayplan.flight.asflown import runs, true_footprint
+from sprayplan.planning.coverage import CoveragePlan
+from sprayplan.planning.route import Leg
+
+
+@dataclass(frozen=True, slots=True)
+class ResumedFigures:
+    coverage_ratio: float
+    double_m2: float  # strip length sprayed in more than one part, times 2R
+    double_m: float
+
+
+def strip_lines(plan: CoveragePlan) -> list[LineString]:
+    """Each strip's spray legs as one line, in flying order."""
+    lines: list[list[Leg]] = []
+    for leg in plan.route.legs:
+        if leg.kind != "SPRAY":
+            continue
+        same = lines and (lines[-1][-1].piece, lines[-1][-1].strip) == (leg.piece, leg.strip)
+        if same and np.allclose(lines[-1][-1].end_m, leg.start_m):
+            lines[-1].append(leg)
+        else:
+            lines.append([leg])
+    out = []
+    for legs in lines:
+        pts = [legs[0].start_m, *(leg.end_m for leg in legs)]
+        out.append(
+            LineString(pts)
+            if legs[0].length_m > 0 or len(legs) > 1
+            else LineString([pts[0], pts[0] + 1e-6])
+        )
+    return out
+
+
+def resumed_figures(plan: CoveragePlan, truths: Sequence[FloatArray]) -> ResumedFigures:
+    """The figures of the module docstring; ``truths``: each part's truth rows in the
+    mission frame (:func:`sprayplan.flight.asflown.truth_in_mission_frame`)."""
+    spec = plan.spec
+    r_sweep = spec.sweep_half_width_m
+    footprints = [true_footprint(t, spec.vehicle.spray_radius_m) for t in truths]
+    covered = shapely.union_all(footprints)
+    target = plan.sprayable
+    missed = target.difference(covered).area if target.area > 0 else 0.0
+    coverage = 1.0 - missed / target.area if target.area > 0 else 1.0
+    double = 0.0
+    for line in strip_lines(plan):
+        spans = [_spans(line, t, r_sweep) for t in truths]
+        for i in range(len(spans)):
+            for j in range(i + 1, len(spans)):
+                double += sum(
+                    max(0.0, min(b1, b2) - max(a1, a2))
+                    for a1, b1 in spans[i]
+                    for a2, b2 in spans[j]
+                )
+    return ResumedFigures(float(coverage), double * 2.0 * r_sweep, double)
+
+
+def _spans(line: LineString, truth: FloatArray, r_sweep_m: float) -> list[tuple[float, float]]:
+    """The stretches of ``line`` (arc length, m) the truth's nozzle crossed with the
+    liquid on while within R of it."""
+    xy = truth[:, [2, 1]]
+    out = []
+    for a, b in runs(truth[:, 7] > 0):
+        pts = shapely.points(xy[a:b])
+        near = shapely.distance(line, pts) <= r_sweep_m
+        if not near.any():
+            continue
+        along = shapely.line_locate_point(line, pts[near])
+        out.append((float(np.min(along)), float(np.max(along))))
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class KillRun:
+    """A dry run killed mid-flight and resumed from its journal: when it was killed (its
+    journal's ``sprayed`` events by then), both exits and the figures."""
+
+    sprayed_events: int
+    killed_exit: int
+    resumed_exit: int
+    resumed_error: str
+    figures: ResumedFigures | None
+
+
+def kill_and_resume(
+    mission: Path,
+    out: Path,
+    autopilot: str,
+    mode: str,
+    sprayed_events: int,
+    speedup: float = 10.0,
+    timeout_s: float = 300.0,
+) -> KillRun:
+    """``sprayplan dry-run`` of ``mission`` into ``out``, SIGKILLed as soon as its journal
+    holds ``sprayed_events`` ``sprayed`` events (while spraying; past the flight's last,
+    once it has flown), then ``dry-run --resume`` of its flight folder to the end; scored
+    from both truths (:func:`resumed_figures`)."""
+    from sprayplan.flight.asflown import truth_in_mission_frame
+    from sprayplan.mission import load_mission
+    from sprayplan.pipeline import flights_to_fly, plan_mission
+
+    base = [sys.executable, "-m", "sprayplan", "dry-run", str(mission), "--out", str(out)]
+    base += ["--no-plot", "--speedup", f"{speedup:g}", "--flavor", autopilot, "--mode", mode]
+    journal = out / "flight" / "events.jsonl.part"
+    first = subprocess.Popen(base, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    started = time.monotonic()
+    try:
+        while time.monotonic() - started < timeout_s and first.poll() is None:
+            text = journal.read_text(errors="replace") if journal.exists() else ""
+            if text.count('"event": "sprayed"') >= sprayed_events:
+                break
+            time.sleep(0.01)
+        first.send_signal(signal.SIGKILL)
+        killed_exit = first.wait(timeout=30)
+    finally:
+        if first.poll() is None:
+            first.kill()
+    resumed = subprocess.run(
+        [*base, "--resume", str(out / "flight")],
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        check=False,
+    )
+    errors = [line for line in resumed.stderr.splitlines() if "error" in line]
+    spec = load_mission(mission)
+    plan = plan_mission(spec, autopilot=autopilot, mode=mode)  # type: ignore[arg-type]
+    # each simulator stood where its first flight took off: the killed one at the plan's,
+    # the resumed one where the rest carried on from a leg cut short takes off (the
+    # refill point, if there is one)
+    killed_home = flights_to_fly(plan, None, "")[0].spec.home_m
+    resumed_home = plan.spec.from_refill.home_m
+    truths = []
+    for path, home in ((out / "truth.csv.part", killed_home), (out / "truth-2.csv", resumed_home)):
+        if path.exists():
+            rows = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+            truths.append(truth_in_mission_frame(rows.reshape(-1, 8), home))
+    figures = resumed_figures(plan.coverage, truths) if truths else None
+    return KillRun(sprayed_events, killed_exit, resumed.returncode, " ".join(errors[-1:]), figures)

@@ -1,0 +1,82 @@
+"""Generated fields: valid missions, always the same for a seed, and plannable with every
+promise kept, in mission mode too (the campaign's slow tier flies them)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import shapely
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from shapely.geometry import Polygon
+
+from sprayplan.flight.geofence import FENCE_GAP_M
+from sprayplan.mission import check_mission, load_mission
+from sprayplan.pipeline import Plan, plan_mission, sortie_missions
+from sprayplan.testing.fields import generate_field
+
+
+def test_a_seed_gives_the_same_valid_mission_every_time(tmp_path: Path) -> None:
+    kinds: set[str] = set()
+    for seed in range(12):
+        field = generate_field(seed)
+        assert generate_field(seed) == field
+        spec, problems = check_mission(field.write(tmp_path / str(seed)))
+        assert spec is not None, [str(p) for p in problems]
+        assert 1.0 <= spec.field.area / 1e4 <= 20.5
+        kinds |= {n.split("-")[0] for n in field.obstacles} | set(field.zones)
+        kinds |= {field.home_at, field.coordinates}
+    # the draws span what users bring
+    assert {"farmhouse", "tree", "pole", "canal", "pond", "local", "geodetic"} <= kinds
+    assert {"corner", "edge", "outside"} <= kinds
+
+
+def assert_mission_promises(plan: Plan) -> None:
+    """Every flown mission's predicted path keeps the clearance and fits its upload, and
+    the fence keeps the gap from it."""
+    spec = plan.spec
+    limit = spec.flight.mission_item_limit
+    checked = [s.mission for s in plan.sorties] if plan.sorties else [plan.mission_check]
+    missions = sortie_missions(plan) if plan.sorties else [plan.mission]
+    assert all(m is not None and m.stored_items <= limit for m in missions)
+    e = spec.vehicle.tracking_tolerance_m
+    for c in checked:
+        assert c is not None
+        assert c.figures.obstacle_clearance_m >= spec.planning.obstacle_clearance_m - 1e-6
+        assert c.figures.coverage_ratio >= 1 - 1e-4
+        if plan.fence is None:
+            continue
+        off = c.path.off_the_legs()
+        for zone in plan.fence.zones:
+            poly = Polygon(zone.polygon_m)
+            if zone.inclusion:
+                assert poly.buffer(-(e + FENCE_GAP_M) + 1e-6).covers(off) or poly.covers(off)
+            else:
+                assert poly.distance(off) >= e + FENCE_GAP_M - 1e-6, zone.name
+
+
+@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1))
+def test_small_generated_fields_plan_in_mission_mode_keeping_every_promise(seed: int) -> None:
+    """A small generated field (1-2 ha) planned for the autopilot it was drawn with, in
+    mission mode: the planner's own checks, and those of the mission's predicted path."""
+    import tempfile
+
+    field = generate_field(seed, size="small", mode="mission")
+    with tempfile.TemporaryDirectory() as tmp:
+        spec = load_mission(field.write(Path(tmp)))
+    plan = plan_mission(spec)
+    assert plan.checks.ok and plan.footprint.coverage_ratio >= 1 - 1e-6
+    assert_mission_promises(plan)
+
+
+def test_the_field_whose_fence_stopped_geos_plans(tmp_path: Path) -> None:
+    """Seed 1's corridors made a mitred offset GEOS returned self-intersecting, and the
+    fence's union stopped with a TopologyException."""
+    spec = load_mission(generate_field(1).write(tmp_path))
+    plan = plan_mission(spec)
+    assert plan.fence is not None and plan.fence.clearance_m >= FENCE_GAP_M - 1e-9
+    inclusion = next(Polygon(z.polygon_m) for z in plan.fence.zones if z.inclusion)
+    assert inclusion.is_valid and not shapely.is_empty(inclusion)
+    assert np.isfinite(plan.fence.clearance_m)
