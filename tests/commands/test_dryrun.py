@@ -27,6 +27,10 @@ from sprayplan.vehicle.sim import SimAutopilot, free_udp_port, running, udp_link
 from sprayplan.vehicle.sim.config import config_for
 from tests.conftest import MISSIONS, REPO, flights_in
 
+#: end-to-end dry runs through MAVSDK: the slow tier (their fast properties are those of
+#: tests/vehicle/test_procedures.py, on virtual time)
+pytestmark = pytest.mark.slow
+
 SMALL = REPO / "tests" / "data" / "small.yaml"
 
 ASFLOWN_KEYS = {

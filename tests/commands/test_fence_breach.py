@@ -22,6 +22,9 @@ from sprayplan.vehicle.sim.config import config_for
 from tests.conftest import MISSIONS
 from tests.straight import INTO_BARN, straight_schedule
 
+#: dry runs into the fence: the slow tier
+pytestmark = pytest.mark.slow
+
 SPEEDUP = 8.0
 
 

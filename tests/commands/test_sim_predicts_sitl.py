@@ -17,6 +17,9 @@ from sprayplan.mission import load_mission
 from sprayplan.pipeline import plan_mission
 from tests.conftest import MISSIONS
 
+#: dry runs against the SITL's recorded figures: the slow tier
+pytestmark = pytest.mark.slow
+
 RECORDED = json.loads((Path(__file__).parent.parent / "data" / "sitl_tracking.json").read_text())
 FLIGHTS = sorted(RECORDED["flights"])
 OFFBOARD = [name for name in FLIGHTS if name.endswith("/offboard")]

@@ -17,6 +17,9 @@ from sprayplan.cli import main
 from tests.browser import open_offline
 from tests.conftest import MISSIONS
 
+#: dry runs and a browser: the slow tier
+pytestmark = pytest.mark.slow
+
 #: The issue's bound on the page of the demo plan and of its dry run.
 MAX_PAGE_BYTES = 5_000_000
 

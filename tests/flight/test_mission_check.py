@@ -24,12 +24,12 @@ from sprayplan.flight.mission_check import (
 from sprayplan.flight.mission_path import predict_path
 from sprayplan.flight.px4nav import Px4Carrot, Px4Waypoint, fly_px4
 from sprayplan.flight.wpnav import Waypoint, WpnavLimits, fly_waypoints
-from sprayplan.pipeline import with_overrides
+from sprayplan.pipeline import Autopilot, with_overrides
 from sprayplan.planning.coverage import CoveragePlan, plan_coverage
 from tests.strategies import make_spec
 
 
-def walled(autopilot: str) -> CoveragePlan:
+def walled(autopilot: Autopilot) -> CoveragePlan:
     """Two clusters either side of a wall (a thin barn) that the transit between them
     rounds at its top: a corner of the route at the clearance's edge."""
     rng = np.random.default_rng(0)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import math
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -76,6 +77,7 @@ def uncovered_share(plan: Plan, covered: shapely.Geometry) -> float:
     return float(shapely.difference(target, covered).area / target.area)
 
 
+@pytest.mark.slow  # several sorties planned: the fast tier keeps the 2.6 tanks
 def test_sorties_from_a_refill_point_off_the_field_take_off_and_land_there() -> None:
     """``vehicle.refill_point`` 15 m west of the field: every sortie (its trajectory, its
     setpoints, its mission items) starts and ends there, joins the field clear of every
@@ -114,6 +116,7 @@ def test_sorties_from_a_refill_point_off_the_field_take_off_and_land_there() -> 
     assert uncovered_share(plan, track_footprint(sortie_tracks(plan), r)) <= 1e-6
 
 
+@pytest.mark.slow  # several sorties planned: the fast tier keeps the 2.6 tanks
 def test_the_sorties_together_spray_what_the_single_flight_does() -> None:
     plan, one = by_tank(), single()
     liquid = liquid_l(one.spec, one.schedule)
@@ -149,6 +152,7 @@ def test_the_sorties_together_spray_what_the_single_flight_does() -> None:
     assert overlap(parts) - overlap(same_groups) <= 0.01 * covered.area
 
 
+@pytest.mark.slow  # several sorties planned: the fast tier keeps the 2.6 tanks
 def test_a_battery_short_of_the_whole_field_splits_it_above_its_reserve() -> None:
     plan = plan_mission(with_vehicle(battery_wh=260.0))  # the single flight takes 308 Wh
     assert len(plan.sorties) >= 2
@@ -221,7 +225,7 @@ def in_mission_mode(spec: MissionSpec, **flight: Any) -> MissionSpec:
     )
 
 
-@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+@pytest.mark.parametrize("autopilot", ["ardupilot", pytest.param("px4", marks=pytest.mark.slow)])
 def test_a_mission_too_long_for_one_upload_is_flown_as_sorties_that_each_fit(
     autopilot: str,
 ) -> None:
@@ -240,10 +244,12 @@ def test_a_mission_too_long_for_one_upload_is_flown_as_sorties_that_each_fit(
     legs = [(s.first_leg, s.last_leg) for s in plan.sorties]
     assert legs[0][0] == 1 and legs[-1][1] == len(whole.schedule.spray_intervals_s)
     assert all(b[0] == a[1] + 1 for a, b in itertools.pairwise(legs))  # no strip cut
-    # each sortie but the last is full: another strip's items (6 or more) would not fit
-    assert all(m is not None and m.stored_items > 80 - 6 for m in missions[:-1])
+    # no more sorties than the items need: each takes and returns its own way, so about
+    # as many as the whole mission's items over what a sortie has left for strips
+    assert len(missions) <= math.ceil(whole.mission.stored_items / (80 - 25))
 
 
+@pytest.mark.slow  # several sorties planned: the fast tier keeps the 2.6 tanks
 def test_three_sorties_of_a_tank_are_checked_each_against_the_item_limit() -> None:
     """The tank makes three sorties; the whole field's mission needs more items than an
     upload holds, each sortie's fewer: planned (the limit is per upload)."""

@@ -190,8 +190,23 @@ WRITERS: dict[str, tuple[str, Callable[[dict[str, Any], Path], Path]]] = {
 }
 
 
-@pytest.mark.parametrize("fmt", WRITERS)
-@pytest.mark.parametrize("name", ROUND_TRIP)
+#: The round trips the fast tier makes (the rest are the slow tier's).
+FAST_ROUND_TRIPS = {("demo", "kml"), ("concave", "gpkg-kind")}
+
+
+@pytest.mark.parametrize(
+    ("name", "fmt"),
+    [
+        pytest.param(
+            name,
+            fmt,
+            id=f"{name}-{fmt}",
+            marks=() if (name, fmt) in FAST_ROUND_TRIPS else pytest.mark.slow,
+        )
+        for name in ROUND_TRIP
+        for fmt in WRITERS
+    ],
+)
 def test_a_shipped_mission_round_trips_through_a_farm_file_to_the_same_plan(
     tmp_path: Path, name: str, fmt: str
 ) -> None:

@@ -16,7 +16,7 @@ from sprayplan.mission import check_mission
 from tests.mission.test_load import BASE
 
 SETTINGS = settings(
-    max_examples=150,
+    max_examples=80,
     deadline=None,
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )

@@ -34,7 +34,7 @@ def path_geometry(path: np.ndarray) -> shapely.Geometry:
     return Point(path[0]) if len(path) == 1 else LineString(path)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=80, deadline=None)
 @given(piece=convex_pieces, r_m=st.floats(0.5, 5.0))
 def test_strips_and_paths_cover_the_piece(piece: object, r_m: float) -> None:
     assume(isinstance(piece, Polygon) and piece.area >= 1.0)

@@ -3,9 +3,11 @@ promise kept, in mission mode too (the campaign's slow tier flies them)."""
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 
 import numpy as np
+import pytest
 import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -14,7 +16,7 @@ from shapely.geometry import Polygon
 from sprayplan.flight.geofence import FENCE_GAP_M
 from sprayplan.mission import check_mission, load_mission
 from sprayplan.pipeline import Plan, plan_mission, sortie_missions
-from sprayplan.testing.fields import generate_field
+from sprayplan.testing.fields import Size, generate_field
 
 
 def test_a_seed_gives_the_same_valid_mission_every_time(tmp_path: Path) -> None:
@@ -56,19 +58,30 @@ def assert_mission_promises(plan: Plan) -> None:
                 assert poly.distance(off) >= e + FENCE_GAP_M - 1e-6, zone.name
 
 
-@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 2**31 - 1))
-def test_small_generated_fields_plan_in_mission_mode_keeping_every_promise(seed: int) -> None:
-    """A small generated field (1-2 ha) planned for the autopilot it was drawn with, in
-    mission mode: the planner's own checks, and those of the mission's predicted path."""
-    import tempfile
-
-    field = generate_field(seed, size="small", mode="mission")
+def assert_plans_keeping_every_promise(seed: int, size: Size) -> None:
+    """A generated field planned for the autopilot it was drawn with, in mission mode:
+    the planner's own checks, and those of the mission's predicted path."""
+    field = generate_field(seed, size=size, mode="mission")
     with tempfile.TemporaryDirectory() as tmp:
         spec = load_mission(field.write(Path(tmp)))
     plan = plan_mission(spec)
     assert plan.checks.ok and plan.footprint.coverage_ratio >= 1 - 1e-6
     assert_mission_promises(plan)
+
+
+@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1))
+def test_small_generated_fields_plan_in_mission_mode_keeping_every_promise(seed: int) -> None:
+    """Small fields (1-2 ha), a few each run of the fast tier."""
+    assert_plans_keeping_every_promise(seed, "small")
+
+
+@pytest.mark.slow
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1))
+def test_generated_fields_plan_in_mission_mode_keeping_every_promise(seed: int) -> None:
+    """Fields of every size (1-20 ha), more of them, in the slow tier."""
+    assert_plans_keeping_every_promise(seed, "campaign")
 
 
 def test_the_field_whose_fence_stopped_geos_plans(tmp_path: Path) -> None:

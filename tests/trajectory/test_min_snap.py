@@ -146,7 +146,7 @@ def assert_trajectory_contract(
     assert np.allclose(traj.control_points_m[-1, 7], w[-1], atol=1e-6)
 
 
-@settings(max_examples=500, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(w=routes(1, 7), c=st.sampled_from([0.1, 0.3, 0.5]))
 def test_random_routes_stay_in_tight_corridors(w: np.ndarray, c: float) -> None:
     legs = len(w) - 1

@@ -218,6 +218,7 @@ def test_land_then_disarm_after_touchdown() -> None:
 # --- through the real MAVSDK ----------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(90)
 @pytest.mark.parametrize("flavor", ["px4", "ardupilot"])
 def test_mavsdk_flies_the_simulator_offboard_with_spray(flavor: str) -> None:
@@ -331,6 +332,7 @@ def test_mission_upload_re_requests_a_lost_item() -> None:
     assert [m.seq for m in sim.mission.items] == [0, 1, 2]
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("flavor", ["px4", "ardupilot"])
 def test_mavsdk_uploads_downloads_and_flies_a_mission_with_spray(flavor: str) -> None:

@@ -204,9 +204,11 @@ def _greedy(
                 break
             if liquid <= MISSION_TANK_SHARE * tank:
                 break
-            # cut sooner by what it overran, and a step more (the cut is by length, the
-            # liquid is not quite in proportion)
-            budget -= 1.5 * (liquid - MISSION_TANK_SHARE * tank) + 0.005 * tank
+            # what the trajectory's estimate may take, in the proportion the mission's own
+            # path overran it (PX4's actuator runs full flow where the autopilot slows),
+            # and a step less (the cut is by length, the liquid not quite in proportion)
+            took = sortie.liquid_l if sortie.liquid_l is not None else budget
+            budget = took * MISSION_TANK_SHARE * tank / liquid * (1.0 - 0.02)
         else:
             raise PlanningError(
                 f"sortie {index}'s mission sprays more than the tank holds however its "
@@ -221,7 +223,7 @@ def _greedy(
 
 #: Tries at a mission-mode sortie whose mission sprays more than the tank (each with the
 #: tank's budget less what it overran).
-MISSION_TRIES = 3
+MISSION_TRIES = 6
 #: The share of the tank a mission-mode sortie's predicted liquid may take: its path is a
 #: model of the autopilot's (within a percent of the simulator's liquid), and a tank that
 #: runs dry before the last strip's end leaves a gap.
