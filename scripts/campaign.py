@@ -43,12 +43,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=seed_range, default=seed_range("0-39"))
     parser.add_argument("--every", action="store_true", help="each autopilot in each mode")
+    parser.add_argument(
+        "--in-turn", action="store_true", help="the autopilots and modes in turn, seed by seed"
+    )
     parser.add_argument("--small", action="store_true", help="the property test's small fields")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--speedup", type=float, default=SPEEDUP)
     parser.add_argument("--out", type=Path, default=Path("out/campaign"))
     args = parser.parse_args(argv)
-    chosen = cases(args.seeds, args.every, "small" if args.small else "campaign")
+    chosen = cases(args.seeds, args.every, "small" if args.small else "campaign", args.in_turn)
     console = Console(stderr=True)
 
     def said(row: Row) -> None:

@@ -34,7 +34,7 @@ from sprayplan.flight.footprint_report import (
 )
 from sprayplan.flight.geofence import Geofence, plan_fence
 from sprayplan.flight.mavlink_items import MissionPlan, check_item_limit, mission_items
-from sprayplan.flight.mission_check import CheckedMission, checked_mission
+from sprayplan.flight.mission_check import CheckedMission, checked_mission, mission_liquid_l
 from sprayplan.flight.mission_flight import MissionPrediction, prediction_of
 from sprayplan.flight.path import FlightPath, check_flight_path
 from sprayplan.flight.resume import (
@@ -47,6 +47,7 @@ from sprayplan.flight.resume import (
 )
 from sprayplan.flight.schedule import FlightSchedule, spray_intervals
 from sprayplan.flight.sorties import (
+    MISSION_TANK_SHARE,
     Sortie,
     SortieReason,
     carried_sorties,
@@ -180,9 +181,15 @@ def plan_mission(
     )
     check_footprint(figures)
     reasons = sortie_reasons(coverage, schedule)
+    whole = None
+    if not reasons and spec.flight.mode == "mission":
+        # what flies is the mission: its own path may spray more than the trajectory
+        whole = _mission_of(coverage)
+        if not _fits_tank(spec, whole.checked):
+            reasons, whole = ("tank",), None
     sorties = plan_sorties(coverage, path, schedule) if reasons else ()
     # a field of sorties flies their missions, never its whole one
-    whole = _mission_of(coverage, flown=not sorties)
+    whole = whole or _mission_of(coverage, flown=not sorties)
     flown = [(s.coverage, s.mission) for s in sorties] or [(coverage, whole.checked)]
     return Plan(
         spec,
@@ -258,6 +265,16 @@ def sortie_missions(plan: Plan) -> list[MissionPlan | None]:
         _mission_of(s.coverage, f"sortie {s.index}'s mission", s.mission).mission
         for s in plan.sorties
     ]
+
+
+def _fits_tank(spec: MissionSpec, checked: CheckedMission | None) -> bool:
+    """Whether a mission flight's own path sprays within the tank (with the share a
+    mission's predicted liquid may take: :data:`MISSION_TANK_SHARE`)."""
+    tank = spec.vehicle.tank_l
+    if checked is None or tank is None:
+        return True
+    liquid = mission_liquid_l(spec, checked.path)
+    return liquid is None or liquid <= MISSION_TANK_SHARE * tank
 
 
 @dataclass(frozen=True, slots=True, eq=False)

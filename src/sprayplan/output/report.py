@@ -9,6 +9,7 @@ from shapely.geometry import Polygon
 
 from sprayplan.flight.energy import energy_use
 from sprayplan.flight.footprint_report import flight_summary
+from sprayplan.flight.mission_check import CheckedMission, mission_liquid_l
 from sprayplan.flight.path import FlightPath
 from sprayplan.geometry.corridor import corridor_reach_m
 from sprayplan.output.plan_json import polygons
@@ -247,10 +248,17 @@ def mission_path(plan: Plan) -> dict[str, Any] | None:
         "field_min_margin_m": min(f.field_margin_m for f in figures),
         "coverage_ratio": min(f.coverage_ratio for f in figures),
         "dose_share_within_10_percent": min(f.dose_share for f in figures),
+        # what the missions' own paths spray (the trajectory's figure is liquid_l)
+        "liquid_l": _liquid_of(plan, checked),
         "stops": sum(f.stops for f in figures),
         "smaller_acceptance_radii": sum(f.radii for f in figures),
         "missions": len(figures),
     }
+
+
+def _liquid_of(plan: Plan, checked: list[CheckedMission]) -> float | None:
+    litres = [mission_liquid_l(plan.spec, c.path) for c in checked]
+    return None if any(x is None for x in litres) else float(sum(x or 0.0 for x in litres))
 
 
 def mission_flight(plan: Plan) -> dict[str, Any] | None:

@@ -31,8 +31,11 @@ from sprayplan.testing.fields import AUTOPILOTS, MODES, FieldCase, Size, generat
 MIN_COVERAGE = 0.995
 #: Wall seconds a case may take before it is stopped and failed.
 CASE_TIMEOUT_S = 600.0
-#: The simulator's speed in a campaign (simulated seconds per wall second).
+#: The simulator's speed in a campaign (simulated seconds per wall second): a mission
+#: flight's (the autopilot flies it, nothing is streamed) and an offboard one's (the
+#: dry run's own default: twenty setpoints a simulated second keep up on a busy machine).
 SPEEDUP = 20.0
+OFFBOARD_SPEEDUP = 10.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -86,15 +89,26 @@ class Row:
         )
 
 
+#: Every autopilot in every mode, in the order :func:`cases` takes them in turn.
+COMBINATIONS = tuple((a, m) for a in AUTOPILOTS for m in MODES)
+
+
 def cases(
-    seeds: Iterable[int], every_combination: bool = False, size: Size = "campaign"
+    seeds: Iterable[int],
+    every_combination: bool = False,
+    size: Size = "campaign",
+    in_turn: bool = False,
 ) -> list[Case]:
     """The cases of ``seeds``: each field with the autopilot and mode it was drawn with,
-    or (``every_combination``) with each autopilot in each mode."""
+    with each autopilot in each mode (``every_combination``), or with each combination
+    in turn (``in_turn``: as many fields of each)."""
     out = []
-    for seed in seeds:
+    for k, seed in enumerate(seeds):
         if every_combination:
-            out += [Case(seed, a, m, size) for a in AUTOPILOTS for m in MODES]
+            out += [Case(seed, a, m, size) for a, m in COMBINATIONS]
+        elif in_turn:
+            a, m = COMBINATIONS[k % len(COMBINATIONS)]
+            out.append(Case(seed, a, m, size))
         else:
             drawn = generate_field(seed, size=size)
             out.append(Case(seed, drawn.autopilot, drawn.mode, size))
@@ -103,8 +117,10 @@ def cases(
 
 def run_case(case: Case, folder: Path, speedup: float = SPEEDUP) -> Row:
     """Write the case's mission into ``folder``, dry-run it in a process of its own and
-    score it (see the module docstring)."""
+    score it (see the module docstring); offboard at most :data:`OFFBOARD_SPEEDUP`."""
     field = case.field()
+    if case.mode == "offboard":
+        speedup = min(speedup, OFFBOARD_SPEEDUP)
     mission = field.write(folder)
     out = folder / case.name
     command = [
@@ -113,7 +129,8 @@ def run_case(case: Case, folder: Path, speedup: float = SPEEDUP) -> Row:
         "--mode", case.mode,
     ]  # fmt: skip
     started = time.monotonic()
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    # a wide console: the one-line errors stay one line
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", "COLUMNS": "1000"}
     try:
         done = subprocess.run(
             command, capture_output=True, text=True, timeout=CASE_TIMEOUT_S, env=env, check=False
@@ -277,3 +294,16 @@ def campaign_table(rows: Sequence[Row]) -> list[list[str]]:
             ]
         )
     return out
+
+
+def hardest(rows: Sequence[Row], autopilot: str = "ardupilot", count: int = 3) -> list[Row]:
+    """The passed mission-mode cases of ``autopilot`` closest to breaking a promise: the
+    least true clearance to spare over the one asked, then the most corners the mission
+    check had to stop or slow the vehicle at, then the lowest coverage."""
+    chosen = [r for r in rows if r.passed and r.mode == "mission" and r.autopilot == autopilot]
+
+    def margin(r: Row) -> tuple[float, int, float]:
+        spare = math.inf if r.min_clearance_m is None else r.min_clearance_m - r.clearance_m
+        return (spare, -(r.stops or 0), r.coverage or 0.0)
+
+    return sorted(chosen, key=margin)[:count]
