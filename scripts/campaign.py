@@ -24,6 +24,7 @@ from sprayplan.testing.campaign import (
     Row,
     campaign_table,
     cases,
+    hardest,
     rows_json,
     run_campaign,
     summary,
@@ -50,6 +51,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--speedup", type=float, default=SPEEDUP)
     parser.add_argument("--out", type=Path, default=Path("out/campaign"))
+    parser.add_argument(
+        "--record-hardest",
+        type=Path,
+        default=None,
+        metavar="JSON",
+        help="write the three hardest ArduPilot mission-mode cases there (for the SITL tests)",
+    )
     args = parser.parse_args(argv)
     chosen = cases(args.seeds, args.every, "small" if args.small else "campaign", args.in_turn)
     console = Console(stderr=True)
@@ -69,6 +77,19 @@ def main(argv: list[str] | None = None) -> int:
     figures = summary(rows)
     Console().print(figures)
     write_json_atomic(args.out / "campaign.json", rows_json(rows))
+    if args.record_hardest is not None:
+        picked = hardest(rows)
+        write_json_atomic(
+            args.record_hardest,
+            {
+                "seeds": [r.seed for r in picked],
+                "criterion": "passed ArduPilot mission-mode cases with the least true "
+                "clearance to spare, then the most corners mended, then the lowest coverage",
+                "campaign": f"scripts/campaign.py --seeds {args.seeds[0]}-{args.seeds[-1]}"
+                + (" --every" if args.every else ""),
+                "cases": [rows_json([r])["cases"][0] for r in picked],
+            },
+        )
     return 0 if figures["passed"] == figures["cases"] else 1
 
 

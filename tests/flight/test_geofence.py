@@ -14,6 +14,7 @@ from shapely.geometry import Point, Polygon
 
 from sprayplan.flight.geofence import (
     FENCE_GAP_M,
+    FENCE_CAPACITY,
     MAX_VERTICES,
     Geofence,
     flown_set,
@@ -58,6 +59,8 @@ def assert_fence_holds(spec: MissionSpec, fence: Geofence, legs: object) -> None
         assert poly.distance(vehicle) >= FENCE_GAP_M * 0.99 or zone.grown_m == 0.0
         assert poly.distance(flown) >= e  # a grown-by-nothing zone is the obstacle itself
     assert fence.vertices <= MAX_VERTICES
+    # what the autopilot stores, a header per zone
+    assert fence.vertices + len(fence.zones) <= FENCE_CAPACITY[spec.flight.autopilot]
     assert fence.clearance_m >= 0.0
 
 

@@ -274,3 +274,39 @@ def test_a_strip_whose_mission_alone_is_over_the_limit_is_refused_in_one_line() 
     assert caught.value.stage == "sorties"
     assert "spray leg 1 alone needs a mission of" in str(caught.value)
     assert "the vehicle holds 10" in str(caught.value)
+
+
+def test_a_flight_stopped_mid_strip_carries_on_from_where_its_spray_reached() -> None:
+    """A log whose last ``sprayed`` point is half-way along a strip (a killed ground
+    station, an abort): the rest of the plan flies from that point, the strip cut there,
+    and nothing before it is sprayed again."""
+    from shapely.geometry import LineString, Point
+
+    from sprayplan.flight.resume import LogProgress, spray_strips
+    from sprayplan.pipeline import flights_to_fly
+
+    plan = single()
+    legs = plan.coverage.route.legs
+    firsts = spray_strips(plan.coverage.route)  # the first leg of each spray leg (strip)
+    number = next(n for n, r in enumerate(firsts, 1) if n >= 3 and legs[r].length_m > 10.0)
+    strip = legs[firsts[number - 1]]
+    half = strip.start_m + 0.5 * (strip.end_m - strip.start_m)
+    strips = [leg for leg in legs[: firsts[number - 1]] if leg.kind == "SPRAY"]
+    progress = LogProgress(
+        Path("events.jsonl.part"), "sha", len(firsts), frozenset(range(1, number)),
+        stopped=(number, (float(half[0]), float(half[1]))), killed=True,
+    )  # fmt: skip
+    flights = flights_to_fly(plan, progress, "sha")
+    first = flights[0]
+    sprayed = [leg for leg in first.coverage.route.legs if leg.kind == "SPRAY"]
+    assert np.allclose(sprayed[0].start_m, half, atol=1e-6)  # from the cut point on
+    assert first.first_leg == number
+    done = LineString([strip.start_m, half])
+    for flight in flights:  # no stretch before the cut, nor any leg done, is sprayed again
+        for leg in flight.coverage.route.legs:
+            if leg.kind == "SPRAY" and leg.length_m > 0:
+                mid = 0.5 * (leg.start_m + leg.end_m)
+                assert done.distance(Point(mid)) > 1e-3
+                assert not any(
+                    np.allclose([leg.start_m, leg.end_m], [s.start_m, s.end_m]) for s in strips
+                )

@@ -56,7 +56,7 @@ PUMP_OFF = 1000
 SitlFor = Callable[..., Sitl]
 
 
-def _instance() -> int:
+def sitl_instance() -> int:
     """A SITL instance per xdist worker (its ports are 5760 + 10 N)."""
     worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
     return 2 + int(worker.removeprefix("gw") or 0)
@@ -68,7 +68,7 @@ def sitl_for() -> Iterator[SitlFor]:
     started: list[Sitl] = []
 
     def make(mission: Path, mode: str, params: dict[str, float] | None = None) -> Sitl:
-        sitl = Sitl(planned(mission, mode).spec, _instance(), SPEEDUP, params)
+        sitl = Sitl(planned(mission, mode).spec, sitl_instance(), SPEEDUP, params)
         started.append(sitl.__enter__())
         return sitl
 

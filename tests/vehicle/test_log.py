@@ -99,3 +99,37 @@ def test_events_of_a_sped_up_flight_carry_the_vehicles_time_too(tmp_path: Path) 
     log.finish()
     event = json.loads((tmp_path / "flight" / "events.json").read_text())[0]
     assert event["t_s"] == 2.5 and event["vehicle_t_s"] == 20.0  # telemetry.csv's time base
+
+
+def test_a_killed_flights_journal_is_read_up_to_its_last_whole_line(tmp_path: Path) -> None:
+    """A ground station killed mid-leg left only its journal, its last line cut short:
+    ``--resume`` reads it, and takes the leg as sprayed to its last ``sprayed`` point."""
+    from sprayplan.vehicle.log import read_progress
+
+    t = [0.0]
+    log = FlightLog(tmp_path / "flight", clock=lambda: t[0])
+    log.event("plan", sha256="abc", legs=4, first_leg=1)
+    log.event("leg_done", leg=1)
+    for k in range(3):
+        t[0] += 0.25
+        log.event("sprayed", leg=2, xy_m=[10.0 + k, 20.0])
+    journal = tmp_path / "flight" / "events.jsonl.part"
+    with journal.open("a") as torn:  # the kill, mid-write
+        torn.write('{"t_s": 1.0, "event": "spray')
+    progress = read_progress(tmp_path / "flight")
+    assert progress.killed and progress.source == journal
+    assert progress.done == frozenset({1})
+    assert progress.stopped == (2, (12.0, 20.0))
+    assert progress.stop == (2, (12.0, 20.0))
+
+
+def test_a_leg_done_after_its_last_sprayed_point_is_no_stop(tmp_path: Path) -> None:
+    from sprayplan.vehicle.log import progress_of
+
+    events = [
+        {"event": "plan", "sha256": "abc", "legs": 3},
+        {"event": "sprayed", "leg": 1, "xy_m": [1.0, 2.0]},
+        {"event": "leg_done", "leg": 1},
+    ]
+    progress = progress_of(events, tmp_path / "events.json")
+    assert progress.stopped is None and not progress.killed and progress.stop is None

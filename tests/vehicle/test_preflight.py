@@ -4,6 +4,7 @@ before anything is armed or sprayed (on the recording fake, virtual time)."""
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 from typing import Any
 
@@ -88,6 +89,33 @@ def test_a_servo_the_vehicle_does_not_have_is_refused(tmp_path: Path) -> None:
 def test_a_mission_flight_with_the_sprayers_speed_gate_is_refused(tmp_path: Path) -> None:
     vehicle = FakeVehicle(ardupilot(mode="mission"), params={"SPRAY_SPEED_MIN": 100.0})
     assert "set SPRAY_SPEED_MIN 0" in refusal(tmp_path, vehicle)
+
+
+def test_a_mission_flight_sets_the_pump_rate_for_full_flow_at_the_spray_speed(
+    tmp_path: Path,
+) -> None:
+    """ArduPilot's sprayer pumps SPRAY_PUMP_RATE % per m/s: the plan's dose is full flow at
+    the spray speed, so the rate is set to 100 / spray speed (30 sprayed 10 % under the
+    dose at 3 m/s), read back, and logged with what it was."""
+    vehicle = FakeVehicle(ardupilot(mode="mission"), params={"SPRAY_PUMP_RATE": 30.0})
+    check(tmp_path, vehicle)
+    speed = vehicle.spec.vehicle.spray_speed_m_s
+    assert vehicle.params["SPRAY_PUMP_RATE"] == pytest.approx(100.0 / speed, abs=1e-3)
+    logged = json.loads((tmp_path / "flight" / "events.json").read_text())
+    rate = next(e for e in logged if e["event"] == "pump_rate")
+    assert rate["was"] == 30.0 and rate["now"] == pytest.approx(100.0 / speed, abs=1e-3)
+    # right already: nothing set
+    again = FakeVehicle(ardupilot(mode="mission"), params={"SPRAY_PUMP_RATE": 100.0 / speed})
+    check(tmp_path / "again", again)
+    assert not any(
+        e["event"] == "param_set"
+        for e in json.loads((tmp_path / "again" / "flight" / "events.json").read_text())
+    )
+
+
+def test_a_mission_flight_with_a_pump_minimum_is_refused(tmp_path: Path) -> None:
+    vehicle = FakeVehicle(ardupilot(mode="mission"), params={"SPRAY_PUMP_MIN": 20.0})
+    assert "set SPRAY_PUMP_MIN 0" in refusal(tmp_path, vehicle)
 
 
 def test_a_mission_flight_needs_no_link_failsafe(tmp_path: Path) -> None:

@@ -28,7 +28,7 @@ its tolerance never trips it, and one that leaves it towards an obstacle does at
   e + :data:`FENCE_GAP_M` where the flight leaves the field (a home off the field edge),
   without holes.
 
-Both are simplified to at most :data:`MAX_VERTICES` vertices in all, on the side that
+Both are simplified to what the autopilot stores (:data:`FENCE_CAPACITY`), on the side that
 keeps the gap (exclusions only shrink towards their obstacle, the inclusion only grows):
 autopilots store fences in a small area (ArduPilot boards keep fence points in a few
 hundred bytes; a refused upload is reported with the count).
@@ -47,6 +47,7 @@ from shapely.geometry.base import BaseGeometry
 from shapely.geometry.polygon import orient
 
 from sprayplan.arrays import FloatArray
+from sprayplan.errors import PlanningError
 from sprayplan.geometry.offset import grown_at_least
 from sprayplan.mission.model import MissionSpec
 from sprayplan.planning.route import Leg
@@ -57,8 +58,13 @@ FENCE_GAP_M = 0.1
 #: How far inside a corner an autopilot may cut a waypoint in mission mode (m):
 #: ArduCopter's WPNAV_RADIUS and PX4's NAV_ACC_RAD both default to 2 m.
 CORNER_CUT_M = 2.0
-#: Fence vertices in all, at most (ArduPilot stores fence points in a small area).
-MAX_VERTICES = 120
+#: Fence vertices in all, at most, by autopilot: what one upload may hold, each zone
+#: counted as one more for its header. ArduPilot keeps fence points in a small storage
+#: area: ArduCopter SITL (V4.7.0-dev) answers MISSION_COUNT of more than 70 fence items
+#: with NO_SPACE (a 5-zone fence of 91 points was refused there); PX4 keeps them in its
+#: dataman, far larger (sprayplan keeps its earlier 120).
+FENCE_CAPACITY = {"ardupilot": 70, "px4": 120}
+MAX_VERTICES = max(FENCE_CAPACITY.values())
 #: Chords per quarter turn of a grown corner.
 ARC_SEGMENTS = 2
 
@@ -146,9 +152,11 @@ def plan_fence(
     e = spec.vehicle.tracking_tolerance_m
     flown = flown_set(spec, legs, homes_m, mission_paths)
     vehicle = grown_at_least(flown, e + FENCE_GAP_M)
-    inclusion = _one_polygon(shapely.union_all([spec.field, vehicle]))
+    capacity = FENCE_CAPACITY[spec.flight.autopilot]
+    inclusion = _one_polygon(shapely.union_all([spec.field, vehicle]), capacity // 2)
     zones = [FenceZone("inclusion", "field", _ring(inclusion), 0.0)]
-    budget = MAX_VERTICES - len(zones[0].polygon_m)
+    count = 1 + len(spec.obstacles)  # the zones' headers
+    budget = capacity - count - len(zones[0].polygon_m)
     per_obstacle = max(4, budget // max(1, len(spec.obstacles)))
     keep = spec.planning.obstacle_clearance_m
     for obstacle in spec.obstacles:
@@ -156,19 +164,27 @@ def plan_fence(
         grow = float(np.clip(reach, 0.0, keep))
         ring = _ring(_exclusion(obstacle.polygon, grow, per_obstacle))
         zones.append(FenceZone("exclusion", obstacle.name, ring, grow))
-    return Geofence(tuple(zones), _clearance(zones, flown, e))
+    fence = Geofence(tuple(zones), _clearance(zones, flown, e))
+    if fence.vertices + len(zones) > capacity:
+        raise PlanningError(
+            f"flight.fence_action: the fence needs {fence.vertices} points in {len(zones)} "
+            f"zones and {spec.flight.autopilot} stores {capacity} items; merge small "
+            "obstacles into one, or set flight.fence_action: off",
+            stage="fence",
+        )
+    return fence
 
 
-def _one_polygon(geometry: BaseGeometry) -> Polygon:
-    """One polygon without holes, containing ``geometry`` (its convex hull when parts
-    stay apart, which joined legs never leave)."""
+def _one_polygon(geometry: BaseGeometry, max_vertices: int) -> Polygon:
+    """One polygon without holes of at most ``max_vertices``, containing ``geometry``
+    (its convex hull when parts stay apart, which joined legs never leave)."""
     if isinstance(geometry, MultiPolygon):
         geometry = geometry.convex_hull
     assert isinstance(geometry, Polygon)
     outline = Polygon(geometry.exterior)
-    if len(outline.exterior.coords) - 1 > MAX_VERTICES // 2:
+    if len(outline.exterior.coords) - 1 > max_vertices:
         tol = 0.05
-        while len(outline.exterior.coords) - 1 > MAX_VERTICES // 2:
+        while len(outline.exterior.coords) - 1 > max_vertices:
             grown = outline.buffer(tol, join_style="mitre").simplify(tol)
             if isinstance(grown, Polygon) and grown.covers(outline):
                 outline = Polygon(grown.exterior)

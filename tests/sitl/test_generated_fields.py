@@ -1,0 +1,71 @@
+"""The generated fields the campaign found hardest in mission mode, flown on ArduCopter
+SITL: ArduPilot's own waypoint navigation through the checked mission keeps the
+clearance, the zones and the coverage by the SITL's own truth.
+
+The fields are those ``scripts/campaign.py --record-hardest`` picked from a full-size
+campaign (``tests/data/hardest_mission_fields.json``: the least true clearance to spare,
+then the most corners mended by the mission check). A field of sorties is flown by one
+``fly --yes``, the test's crew swapping the battery at each turnaround.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import pytest
+
+from sprayplan.flight.asflown import score
+from sprayplan.mission import load_mission
+from sprayplan.pipeline import plan_mission
+from sprayplan.testing.fields import generate_field
+from tests.sitl.flights import Flight, finish, start
+from tests.sitl.harness import REPO, Sitl
+from tests.sitl.test_arducopter import PUMP, SWAP_S, sitl_instance
+
+HARDEST = json.loads((REPO / "tests" / "data" / "hardest_mission_fields.json").read_text())
+SPEEDUP = 10.0
+
+
+@pytest.mark.timeout(900)
+@pytest.mark.parametrize("seed", HARDEST["seeds"])
+def test_a_hard_generated_field_flies_in_mission_mode_keeping_every_promise(
+    tmp_path: Path, seed: int
+) -> None:
+    from pymavlink.dialects.v20 import ardupilotmega as mav
+
+    field = generate_field(seed, autopilot="ardupilot", mode="mission")
+    mission = field.write(tmp_path)
+    spec = load_mission(mission)
+    plan = plan_mission(spec, autopilot="ardupilot", mode="mission")
+    flights = len(plan.sorties) or 1
+    with Sitl(plan.spec, sitl_instance(), SPEEDUP) as sitl:
+        out = tmp_path / "out"
+        process = start(mission, "mission", sitl.url, out, sitl.speedup)
+        planned_s = sum(s.schedule.duration_s for s in plan.sorties) or plan.schedule.duration_s
+        deadline = time.monotonic() + 3.0 * planned_s / SPEEDUP + 120.0 * flights
+        for k in range(2, flights + 1):  # the crew: a charged battery at each turnaround
+            journal = out / f"flight-{k}" / "events.jsonl.part"
+            while not (journal.exists() and "turnaround" in journal.read_text()):
+                assert time.monotonic() < deadline and process.poll() is None, "no turnaround"
+                time.sleep(0.1)
+            time.sleep(SWAP_S)
+            sitl.recorder.command(mav.MAV_CMD_BATTERY_RESET, 1, 100)
+        flight = finish(process, out, max(60.0, deadline - time.monotonic()))
+        assert flight.code == 0, flight.stderr[-2000:]
+        time.sleep(0.5)
+        truth = sitl.recorder.truth(plan.spec, PUMP, plan.spec.spray.latency_s)
+        texts = [text.lower() for _, text in sitl.recorder.record.texts]
+    paths = [s.path for s in plan.sorties] or [plan.path]
+    result = score(plan.coverage, paths, plan.schedule, truth)
+    assert result["asflown_coverage_ratio"] >= 0.995, result
+    assert result["no_spray_intrusion_m2"] == 0.0, result
+    clearance = spec.planning.obstacle_clearance_m
+    assert result["min_obstacle_clearance_m"] >= clearance, result
+    assert not [t for t in texts if "fence" in t and "breach" in t], texts
+    kinds = [
+        Flight(0, "", out / ("flight" if k == 1 else f"flight-{k}")).kinds()
+        for k in range(1, flights + 1)
+    ]
+    assert all("mission_done" in each for each in kinds)
