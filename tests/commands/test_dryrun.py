@@ -391,6 +391,9 @@ def test_a_flight_short_of_its_plan_is_named_shortfall_by_shortfall() -> None:
 
     good = {"asflown_coverage_ratio": 0.9999, "no_spray_intrusion_m2": 0.0}
     assert shortfalls({**good, "spray_on_over_transit_s": 0.9}) == []
+    # a little more a strip: the liquid still falling in each strip end's turn
+    assert shortfalls({**good, "spray_on_over_transit_s": 1.9, "strips": 20}) == []
+    assert shortfalls({**good, "spray_on_over_transit_s": 2.1, "strips": 20}) != []
     bad = shortfalls(
         {
             "asflown_coverage_ratio": 0.9045,

@@ -22,6 +22,7 @@ from shapely.geometry.base import BaseGeometry
 from sprayplan.arrays import BoolArray, FloatArray
 from sprayplan.flight.footprint_report import dose_figures, track_footprint
 from sprayplan.flight.path import FlightPath
+from sprayplan.flight.resume import spray_strips
 from sprayplan.flight.schedule import FlightSchedule
 from sprayplan.mission.model import MissionSpec
 from sprayplan.planning.coverage import CoveragePlan
@@ -71,8 +72,12 @@ def distance_to(polyline: FloatArray, points: FloatArray) -> FloatArray:
 MIN_ASFLOWN_COVERAGE = 0.995
 #: ...and at most this much spray reaching the ground away from the spray legs, in
 #: seconds of full flow (a pump whose flow follows the speed, slowing in a turn after a
-#: strip, lays only a fraction of it).
+#: strip, lays only a fraction of it)...
 MAX_SPRAY_OFF_TARGET_S = 1.0
+#: ...and this much more a strip: the liquid still falling as a mission flight turns out
+#: of each strip's end (ArduCopter blends the turn, and its spray-off item runs half-way
+#: through it: 0.03 s of full flow a strip on a generated field of 40 strips).
+SPRAY_OFF_TARGET_PER_STRIP_S = 0.05
 
 
 def shortfalls(result: dict[str, Any], whole_target: bool = True) -> list[str]:
@@ -88,11 +93,15 @@ def shortfalls(result: dict[str, Any], whole_target: bool = True) -> list[str]:
     if result["no_spray_intrusion_m2"] > 0.01:
         out.append(f"{result['no_spray_intrusion_m2']:.2f} m² sprayed inside no-spray zones")
     late = result["spray_on_over_transit_s"]
-    if late > MAX_SPRAY_OFF_TARGET_S:
-        out.append(
-            f"{late:.1f} s of full flow over transits (more than {MAX_SPRAY_OFF_TARGET_S:g} s)"
-        )
+    allowed = spray_off_target_allowed_s(int(result.get("strips", 0)))
+    if late > allowed:
+        out.append(f"{late:.1f} s of full flow over transits (more than {allowed:.2g} s)")
     return out
+
+
+def spray_off_target_allowed_s(strips: int) -> float:
+    """The full flow (s) a flight of ``strips`` may lay away from its spray legs."""
+    return MAX_SPRAY_OFF_TARGET_S + SPRAY_OFF_TARGET_PER_STRIP_S * strips
 
 
 def score(
@@ -166,6 +175,7 @@ def score(
         ),
         # seconds of full flow laid away from every spray leg
         "spray_on_over_transit_s": float(np.sum(dt[away] * truth[away, 7])),
+        "strips": len(spray_strips(plan.route)),
         "min_obstacle_clearance_m": clearance,
         "min_field_margin_m": field_margin,
         "spray_time_s": float(np.sum(dt[on])),
