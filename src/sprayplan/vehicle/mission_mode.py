@@ -47,7 +47,7 @@ from sprayplan.vehicle.fence_upload import install_fence
 from sprayplan.vehicle.interface import CommandTimeoutError, MissionProgress, RawItem, Vehicle
 from sprayplan.vehicle.log import FlightLog, mission_ne, now_s, record_telemetry, stopped
 from sprayplan.vehicle.mission_compare import differences
-from sprayplan.vehicle.preflight import PlanNeeds, check_vehicle, prepare_vehicle
+from sprayplan.vehicle.preflight import PlanNeeds, check_vehicle, mission_sprayer, prepare_vehicle
 from sprayplan.vehicle.spray_output import SprayWiring
 from sprayplan.vehicle.takeover import (
     ModeWatch,
@@ -167,12 +167,16 @@ async def upload_only(
     fence: Geofence | None,
     log: FlightLog,
 ) -> int:
-    """``sprayplan upload``: the fence installed (:mod:`sprayplan.vehicle.fence_upload`),
-    then the verified upload of mission mode, without flying."""
+    """``sprayplan upload``: on ArduPilot the sprayer set for the mission's dose
+    (:func:`sprayplan.vehicle.preflight.mission_sprayer`), the fence installed
+    (:mod:`sprayplan.vehicle.fence_upload`), then the verified upload of mission mode,
+    without flying."""
     items = raw_items(mission)
     try:
         if spec.flight.autopilot == "ardupilot":
             await until_acked("telemetry rates", vehicle.request_streams, log)
+            # the dose the plan states needs the sprayer's rate for the spray speed
+            await mission_sprayer(vehicle, spec, log)
         await install_fence(vehicle, spec, fence, log)
         await upload_verified(vehicle, items, log, mission.autopilot)
     except VehicleError:
