@@ -13,8 +13,8 @@ import shapely
 from shapely.geometry import Point, Polygon
 
 from sprayplan.flight.geofence import (
-    FENCE_GAP_M,
     FENCE_CAPACITY,
+    FENCE_GAP_M,
     MAX_VERTICES,
     Geofence,
     flown_set,
