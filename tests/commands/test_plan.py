@@ -130,6 +130,7 @@ def test_planning_error_is_one_line_and_exit_1(
     assert not (tmp_path / "out" / "plan.json").exists()
 
 
+@pytest.mark.slow  # several sorties planned (the fast tier plans them in test_sorties)
 def test_a_field_larger_than_the_tank_is_planned_as_sorties(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -191,7 +191,7 @@ WRITERS: dict[str, tuple[str, Callable[[dict[str, Any], Path], Path]]] = {
 
 
 #: The round trips the fast tier makes (the rest are the slow tier's).
-FAST_ROUND_TRIPS = {("demo", "kml"), ("concave", "gpkg-kind")}
+FAST_ROUND_TRIPS = {("demo", "kml")}
 
 
 @pytest.mark.parametrize(

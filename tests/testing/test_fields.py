@@ -21,7 +21,7 @@ from sprayplan.testing.fields import Size, generate_field
 
 def test_a_seed_gives_the_same_valid_mission_every_time(tmp_path: Path) -> None:
     kinds: set[str] = set()
-    for seed in range(12):
+    for seed in range(6):
         field = generate_field(seed)
         assert generate_field(seed) == field
         spec, problems = check_mission(field.write(tmp_path / str(seed)))

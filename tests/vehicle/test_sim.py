@@ -460,8 +460,12 @@ def test_sim_command_writes_truth_on_ctrl_c(tmp_path: Path) -> None:
             str(truth),
         ],
         stderr=subprocess.PIPE,
+        text=True,
     )
-    time.sleep(3.0)
+    # running once it says so (a cold start compiles and imports for seconds), then a while
+    assert proc.stderr is not None
+    assert "sprayplan sim:" in proc.stderr.readline()
+    time.sleep(1.5)
     proc.send_signal(signal.SIGINT)
     assert proc.wait(20) == 130
     lines = truth.read_text().splitlines()
