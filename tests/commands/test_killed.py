@@ -36,12 +36,17 @@ def test_a_dry_run_killed_while_spraying_resumes_to_cover_all_spraying_nothing_t
     spec = load_mission(SMALL)
     v = spec.vehicle
     latency_stretch_m2 = spec.spray.latency_s * v.spray_speed_m_s * 2 * spec.sweep_half_width_m
-    # the instants: a random count of the journal's "sprayed" events (every 0.25 s of
-    # spraying), up to the whole flight's
+    # the instants: a random count of the journal's "sprayed" events (one every
+    # SPRAYED_EVERY_S of spraying), short of the whole flight's: the mission's own
+    # path's spraying in mission mode, the trajectory's offboard
     plan = plan_mission(spec, autopilot=autopilot, mode=mode)  # type: ignore[arg-type]
-    spraying_s = plan.schedule.spray_time_s
+    if plan.mission_check is not None:
+        path = plan.mission_check.path
+        spraying_s = float(np.sum(np.diff(path.t_s, append=path.t_s[-1])[path.wet]))
+    else:
+        spraying_s = plan.schedule.spray_time_s
     rng = np.random.default_rng(24)
-    counts = sorted(rng.integers(1, int(spraying_s / SPRAYED_EVERY_S), KILLS))
+    counts = sorted(rng.integers(1, int(0.8 * spraying_s / SPRAYED_EVERY_S), KILLS))
     cut_short = 0
     for k, count in enumerate(counts):
         out = tmp_path / f"kill-{k}"

@@ -17,8 +17,8 @@ from sprayplan.cli import main
 from tests.browser import open_offline
 from tests.conftest import MISSIONS
 
-#: dry runs and a browser: the slow tier
-pytestmark = pytest.mark.slow
+#: dry runs and a browser: the slow tier, on one worker (one demo dry run for the module)
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("view")]
 
 #: The issue's bound on the page of the demo plan and of its dry run.
 MAX_PAGE_BYTES = 5_000_000

@@ -190,8 +190,15 @@ WRITERS: dict[str, tuple[str, Callable[[dict[str, Any], Path], Path]]] = {
 }
 
 
-#: The round trips the fast tier makes (the rest are the slow tier's).
+#: The round trips the fast tier makes; the slow tier makes the demo's in every format
+#: and each other mission's in one (a format each: what differs is the reader).
 FAST_ROUND_TRIPS = {("demo", "kml")}
+SLOW_ROUND_TRIPS = {
+    *(("demo", fmt) for fmt in ("kmz", "shapefile", "gpkg", "gpkg-kind", "qgc")),
+    ("nospray", "kmz"),
+    ("concave", "gpkg"),
+    ("geodetic", "qgc"),
+}
 
 
 @pytest.mark.parametrize(
@@ -205,6 +212,7 @@ FAST_ROUND_TRIPS = {("demo", "kml")}
         )
         for name in ROUND_TRIP
         for fmt in WRITERS
+        if (name, fmt) in FAST_ROUND_TRIPS | SLOW_ROUND_TRIPS
     ],
 )
 def test_a_shipped_mission_round_trips_through_a_farm_file_to_the_same_plan(

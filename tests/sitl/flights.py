@@ -123,6 +123,17 @@ def assert_flown_as_planned(sitl: Sitl, plan: Plan, flight: Flight) -> dict[str,
     result = scored(sitl, plan)
     assert result["asflown_coverage_ratio"] >= 0.995, result
     assert result["no_spray_intrusion_m2"] == 0.0, result
-    assert result["spray_on_over_transit_s"] <= 0.3, result
+    assert result["spray_on_over_transit_s"] <= off_target_s(plan, result), result
     assert sitl.recorder.landed_and_disarmed(), sitl.recorder.modes_seen()
     return result
+
+
+def off_target_s(plan: Plan, result: dict[str, Any]) -> float:
+    """The full flow (s) a SITL flight may lay off its spray legs: 0.3 s offboard (the
+    stream leads the spray off by the latency), and in a mission flight the liquid still
+    falling in each strip end's turn too (its spray-off item runs half-way through it)."""
+    from sprayplan.flight.asflown import SPRAY_OFF_TARGET_PER_STRIP_S
+
+    if plan.spec.flight.mode == "offboard":
+        return 0.3
+    return 0.3 + SPRAY_OFF_TARGET_PER_STRIP_S * int(result["strips"])

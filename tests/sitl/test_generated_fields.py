@@ -20,12 +20,11 @@ from sprayplan.flight.asflown import score
 from sprayplan.mission import load_mission
 from sprayplan.pipeline import plan_mission
 from sprayplan.testing.fields import generate_field
-from tests.sitl.flights import Flight, finish, start
+from tests.sitl.flights import SPEEDUP, Flight, finish, start
 from tests.sitl.harness import REPO, Sitl
 from tests.sitl.test_arducopter import PUMP, SWAP_S, sitl_instance
 
 HARDEST = json.loads((REPO / "tests" / "data" / "hardest_mission_fields.json").read_text())
-SPEEDUP = 10.0
 
 
 @pytest.mark.timeout(900)

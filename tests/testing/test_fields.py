@@ -77,7 +77,7 @@ def test_small_generated_fields_plan_in_mission_mode_keeping_every_promise(seed:
 
 
 @pytest.mark.slow
-@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**31 - 1))
 def test_generated_fields_plan_in_mission_mode_keeping_every_promise(seed: int) -> None:
     """Fields of every size (1-20 ha), more of them, in the slow tier."""

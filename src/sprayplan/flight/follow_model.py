@@ -38,7 +38,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
 
 from sprayplan.arrays import FloatArray
 from sprayplan.flight.schedule import FlightSchedule
@@ -79,6 +78,8 @@ def predict_track(
 ) -> tuple[FloatArray, FloatArray]:
     """(times, (K, 2) north and east): where the controller takes the vehicle, from the
     end of the climb (on the plan, at rest) to the end of the schedule."""
+    from scipy import signal  # a second to import: only when a plan is predicted
+
     t = np.arange(schedule.takeoff_s, schedule.t_s[-1], STEP_S)
     kp, kv, lag = model.kp_1_s, model.kv_1_s, model.lag_s
     # the continuous system 1 / (lag s^3 + s^2 + kv s + kv kp), discretised once

@@ -214,9 +214,11 @@ class Px4Carrot:
         return self._at(self.s), tangent * self.v, accel, reached
 
     def _at(self, s: float) -> FloatArray:
-        x = float(np.interp(s, self.s_at, self.xy[:, 0]))
-        y = float(np.interp(s, self.s_at, self.xy[:, 1]))
-        return np.array([x, y])
+        """The path's point at arc length ``s`` (between its two samples about it)."""
+        i = max(1, min(int(np.searchsorted(self.s_at, s, side="right")), len(self.xy) - 1))
+        s0, s1 = float(self.s_at[i - 1]), float(self.s_at[i])
+        f = 0.0 if s1 <= s0 else min(1.0, max(0.0, (s - s0) / (s1 - s0)))
+        return np.asarray(self.xy[i - 1] + f * (self.xy[i] - self.xy[i - 1]))
 
     def _tangent(self, i: int) -> FloatArray:
         i = max(1, i)

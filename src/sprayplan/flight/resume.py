@@ -50,8 +50,9 @@ from sprayplan.planning.transit import TransitGraph
 #: Where sorties carried on after a tank ran dry start: the spray leg, where the spray
 #: stopped along it (mission x, y in m; None: its start), and the first sortie's number.
 CarriedFrom = tuple[int, tuple[float, float] | None, int]
-#: While a leg sprays, a ``sprayed`` event this often (vehicle seconds).
-SPRAYED_EVERY_S = 0.25
+#: While a leg sprays, a ``sprayed`` event this often (vehicle seconds): at 3 m/s a
+#: third of a metre, the most a resume can spray twice of a leg a dry run cut short.
+SPRAYED_EVERY_S = 0.1
 
 
 @dataclass(frozen=True, slots=True)

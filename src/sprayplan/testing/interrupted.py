@@ -128,7 +128,9 @@ def kill_and_resume(
     base = [sys.executable, "-m", "sprayplan", "dry-run", str(mission), "--out", str(out)]
     base += ["--no-plot", "--speedup", f"{speedup:g}", "--flavor", autopilot, "--mode", mode]
     journal = out / "flight" / "events.jsonl.part"
-    first = subprocess.Popen(base, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    out.mkdir(parents=True, exist_ok=True)
+    said = (out / "killed-run.stderr").open("w")  # what the killed run said, to look at
+    first = subprocess.Popen(base, stdout=subprocess.DEVNULL, stderr=said)
     started = time.monotonic()
     try:
         while time.monotonic() - started < timeout_s and first.poll() is None:
@@ -141,6 +143,7 @@ def kill_and_resume(
     finally:
         if first.poll() is None:
             first.kill()
+        said.close()
     resumed = subprocess.run(
         [*base, "--resume", str(out / "flight")],
         capture_output=True,

@@ -80,6 +80,8 @@ class MissionStore:
     hold_until_s: float | None = None
     # PX4's: the target along the chords, and its last step
     carrot: Px4Carrot | None = None
+    #: the items' local positions, by (seq, x, y, z)
+    local_m: dict[tuple[int, int, int, float], np.ndarray] = field(default_factory=dict)
 
     def set_speed(self, speed_m_s: float) -> None:
         """DO_CHANGE_SPEED, as a command or a mission item."""
@@ -233,10 +235,15 @@ def current_msg(sim: MissionHost, store: MissionStore) -> None:
     sim.send(mav.MAVLink_mission_current_message(store.current, len(store.items)))
 
 
-def _local(sim: MissionHost, it: Any) -> np.ndarray:
-    """An item's position in local NED (relative altitude)."""
-    east, north = sim.frame.to_local([[it.y / 1e7, it.x / 1e7]])[0]
-    return np.array([north, east, -float(it.z)])
+def _local(sim: MissionHost, store: MissionStore, it: Any) -> np.ndarray:
+    """An item's position in local NED (relative altitude), converted once per item (a
+    projection every physics step cost a twentieth of a dry run)."""
+    key = (it.seq, it.x, it.y, float(it.z))
+    where = store.local_m.get(key)
+    if where is None:
+        east, north = sim.frame.to_local([[it.y / 1e7, it.x / 1e7]])[0]
+        where = store.local_m[key] = np.array([north, east, -float(it.z)])
+    return where.copy()
 
 
 def fly(sim: MissionHost, store: MissionStore) -> None:
@@ -267,7 +274,7 @@ def fly(sim: MissionHost, store: MissionStore) -> None:
         sim.mission_rtl()
         _reached(sim, store)
         return
-    goal = _local(sim, it)
+    goal = _local(sim, store, it)
     if it.command == mav.MAV_CMD_NAV_WAYPOINT and sim.config.flavor == "ardupilot":
         _wpnav(sim, store, goal)
         return
@@ -305,7 +312,7 @@ def _px4_waypoints(sim: MissionHost, store: MissionStore) -> None:
                 continue
             radius = float(it.param2) if it.param2 > 0 else sim.params["NAV_ACC_RAD"]
             hold = float(it.param1) if math.isfinite(it.param1) else 0.0
-            run.append(Px4Waypoint(it.seq, _local(sim, it)[:2], radius, hold))
+            run.append(Px4Waypoint(it.seq, _local(sim, store, it)[:2], radius, hold))
         carrot = Px4Carrot(sim.body.position_m[:2].copy(), run)
         store.carrot = carrot
     store.nav_t_s = sim.t_s
@@ -367,7 +374,7 @@ def _next_waypoint(sim: MissionHost, store: MissionStore) -> np.ndarray | None:
         return None
     for it in store.items[store.current + 1 :]:
         if it.command in NAV_COMMANDS:
-            return _local(sim, it) if it.command == mav.MAV_CMD_NAV_WAYPOINT else None
+            return _local(sim, store, it) if it.command == mav.MAV_CMD_NAV_WAYPOINT else None
     return None
 
 
