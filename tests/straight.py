@@ -53,7 +53,7 @@ def straight_schedule(
         accel_ned_m_s2=np.zeros((len(t), 3)),
         yaw_deg=yaw,
         spray=np.where((t >= HOLD_S) & (t < HOLD_S + run_s), 1.0, 0.0),
-        commands=(SprayCommand(HOLD_S, 1.0), SprayCommand(HOLD_S + run_s, 0.0)),
+        commands=(SprayCommand(HOLD_S, 1.0, 0), SprayCommand(HOLD_S + run_s, 0.0, 0)),
         takeoff_s=0.0,
         spray_intervals_s=np.array([[HOLD_S, HOLD_S + run_s]]),
     )

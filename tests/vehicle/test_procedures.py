@@ -16,9 +16,10 @@ import pytest
 from scipy.spatial import cKDTree
 
 from sprayplan.errors import VehicleError
-from sprayplan.flight.schedule import FlightSchedule
+from sprayplan.flight.schedule import FlightSchedule, SprayCommand
 from sprayplan.mission import MissionSpec, load_mission
 from sprayplan.pipeline import Plan, plan_mission
+from sprayplan.vehicle.interface import Setpoint
 from sprayplan.vehicle.log import FlightLog
 from sprayplan.vehicle.offboard import LINK_LOSS_S
 from sprayplan.vehicle.preflight import PlanNeeds
@@ -636,7 +637,9 @@ def test_a_spray_command_whose_ack_is_lost_is_not_sent_again_once_it_is_stale(
 ) -> None:
     """The first spray-on goes unacknowledged for longer than its strip lasts: sending it
     again would switch the pump on over the transit after the strip. It is dropped, and
-    the spray-off that is wanted by then goes out at once."""
+    the spray-off that is wanted by then goes out at once; the strip was not sprayed, so
+    the flight stops there (not done: ``--resume`` sprays it) rather than fly on and
+    report it sprayed."""
     spec, _, schedule = _planned()
     (t0, t1), *_ = schedule.spray_intervals_s
     strip_s = float(t1 - t0)
@@ -664,7 +667,89 @@ def test_a_spray_command_whose_ack_is_lost_is_not_sent_again_once_it_is_stale(
     first_lost = ons[0]
     # no spray-on between the lost one and the next strip
     assert not [t for t in ons[1:] if t < first_lost + strip_s + 1.0 + 0.1]
-    assert error is None  # a lost command is no reason to abort
+    assert isinstance(error, VehicleError) and error.result == "NOT_SPRAYED"
+    assert "spray leg 1 was not sprayed" in str(error) and "--resume" in str(error)
+    assert not [e for e in events if e["event"] == "leg_done"]
+    assert vehicle.spray[-1][1] == off_value(spec)
+
+
+def _first_leg_a_pulse(pulse_s: float = 0.1) -> Plan:
+    """The plan with its first spray leg a point's pulse of ``pulse_s`` where its strip
+    starts (the rest as planned)."""
+    plan = _plan()
+    schedule = plan.schedule
+    lead = plan.spec.spray.latency_s
+    on = float(schedule.spray_intervals_s[0, 0]) - lead
+    commands = tuple(c for c in schedule.commands if c.leg != 0)
+    pulse = (SprayCommand(on, 1.0, 0), SprayCommand(on + pulse_s, 0.0, 0))
+    intervals = schedule.spray_intervals_s.copy()
+    intervals[0] = (on + lead, on + lead + pulse_s)
+    short = dataclasses.replace(schedule, commands=pulse + commands, spray_intervals_s=intervals)
+    return dataclasses.replace(plan, schedule=short)
+
+
+class _HeldUp(FakeVehicle):
+    """A fake whose ground station is held up once (a loaded laptop): at loop time
+    ``at_s`` the loop runs nothing for ``for_s``."""
+
+    def __init__(self, spec: MissionSpec, at_s: float, for_s: float) -> None:
+        super().__init__(spec)
+        self.at_s, self.for_s, self.held = at_s, for_s, False
+
+    async def set_setpoint(self, setpoint: Setpoint) -> None:
+        await super().set_setpoint(setpoint)
+        if not self.held and self.now() >= self.at_s:
+            self.held = True
+            loop = asyncio.get_running_loop()
+            assert isinstance(loop, VirtualTimeLoop)
+            loop.now_s += self.for_s
+
+
+def _pulse_on_s(tmp_path: Path, plan: Plan) -> float:
+    """Loop time of the pulse's spray-on in a flight held up by nothing."""
+    vehicle = FakeVehicle(plan.spec)
+    _, error = fly(tmp_path / "unheld", vehicle, plan=plan)
+    assert error is None
+    return spray_on_intervals(vehicle, plan.spec)[0][0]
+
+
+def test_a_pulse_overtaken_by_a_held_up_loop_is_sprayed_late_for_its_own_length(
+    tmp_path: Path,
+) -> None:
+    """The loop held up past a whole pulse (its on and off both due at the next tick):
+    the on is sent and the off held back for the pulse's length, so the point is sprayed
+    (late by the hold-up, logged) instead of its on being overtaken by its off."""
+    plan = _first_leg_a_pulse(pulse_s=0.05)
+    on_s = _pulse_on_s(tmp_path, plan)
+    vehicle = _HeldUp(plan.spec, at_s=on_s - 0.08, for_s=0.1)
+    events, error = fly(tmp_path / "held", vehicle, plan=plan)
+    assert error is None
+    late = [e for e in events if e["event"] == "spray_late"]
+    assert len(late) == 1 and late[0]["leg"] == 1 and 0.0 < late[0]["late_s"] <= 0.1
+    (start, end), *rest = spray_on_intervals(vehicle, plan.spec)
+    assert end - start == pytest.approx(0.05, abs=1.0 / plan.spec.planning.setpoint_rate_hz)
+    legs = len(plan.schedule.spray_intervals_s)
+    assert len(rest) == legs - 1
+    assert [e["leg"] for e in events if e["event"] == "leg_done"] == list(range(1, legs + 1))
+
+
+def test_a_pulse_the_plan_moved_on_from_is_not_sprayed_and_the_flight_stops_for_resume(
+    tmp_path: Path,
+) -> None:
+    """Held up so long that the plan moved on more than the tracking tolerance: the pulse
+    would land off its point, so it is not sprayed; its leg is not done, and the flight
+    stops with the spray off (``--resume`` sprays it) instead of reporting it sprayed."""
+    plan = _first_leg_a_pulse(pulse_s=0.05)
+    on_s = _pulse_on_s(tmp_path, plan)
+    vehicle = _HeldUp(plan.spec, at_s=on_s - 0.08, for_s=0.2)  # at 3.7 m/s
+    events, error = fly(tmp_path / "held", vehicle, plan=plan)
+    assert isinstance(error, VehicleError) and error.result == "NOT_SPRAYED"
+    assert "spray leg 1 was not sprayed" in str(error)
+    skipped = [e for e in events if e["event"] == "spray_skipped"]
+    assert len(skipped) == 1 and skipped[0]["moved_m"] > plan.spec.vehicle.tracking_tolerance_m
+    assert spray_on_intervals(vehicle, plan.spec) == []
+    assert not [e for e in events if e["event"] == "leg_done"]
+    assert vehicle.spray[-1][1] == off_value(spec=plan.spec)
 
 
 def _with_tank_sensor(tank_l: float | None = None) -> MissionSpec:

@@ -44,10 +44,12 @@ CSV_HEADER = "t_s,north_m,east_m,down_m,vn_m_s,ve_m_s,vd_m_s,an_m_s2,ae_m_s2,ad_
 
 @dataclass(frozen=True, slots=True)
 class SprayCommand:
-    """Set the spray to ``fraction`` (0 off .. 1 full) at ``t_s`` (already early by latency)."""
+    """Set the spray to ``fraction`` (0 off .. 1 full) at ``t_s`` (already early by latency),
+    for spray leg ``leg`` (0-based, into the schedule's ``spray_intervals_s``)."""
 
     t_s: float
     fraction: float
+    leg: int
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -233,9 +235,9 @@ def _spray_commands(
     a speed-following flow follows ``vehicle_speed`` when given, else the plan's."""
     commands: list[SprayCommand] = []
     speed_mode = spec.spray.flow_mode == "speed"
-    for on, off in intervals:
+    for leg, (on, off) in enumerate(intervals):
         if not speed_mode:
-            commands.append(SprayCommand(on - lead_s, 1.0))
+            commands.append(SprayCommand(on - lead_s, 1.0, leg))
         else:
             step = 1.0 / FLOW_UPDATE_HZ
             last = -1.0
@@ -248,9 +250,9 @@ def _spray_commands(
                     speed = float(np.hypot(*path.trajectory.evaluate(mid - t_to, 1)))
                 frac = min(1.0, max(MIN_FLOW_FRACTION, speed / spec.vehicle.spray_speed_m_s))
                 if abs(frac - last) >= FLOW_STEP * frac:
-                    commands.append(SprayCommand(when - lead_s, round(frac, 3)))
+                    commands.append(SprayCommand(when - lead_s, round(frac, 3), leg))
                     last = frac
-        commands.append(SprayCommand(off - lead_s, 0.0))
+        commands.append(SprayCommand(off - lead_s, 0.0, leg))
     times = np.array([c.t_s for c in commands])
     values = np.array([c.fraction for c in commands])
     idx = np.searchsorted(times, t, side="right") - 1

@@ -129,6 +129,10 @@ class SpraySender:
     spray-off follows its acknowledgement at once. With a
     keep-alive wiring (ArduPilot offboard) the command is re-sent every
     :data:`~sprayplan.vehicle.spray_output.KEEPALIVE_S` while the pump is on.
+
+    Each wish has a number (:meth:`want` returns it); :meth:`took` says whether one of
+    them took effect (acknowledged), never will (skipped for a newer one, dropped, failed),
+    or is not known yet: a spray leg whose spray-on never took was not sprayed.
     """
 
     def __init__(
@@ -137,14 +141,27 @@ class SpraySender:
         self._vehicle, self.wiring = vehicle, wiring
         self._log, self._speedup = log, speedup
         self._wanted: float | None = None
+        self._wish = 0  # the number of the latest wish
+        self._acked: set[int] = set()  # the wishes acknowledged
+        self._settled = 0  # every wish up to this one is acknowledged or never will be
         self._changed = asyncio.Event()
         self.since: float | None = None  # loop time the command in flight was first sent
         self.failed: Exception | None = None  # a command never acknowledged, or refused
         self.refused = False
 
-    def want(self, fraction: float) -> None:
+    def want(self, fraction: float) -> int:
+        """Ask for ``fraction`` of full flow; the wish's number (for :meth:`took`)."""
         self._wanted = fraction
+        self._wish += 1
         self._changed.set()
+        return self._wish
+
+    def took(self, wishes: list[int]) -> bool | None:
+        """Whether any of ``wishes`` took effect: True when one was acknowledged, False
+        when none was and none will be, None while one may still be."""
+        if any(w in self._acked for w in wishes):
+            return True
+        return False if all(w <= self._settled for w in wishes) else None
 
     async def _next_wish(self, sent: float | None) -> tuple[float | None, bool]:
         """The next fraction to send, and whether it is a keep-alive of the one sent."""
@@ -161,12 +178,19 @@ class SpraySender:
 
     async def run(self) -> None:
         sent: float | None = None
+        sent_wish = 0  # the wish the pump's state is (sent and acknowledged)
         while True:
             fraction, keepalive = await self._next_wish(sent)
+            wish = sent_wish if keepalive else self._wish
+            self._settled = max(self._settled, wish - 1)  # those before it: skipped
             if fraction is None or (fraction == sent and not keepalive):
+                if fraction is not None:  # already the pump's state: it holds
+                    self._acked.add(wish)
+                self._settled = max(self._settled, wish)
                 continue
             self.since = now_s()
             value = await self._send(fraction)
+            self._settled = max(self._settled, wish)
             if value is DROPPED:
                 # it may have got through with its ack lost: the pump's state is unknown,
                 # so the wish now wanted is sent whatever it is
@@ -177,9 +201,10 @@ class SpraySender:
             # how long the ack took (vehicle seconds): a lossy link shows here as late spray
             ack_s = (now_s() - self.since) * self._speedup
             self.since = None
+            self._acked.add(wish)
             if not keepalive:
                 self._log.event("spray", fraction=fraction, value=value, ack_s=round(ack_s, 3))
-            sent = fraction
+            sent, sent_wish = fraction, wish
 
     async def _send(self, fraction: float) -> float | None:
         """The command sent (its value), None when it failed for good, or :data:`DROPPED`

@@ -231,7 +231,7 @@ def read_journal(path: Path) -> list[dict[str, Any]]:
     """The events of a flight's journal, up to its last whole line (a line cut short by
     the kill is left out); a MissionError naming the file when there is nothing to read."""
     what_to_do = "give the flight folder of a sprayplan fly or dry-run"
-    text = read_text_or_error(path, what_to_do)
+    text = _read_text_or_error(path, what_to_do)
     events: list[dict[str, Any]] = []
     for line in text.splitlines():
         try:
@@ -243,7 +243,8 @@ def read_journal(path: Path) -> list[dict[str, Any]]:
     return events
 
 
-def read_text_or_error(path: Path, what_to_do: str) -> str:
+def _read_text_or_error(path: Path, what_to_do: str) -> str:
+    """The journal's text; a MissionError naming the file and what to give instead."""
     try:
         return read_text(path, "flight journal")
     except InputFileError as exc:

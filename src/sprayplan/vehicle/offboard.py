@@ -48,7 +48,7 @@ import asyncio
 import contextlib
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -227,6 +227,10 @@ class _Stream:
     rate: float = 1.0  # plan seconds per flight second now
     #: (clock time, setpoint) of the latest ticks: where the plan was when
     history: deque[tuple[float, int]] = field(default_factory=lambda: deque(maxlen=HISTORY))
+    #: the spray sender's wishes of flow, by spray leg (0-based), whether each took
+    wishes: dict[int, list[int]] = field(default_factory=dict)
+    #: plan time before which no further spray command is issued (a late pulse's own length)
+    held_until_s: float = -np.inf
 
 
 @dataclass
@@ -320,6 +324,7 @@ class _Run:
                 refly = self._tracking_lost(error, s, since, stream.reflown)
                 stream.monitor.reset()
                 stream.commands, stream.next_cmd = refly.commands, 0
+                stream.held_until_s = -np.inf
                 stream.warp, stream.warp_start = refly.warp, clock()
                 stream.warp_tick = stream.warp_start
                 stream.reflown[refly.leg_index] += 1
@@ -385,7 +390,12 @@ class _Run:
         return s, phase
 
     def _legs_done(self, stream: _Stream, s: float, phase: str) -> int:
-        """Log the legs finished by plan time ``s``; the number of the leg being flown."""
+        """Log the legs finished by plan time ``s``; the number of the leg being flown.
+
+        A leg is done when its spray is over and its spray-on took effect (acknowledged);
+        while that is not known yet it waits, and when it never took (skipped for a later
+        command, or its acknowledgement lost) the flight stops with a VehicleError: the
+        leg was not sprayed, and ``--resume`` sprays it."""
         legs = self.schedule.spray_intervals_s
         while (
             stream.done < len(legs)
@@ -393,7 +403,19 @@ class _Run:
             and phase == "plan"
             and not self.dry
         ):
-            self.log.event("leg_done", leg=self.first_leg + stream.done, plan_t_s=round(s, 2))
+            took = self.sender.took(stream.wishes.get(stream.done, []))
+            if took is None:
+                break  # its acknowledgement may still come
+            leg = self.first_leg + stream.done
+            if not took:
+                raise VehicleError(
+                    f"spray leg {leg} was not sprayed: its spray-on never took effect on "
+                    "the vehicle (the command was late or its acknowledgement lost); the "
+                    "flight stops so that --resume can spray it",
+                    step="spray",
+                    result="NOT_SPRAYED",
+                )
+            self.log.event("leg_done", leg=leg, plan_t_s=round(s, 2))
             stream.done += 1
         return self.first_leg + int(np.searchsorted(legs[:, 0], s, side="right")) - 1
 
@@ -481,14 +503,24 @@ class _Run:
         following ground speed, at that share of their flow (the dose stays the plan's)."""
         while phase in SPRAYING_PHASES and stream.next_cmd < len(stream.commands) and not self.dry:
             command = stream.commands[stream.next_cmd]
-            if command.t_s > s:
+            if command.t_s > s or s < stream.held_until_s:
                 break
+            stream.next_cmd += 1
+            off = self._due_off(stream, s) if command.fraction > 0 and not self.spray_on else None
+            if off is not None:  # a whole pulse due at once: its latest flow, or none
+                latest = stream.commands[off - 1]
+                stream.next_cmd = off
+                if not self._late_pulse(stream, s, command, stream.commands[off]):
+                    stream.next_cmd += 1  # too late to land on its point: not sprayed at all
+                    continue
+                command = replace(command, fraction=latest.fraction)
             fraction = command.fraction
             if phase != "plan" and fraction > 0 and self.spec.spray.flow_mode == "speed":
                 fraction = round(max(fraction * stream.rate, MIN_FLOW_FRACTION), 3)  # on stays on
-            self.sender.want(fraction)
+            wish = self.sender.want(fraction)
+            if fraction > 0:
+                stream.wishes.setdefault(command.leg, []).append(wish)
             self.spray_on = command.fraction > 0
-            stream.next_cmd += 1
         failed = self.sender.failed
         if failed is None:
             return
@@ -503,6 +535,33 @@ class _Run:
         raise VehicleError(
             f"a spray command was not acknowledged: {failed}", step="spray", result="TIMEOUT"
         )
+
+    def _due_off(self, stream: _Stream, s: float) -> int | None:
+        """The index of the spray-off ending the pulse whose on was just taken, when it is
+        due by plan time ``s`` already (with every flow change before it)."""
+        j, commands = stream.next_cmd, stream.commands
+        while j < len(commands) and commands[j].t_s <= s and commands[j].fraction > 0:
+            j += 1
+        due = j < len(commands) and commands[j].t_s <= s
+        return j if due else None
+
+    def _late_pulse(self, stream: _Stream, s: float, on: SprayCommand, off: SprayCommand) -> bool:
+        """A spray-on whose off is due already: the loop was held up past a short pulse
+        (a point's, a tenth of a second). When the plan has moved less than the tracking
+        tolerance since the on was due, the off is held back for the pulse's own length
+        from now, so the pulse is sprayed, late by the hold-up (logged), rather than its
+        on overtaken by its off and nothing sprayed; else (False) it is not sprayed, and
+        its leg is not done (:meth:`_legs_done`)."""
+        t, track = self.schedule.t_s, self.schedule.position_ned_m
+        was, now = ([np.interp(x, t, track[:, i]) for i in (0, 1)] for x in (on.t_s, s))
+        moved_m = float(np.hypot(now[0] - was[0], now[1] - was[1]))
+        late = {"leg": self.first_leg + on.leg, "late_s": round(s - on.t_s, 3)}
+        if moved_m > self.spec.vehicle.tracking_tolerance_m:
+            self.log.event("spray_skipped", **late, moved_m=round(moved_m, 3))
+            return False
+        stream.held_until_s = s + (off.t_s - on.t_s)
+        self.log.event("spray_late", **late, pulse_s=round(off.t_s - on.t_s, 3))
+        return True
 
     @property
     def sender(self) -> SpraySender:

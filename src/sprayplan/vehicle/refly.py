@@ -211,7 +211,7 @@ def plan_refly(
     before = [c for c in commands if c.t_s <= respray]
     fraction = before[-1].fraction if before else 0.0
     later = tuple(c for c in commands if c.t_s > respray)
-    again = (SprayCommand(respray, fraction),) if fraction > 0 else ()
+    again = (SprayCommand(respray, fraction, i),) if fraction > 0 else ()
     warp = warp_of(s_lost, s_back, ramps, slow_until_s=float(legs[i, 1]))
     return Refly(i, warp, respray, again + later)
 
