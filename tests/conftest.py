@@ -1,12 +1,23 @@
-"""Shared fixtures: the repository's mission folder and a writer for small mission files."""
+"""Shared fixtures: the repository's mission folder and a writer for small mission files.
+
+Property tests draw new examples each local run (to find the fields nobody thought of);
+CI (``.ci/run`` sets ``HYPOTHESIS_PROFILE=ci``) draws the same ones every run, so a red
+CI names a change, not a draw. A draw that fails locally is kept as a regression test
+with its seed.
+"""
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
+
+settings.register_profile("ci", derandomize=True, print_blob=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
 REPO = Path(__file__).resolve().parent.parent
 MISSIONS = REPO / "missions"

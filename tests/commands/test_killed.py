@@ -6,8 +6,8 @@ vehicle stops with its ground station), at instants drawn from a fixed seed, in 
 modes; ``dry-run --resume`` of its flight folder then flies the rest. Scored from both
 runs' truth (:mod:`sprayplan.testing.interrupted`): together they cover the field, and the
 strip length sprayed twice per kill is at most what the spray covers in its latency (the
-liquid already on its way when a journal's last ``sprayed`` event was written, and the
-interval to it)."""
+resumed spray leads by it) and what the killed run sprayed past its journal's last
+``sprayed`` point (the interval to the kill, which no journal can prove)."""
 
 from __future__ import annotations
 
@@ -25,6 +25,8 @@ from tests.conftest import REPO
 
 SMALL = REPO / "tests" / "data" / "small.yaml"
 KILLS = 10
+#: The truth's sampling along the track (m): 0.04 s at 3 m/s, and the strip's projection.
+SAMPLE_M = 0.15
 
 
 @pytest.mark.slow
@@ -35,26 +37,35 @@ def test_a_dry_run_killed_while_spraying_resumes_to_cover_all_spraying_nothing_t
 ) -> None:
     spec = load_mission(SMALL)
     v = spec.vehicle
-    latency_stretch_m2 = spec.spray.latency_s * v.spray_speed_m_s * 2 * spec.sweep_half_width_m
-    # the instants: a random count of the journal's "sprayed" events (one every
-    # SPRAYED_EVERY_S of spraying), short of the whole flight's: the mission's own
-    # path's spraying in mission mode, the trajectory's offboard
+    # sprayed twice at most: the liquid on its way (the resumed spray leads by its
+    # latency), and what the killed run sprayed past its journal's last "sprayed" point
+    latency_m = spec.spray.latency_s * v.spray_speed_m_s
+    # the instants: random spraying times by the journal, short of the whole flight's: the
+    # mission's own path's spraying in mission mode, the trajectory's offboard
     plan = plan_mission(spec, autopilot=autopilot, mode=mode)  # type: ignore[arg-type]
     if plan.mission_check is not None:
         path = plan.mission_check.path
         spraying_s = float(np.sum(np.diff(path.t_s, append=path.t_s[-1])[path.wet]))
     else:
         spraying_s = plan.schedule.spray_time_s
+    # as the journal shows it: each leg's first "sprayed" event a latency after its spray
+    # goes on, and its last up to an interval (a tick, on a busy host) before it goes off
+    legs = len(plan.schedule.spray_intervals_s)
+    journalled_s = spraying_s - legs * (spec.spray.latency_s + 2 * SPRAYED_EVERY_S)
     rng = np.random.default_rng(24)
-    counts = sorted(rng.integers(1, int(0.8 * spraying_s / SPRAYED_EVERY_S), KILLS))
-    cut_short = 0
-    for k, count in enumerate(counts):
+    instants_s = sorted(rng.uniform(0.05, 0.8, KILLS) * journalled_s)
+    cut_short, after = 0, []
+    for k, sprayed_s in enumerate(instants_s):
         out = tmp_path / f"kill-{k}"
-        run = kill_and_resume(SMALL, out, autopilot, mode, int(count), 20.0)
+        run = kill_and_resume(SMALL, out, autopilot, mode, float(sprayed_s), 20.0)
         assert run.killed_exit == -9, run  # it was still flying when killed
         assert run.resumed_exit == 0, run
         assert run.figures is not None
         assert run.figures.coverage_ratio >= 0.995, run
-        assert run.figures.double_m2 <= latency_stretch_m2, run
+        assert run.figures.double_m <= latency_m + run.after_proof_m + SAMPLE_M, run
+        after.append(run.after_proof_m)
         cut_short += read_progress(out / "flight").stopped is not None
     assert cut_short >= KILLS // 2, cut_short  # most kills cut a leg short
+    # the journal keeps up: what it could not prove is about an interval at spray speed
+    # (the kill's own delay at 20x on a busy host on top), not a strip
+    assert float(np.median(after)) <= 4 * SPRAYED_EVERY_S * v.spray_speed_m_s, after

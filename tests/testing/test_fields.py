@@ -13,6 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import Polygon
 
+from sprayplan.errors import PlanningError
 from sprayplan.flight.geofence import FENCE_GAP_M
 from sprayplan.mission import check_mission, load_mission
 from sprayplan.pipeline import Plan, plan_mission, sortie_missions
@@ -60,11 +61,21 @@ def assert_mission_promises(plan: Plan) -> None:
 
 def assert_plans_keeping_every_promise(seed: int, size: Size) -> None:
     """A generated field planned for the autopilot it was drawn with, in mission mode:
-    the planner's own checks, and those of the mission's predicted path."""
+    the planner's own checks, and those of the mission's predicted path. Or, where no
+    remedy mends the autopilot's own path (a point beside a zone's buffer, whose lead-in
+    ArduCopter brakes on with the spray on), refused in one line pointing to offboard,
+    which then plans it keeping every promise."""
     field = generate_field(seed, size=size, mode="mission")
     with tempfile.TemporaryDirectory() as tmp:
         spec = load_mission(field.write(Path(tmp)))
-    plan = plan_mission(spec)
+    try:
+        plan = plan_mission(spec)
+    except PlanningError as refused:
+        assert refused.stage == "mission path" and "fly in offboard mode" in str(refused)
+        assert "\n" not in str(refused)
+        offboard = plan_mission(spec, mode="offboard")
+        assert offboard.checks.ok and offboard.footprint.coverage_ratio >= 1 - 1e-6
+        return
     assert plan.checks.ok and plan.footprint.coverage_ratio >= 1 - 1e-6
     assert_mission_promises(plan)
 
@@ -93,3 +104,26 @@ def test_the_field_whose_fence_stopped_geos_plans(tmp_path: Path) -> None:
     inclusion = next(Polygon(z.polygon_m) for z in plan.fence.zones if z.inclusion)
     assert inclusion.is_valid and not shapely.is_empty(inclusion)
     assert np.isfinite(plan.fence.clearance_m)
+
+
+@pytest.mark.parametrize(
+    "seed",
+    [
+        251,  # obstacles kept at their outline left the field's fence polygon no room
+        252,  # a mission's own extra liquid left less budget than a short strip alone
+        1035,  # a point beside a zone's buffer: refused in mission mode, offboard plans it
+    ],
+)
+def test_generated_fields_that_failed_once_plan_keeping_every_promise(seed: int) -> None:
+    assert_plans_keeping_every_promise(seed, "campaign")
+
+
+def test_a_strip_more_than_a_tank_is_cut_even_close_to_its_end(tmp_path: Path) -> None:
+    """Seed 18's strip, cut once by the first sortie, needed 0.244 L of a 0.23 L tank; the
+    cut fell 1.95 m from its end, under the shortest part, and the field was refused."""
+    field = generate_field(18, autopilot="ardupilot", mode="offboard")
+    plan = plan_mission(load_mission(field.write(tmp_path)))
+    tank = plan.spec.vehicle.tank_l
+    assert tank is not None and plan.sorties
+    assert all(s.liquid_l is not None and s.liquid_l <= tank for s in plan.sorties)
+    assert plan.checks.ok and plan.footprint.coverage_ratio >= 1 - 1e-6

@@ -638,8 +638,7 @@ def test_a_spray_command_whose_ack_is_lost_is_not_sent_again_once_it_is_stale(
     """The first spray-on goes unacknowledged for longer than its strip lasts: sending it
     again would switch the pump on over the transit after the strip. It is dropped, and
     the spray-off that is wanted by then goes out at once; the strip was not sprayed, so
-    the flight stops there (not done: ``--resume`` sprays it) rather than fly on and
-    report it sprayed."""
+    it is re-flown (as after a tracking loss) rather than reported sprayed."""
     spec, _, schedule = _planned()
     (t0, t1), *_ = schedule.spray_intervals_s
     strip_s = float(t1 - t0)
@@ -665,11 +664,14 @@ def test_a_spray_command_whose_ack_is_lost_is_not_sent_again_once_it_is_stale(
         if name.startswith("set_actuator") and args[1] != off_value(spec)
     ]
     first_lost = ons[0]
-    # no spray-on between the lost one and the next strip
+    # no spray-on between the lost one and the strip's re-flight
     assert not [t for t in ons[1:] if t < first_lost + strip_s + 1.0 + 0.1]
-    assert isinstance(error, VehicleError) and error.result == "NOT_SPRAYED"
-    assert "spray leg 1 was not sprayed" in str(error) and "--resume" in str(error)
-    assert not [e for e in events if e["event"] == "leg_done"]
+    assert error is None
+    names = [e["event"] for e in events]
+    assert names.index("not_sprayed") < names.index("refly") < names.index("leg_done")
+    assert [e["leg"] for e in events if e["event"] in ("not_sprayed", "refly")] == [1, 1]
+    legs = len(schedule.spray_intervals_s)
+    assert [e["leg"] for e in events if e["event"] == "leg_done"] == list(range(1, legs + 1))
     assert vehicle.spray[-1][1] == off_value(spec)
 
 
@@ -733,20 +735,60 @@ def test_a_pulse_overtaken_by_a_held_up_loop_is_sprayed_late_for_its_own_length(
     assert [e["leg"] for e in events if e["event"] == "leg_done"] == list(range(1, legs + 1))
 
 
-def test_a_pulse_the_plan_moved_on_from_is_not_sprayed_and_the_flight_stops_for_resume(
+def test_a_pulse_whose_on_was_late_keeps_its_length(tmp_path: Path) -> None:
+    """Held up across a pulse's spray-on but not its off (the on taken late, the off due
+    at its planned time): the off is held so the pulse sprays its whole length, instead
+    of shrinking to what was left of it (a 0.1 s pulse taken 0.08 s late sprayed 0.02 s
+    and the simulator's truth none)."""
+    plan = _first_leg_a_pulse(pulse_s=0.3)
+    on_s = _pulse_on_s(tmp_path, plan)
+    tick_s = 1.0 / plan.spec.planning.setpoint_rate_hz
+    vehicle = _HeldUp(plan.spec, at_s=on_s - 0.6 * tick_s, for_s=tick_s)  # 0.19 m on
+    events, error = fly(tmp_path / "held", vehicle, plan=plan)
+    assert error is None
+    late = [e for e in events if e["event"] == "spray_late"]
+    assert len(late) == 1 and late[0]["leg"] == 1 and late[0]["late_s"] > tick_s
+    (start, end), *_ = spray_on_intervals(vehicle, plan.spec)
+    assert start >= on_s + 0.8 * tick_s
+    assert end - start == pytest.approx(0.3, abs=tick_s)
+
+
+def test_a_pulse_the_plan_moved_on_from_is_not_sprayed_there_but_re_flown(
     tmp_path: Path,
 ) -> None:
     """Held up so long that the plan moved on more than the tracking tolerance: the pulse
-    would land off its point, so it is not sprayed; its leg is not done, and the flight
-    stops with the spray off (``--resume`` sprays it) instead of reporting it sprayed."""
+    would land off its point, so it is not sprayed there; its leg is not done but re-flown
+    on the planned track (as after a tracking loss), and sprayed then."""
     plan = _first_leg_a_pulse(pulse_s=0.05)
     on_s = _pulse_on_s(tmp_path, plan)
     vehicle = _HeldUp(plan.spec, at_s=on_s - 0.08, for_s=0.2)  # at 3.7 m/s
     events, error = fly(tmp_path / "held", vehicle, plan=plan)
-    assert isinstance(error, VehicleError) and error.result == "NOT_SPRAYED"
-    assert "spray leg 1 was not sprayed" in str(error)
+    assert error is None
     skipped = [e for e in events if e["event"] == "spray_skipped"]
     assert len(skipped) == 1 and skipped[0]["moved_m"] > plan.spec.vehicle.tracking_tolerance_m
+    names = [e["event"] for e in events]
+    assert names.index("spray_skipped") < names.index("not_sprayed") < names.index("refly")
+    (start, end), *rest = spray_on_intervals(vehicle, plan.spec)
+    assert start > on_s + 1.0 and end > start  # on the re-flight, not where it moved on to
+    legs = len(plan.schedule.spray_intervals_s)
+    assert len(rest) == legs - 1
+    assert [e["leg"] for e in events if e["event"] == "leg_done"] == list(range(1, legs + 1))
+
+
+def test_a_pulse_not_sprayed_without_a_re_flight_left_stops_the_flight_for_resume(
+    tmp_path: Path,
+) -> None:
+    """With no re-flights allowed, the leg whose pulse was not sprayed stops the flight
+    there, spray off, naming ``--resume``, instead of flying on and reporting it done."""
+    plan = _first_leg_a_pulse(pulse_s=0.05)
+    spec = plan.spec
+    flight = dataclasses.replace(spec.flight, refly_attempts=0)
+    plan = dataclasses.replace(plan, spec=dataclasses.replace(spec, flight=flight))
+    on_s = _pulse_on_s(tmp_path, plan)
+    vehicle = _HeldUp(plan.spec, at_s=on_s - 0.08, for_s=0.2)
+    events, error = fly(tmp_path / "held", vehicle, plan=plan)
+    assert isinstance(error, VehicleError) and error.result == "NOT_SPRAYED"
+    assert "spray leg 1 was not sprayed" in str(error) and "--resume" in str(error)
     assert spray_on_intervals(vehicle, plan.spec) == []
     assert not [e for e in events if e["event"] == "leg_done"]
     assert vehicle.spray[-1][1] == off_value(spec=plan.spec)

@@ -164,6 +164,12 @@ def plan_fence(
         grow = float(np.clip(reach, 0.0, keep))
         ring = _ring(_exclusion(obstacle.polygon, grow, per_obstacle))
         zones.append(FenceZone("exclusion", obstacle.name, ring, grow))
+    left = capacity - len(zones) - sum(len(z.polygon_m) for z in zones[1:])
+    if left < len(zones[0].polygon_m) and left >= 4:
+        # obstacles that keep their outline (the track passes close) leave the field's
+        # polygon less room: it is simplified further, outwards (looser, never tighter)
+        outline = _one_polygon(shapely.union_all([spec.field, vehicle]), left)
+        zones[0] = FenceZone("inclusion", "field", _ring(outline), 0.0)
     fence = Geofence(tuple(zones), _clearance(zones, flown, e))
     if fence.vertices + len(zones) > capacity:
         raise PlanningError(

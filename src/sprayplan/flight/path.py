@@ -89,13 +89,15 @@ def plan_flight_path(
     ]
     # within the pulse the vehicle stays within the corridor reach of the point, where the
     # spray-leg space guarantees the footprint keeps out of every no-spray buffer
-    half = min(0.5, corridor_reach_m(v.corridor_half_width_m) / v.max_speed_m_s)
+    half = min(POINT_PULSE_HALF_MAX_S, corridor_reach_m(v.corridor_half_width_m) / v.max_speed_m_s)
     slow = np.ones(len(legs)) if leg_slowdown is None else np.asarray(leg_slowdown, dtype=float)
     return FlightPath(
         traj, report, mode, spray, stop_s, time.perf_counter() - t0, np.asarray(points), half, slow
     )
 
 
+#: A point's pulse lasts at most twice this (s): what tells a pulse from a strip.
+POINT_PULSE_HALF_MAX_S = 0.5
 #: The trajectory may touch its corridor's side to within this (m) for floating point.
 MARGIN_TOL_M = 1e-6
 

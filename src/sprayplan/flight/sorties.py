@@ -191,7 +191,14 @@ def _greedy(
         index = first_index + len(sorties)
         budget = tank
         for _ in range(MISSION_TRIES):
-            picked = _pick(plan, graph, parts, k, index, budget, overhead_l, like)
+            try:
+                picked = _pick(plan, graph, parts, k, index, budget, overhead_l, like)
+            except PlanningError:
+                if budget == tank:
+                    raise
+                # the budget left for the mission's own extra is short of the first run
+                # alone (a strip too short to cut): that run alone, checked as a mission
+                picked = _pick(plan, graph, parts, k, index, tank, overhead_l, like, k)
             sortie = picked.sortie
             if spec.flight.mode != "mission":
                 break
@@ -250,11 +257,15 @@ def _pick(
     tank: float | None,
     overhead_l: float,
     like: tuple[CoveragePlan, FlightPath],
+    most_run: int | None = None,
 ) -> _Picked:
     """The sortie ``index`` from run ``k`` (0-based): as many runs as fit ``tank`` (the
     tank, or what is left of it for a mission's own extra), the mission's items and the
-    battery, the run where the tank runs out cut there (see the module docstring)."""
+    battery (and up to ``most_run``), the run where the tank runs out cut there (see the
+    module docstring)."""
     most = _most_runs(plan, graph, k, parts)  # the mission items' bound
+    if most_run is not None:
+        most = min(most, most_run)
     last = k if tank is not None else most
     if tank is not None:
         while last + 1 <= most and sum(q for _, q in parts[k : last + 2]) <= tank:
@@ -265,7 +276,7 @@ def _pick(
         run = k if alone else last + 1
         left = tank - (0.0 if alone else sum(q for _, q in parts[k : last + 1])) - overhead_l
         for _ in range(CUT_TRIES if run <= most and run < len(parts) else 0):
-            cut = _cut(plan, run, parts, left)
+            cut = _cut(plan, run, parts, left, alone)
             if cut is None:
                 break
             if not _items_fit(_sortie_route(cut[0], graph, k, run, cut[1])):
@@ -339,13 +350,20 @@ def _fits(sortie: Sortie, tank: float | None) -> bool:
 
 
 def _cut(
-    plan: CoveragePlan, run: int, parts: list[tuple[int, float]], left_l: float
+    plan: CoveragePlan,
+    run: int,
+    parts: list[tuple[int, float]],
+    left_l: float,
+    must: bool = False,
 ) -> tuple[CoveragePlan, list[tuple[int, float]]] | None:
     """The plan with run ``run`` cut where ``left_l`` of liquid runs out along it (by its
     length, :data:`CUT_MARGIN` short), and the runs as they are then; None where a part
-    would be shorter than :data:`MIN_CUT_M`."""
+    would be shorter than :data:`MIN_CUT_M`, unless the run ``must`` be cut (more than a
+    tank alone): then sooner, leaving the rest that length."""
     length = sum(leg.length_m for leg in _strip(plan, run)[1])
     at_m = CUT_MARGIN * max(0.0, left_l) / parts[run][1] * length
+    if must:
+        at_m = min(at_m, length - MIN_CUT_M)
     if at_m < MIN_CUT_M or length - at_m < MIN_CUT_M:
         return None
     return _cut_at(plan, run, parts, at_m)

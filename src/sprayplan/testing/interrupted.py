@@ -11,6 +11,7 @@ neighbours' by design, so areas of overlapping footprints would count what is me
 
 from __future__ import annotations
 
+import json
 import signal
 import subprocess
 import sys
@@ -96,16 +97,58 @@ def _spans(line: LineString, truth: FloatArray, r_sweep_m: float) -> list[tuple[
     return out
 
 
+def journal_spraying_s(text: str) -> float:
+    """The spraying a flight journal's ``sprayed`` events show (vehicle s): the sum of the
+    gaps between consecutive ones of a leg. By time, not by count: a sped-up stream on a
+    busy host journals once a tick, and its ticks stretch past :data:`SPRAYED_EVERY_S`."""
+    total_s, last = 0.0, None
+    for line in text.splitlines():
+        if '"sprayed"' not in line:
+            continue
+        try:
+            event = json.loads(line)
+        except json.JSONDecodeError:
+            continue  # the line being written
+        mark = (event.get("leg"), float(event.get("vehicle_t_s", 0.0)))
+        if last is not None and mark[0] == last[0]:
+            total_s += mark[1] - last[1]
+        last = mark
+    return total_s
+
+
 @dataclass(frozen=True, slots=True)
 class KillRun:
-    """A dry run killed mid-flight and resumed from its journal: when it was killed (its
-    journal's ``sprayed`` events by then), both exits and the figures."""
+    """A dry run killed mid-flight and resumed from its journal: when it was killed (the
+    spraying its journal's ``sprayed`` events showed by then, vehicle s), both exits and
+    the figures."""
 
-    sprayed_events: int
+    sprayed_s: float
     killed_exit: int
     resumed_exit: int
     resumed_error: str
     figures: ResumedFigures | None
+    #: what the killed run's truth sprayed past its journal's last "sprayed" point (m of
+    #: track): the stretch no journal can prove, its ground station dying between events
+    after_proof_m: float = 0.0
+
+
+def sprayed_after_proof_m(journal_text: str, truth: FloatArray) -> float:
+    """The track length ``truth`` (mission frame) sprayed, in its last spraying stretch,
+    past the journal's last ``sprayed`` point (0 without either)."""
+    last = None
+    for line in journal_text.splitlines():
+        if '"sprayed"' in line:
+            try:
+                last = json.loads(line)["xy_m"]
+            except (json.JSONDecodeError, KeyError):
+                continue
+    stretches = runs(truth[:, 7] > 0)
+    if last is None or not stretches:
+        return 0.0
+    a, b = stretches[-1]
+    xy = truth[a:b][:, [2, 1]]
+    j = int(np.argmin(np.hypot(*(xy - np.asarray(last, dtype=float)).T)))
+    return float(np.sum(np.hypot(*np.diff(xy[j:], axis=0).T)))
 
 
 def kill_and_resume(
@@ -113,14 +156,14 @@ def kill_and_resume(
     out: Path,
     autopilot: str,
     mode: str,
-    sprayed_events: int,
+    sprayed_s: float,
     speedup: float = 10.0,
     timeout_s: float = 300.0,
 ) -> KillRun:
     """``sprayplan dry-run`` of ``mission`` into ``out``, SIGKILLed as soon as its journal
-    holds ``sprayed_events`` ``sprayed`` events (while spraying; past the flight's last,
-    once it has flown), then ``dry-run --resume`` of its flight folder to the end; scored
-    from both truths (:func:`resumed_figures`)."""
+    shows ``sprayed_s`` of spraying (:func:`journal_spraying_s`; past the flight's, once
+    it has flown), then ``dry-run --resume`` of its flight folder to the end; scored from
+    both truths (:func:`resumed_figures`)."""
     from sprayplan.flight.asflown import truth_in_mission_frame
     from sprayplan.mission import load_mission
     from sprayplan.pipeline import flights_to_fly, plan_mission
@@ -133,11 +176,19 @@ def kill_and_resume(
     first = subprocess.Popen(base, stdout=subprocess.DEVNULL, stderr=said)
     started = time.monotonic()
     try:
+        size = -1
         while time.monotonic() - started < timeout_s and first.poll() is None:
-            text = journal.read_text(errors="replace") if journal.exists() else ""
-            if text.count('"event": "sprayed"') >= sprayed_events:
-                break
-            time.sleep(0.01)
+            # polled often: the time from the last "sprayed" event to the kill is what
+            # the resume sprays twice beyond the latency (a real death: any instant)
+            try:
+                now_size = journal.stat().st_size
+                if now_size != size:
+                    size = now_size
+                    if journal_spraying_s(journal.read_text(errors="replace")) >= sprayed_s:
+                        break
+            except FileNotFoundError:
+                pass  # not begun yet
+            time.sleep(0.002)
         first.send_signal(signal.SIGKILL)
         killed_exit = first.wait(timeout=30)
     finally:
@@ -165,4 +216,8 @@ def kill_and_resume(
             rows = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
             truths.append(truth_in_mission_frame(rows.reshape(-1, 8), home))
     figures = resumed_figures(plan.coverage, truths) if truths else None
-    return KillRun(sprayed_events, killed_exit, resumed.returncode, " ".join(errors[-1:]), figures)
+    text = journal.read_text(errors="replace") if journal.exists() else ""
+    after_m = sprayed_after_proof_m(text, truths[0]) if truths else 0.0
+    return KillRun(
+        sprayed_s, killed_exit, resumed.returncode, " ".join(errors[-1:]), figures, after_m
+    )

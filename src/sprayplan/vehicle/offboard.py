@@ -54,6 +54,7 @@ from typing import Any
 import numpy as np
 
 from sprayplan.errors import VehicleError
+from sprayplan.flight.path import POINT_PULSE_HALF_MAX_S
 from sprayplan.flight.resume import SPRAYED_EVERY_S
 from sprayplan.flight.schedule import MIN_FLOW_FRACTION, FlightSchedule, SprayCommand
 from sprayplan.mission.model import MissionSpec
@@ -231,6 +232,8 @@ class _Stream:
     wishes: dict[int, list[int]] = field(default_factory=dict)
     #: plan time before which no further spray command is issued (a late pulse's own length)
     held_until_s: float = -np.inf
+    #: a leg (0-based) found flown without its spray-on taking effect, to be re-flown
+    unsprayed: int | None = None
 
 
 @dataclass
@@ -299,6 +302,9 @@ class _Run:
             s, phase = self._tick_setpoint(stream)
             await self.vehicle.set_setpoint(self.last)  # type: ignore[arg-type]
             leg = self._legs_done(stream, s, phase)
+            if stream.unsprayed is not None:
+                self._start_refly(stream, self._not_sprayed(stream, s))
+                continue
             stream.history.append((clock(), stream.k))
             if (
                 not self.dry
@@ -321,13 +327,7 @@ class _Run:
             if stream.monitor.lost(s, error, self.spray_on):
                 since = stream.monitor.off_since_s
                 assert since is not None
-                refly = self._tracking_lost(error, s, since, stream.reflown)
-                stream.monitor.reset()
-                stream.commands, stream.next_cmd = refly.commands, 0
-                stream.held_until_s = -np.inf
-                stream.warp, stream.warp_start = refly.warp, clock()
-                stream.warp_tick = stream.warp_start
-                stream.reflown[refly.leg_index] += 1
+                self._start_refly(stream, self._tracking_lost(error, s, since, stream.reflown))
                 continue
             if progress is not None and stream.k % PROGRESS_EVERY == 0:
                 progress(self._status_line(stream, phase, leg, error))
@@ -389,13 +389,54 @@ class _Run:
             phase = "plan"
         return s, phase
 
+    def _start_refly(self, stream: _Stream, refly: Refly) -> None:
+        """Fly ``refly`` from now: its warp and its spray commands."""
+        stream.monitor.reset()
+        stream.commands, stream.next_cmd = refly.commands, 0
+        stream.held_until_s = -np.inf
+        stream.warp, stream.warp_start = refly.warp, self.clock()
+        stream.warp_tick = stream.warp_start
+        stream.reflown[refly.leg_index] += 1
+
+    def _not_sprayed(self, stream: _Stream, s: float) -> Refly:
+        """A leg flown without its spray-on taking effect (a pulse the loop overtook, its
+        command's acknowledgement lost): re-flown from its start like a tracking loss
+        (:mod:`sprayplan.vehicle.refly`), within the same attempts; when they are used up
+        (or ``on_tracking_loss: abort``), a VehicleError: the flight stops there, spray
+        off, and ``--resume`` sprays it."""
+        assert stream.unsprayed is not None
+        i, stream.unsprayed = stream.unsprayed, None
+        leg = self.first_leg + i
+        flight = self.spec.flight
+        self.log.event("not_sprayed", leg=leg, plan_t_s=round(s, 2))
+        self._spray_off_now()
+        self.spray_on = False
+        if flight.on_tracking_loss == "abort" or stream.reflown[i] >= flight.refly_attempts:
+            raise VehicleError(
+                f"spray leg {leg} was not sprayed: its spray-on never took effect on the "
+                "vehicle (the command was late or its acknowledgement lost); the flight "
+                "stops so that --resume can spray it",
+                step="spray",
+                result="NOT_SPRAYED",
+            )
+        on_s = float(self.schedule.spray_intervals_s[i, 0])
+        refly = plan_refly(self.spec, self.schedule, s, on_s)
+        self.log.event(
+            "refly",
+            leg=leg,
+            attempt=stream.reflown[i] + 1,
+            back_to_plan_t_s=round(refly.warp.phases[-1].s0, 2),
+            respray_from_plan_t_s=round(refly.respray_from_s, 2),
+        )
+        return refly
+
     def _legs_done(self, stream: _Stream, s: float, phase: str) -> int:
         """Log the legs finished by plan time ``s``; the number of the leg being flown.
 
         A leg is done when its spray is over and its spray-on took effect (acknowledged);
         while that is not known yet it waits, and when it never took (skipped for a later
-        command, or its acknowledgement lost) the flight stops with a VehicleError: the
-        leg was not sprayed, and ``--resume`` sprays it."""
+        command, or its acknowledgement lost) it is ``stream.unsprayed``, to be re-flown
+        (:meth:`_not_sprayed`)."""
         legs = self.schedule.spray_intervals_s
         while (
             stream.done < len(legs)
@@ -406,16 +447,10 @@ class _Run:
             took = self.sender.took(stream.wishes.get(stream.done, []))
             if took is None:
                 break  # its acknowledgement may still come
-            leg = self.first_leg + stream.done
             if not took:
-                raise VehicleError(
-                    f"spray leg {leg} was not sprayed: its spray-on never took effect on "
-                    "the vehicle (the command was late or its acknowledgement lost); the "
-                    "flight stops so that --resume can spray it",
-                    step="spray",
-                    result="NOT_SPRAYED",
-                )
-            self.log.event("leg_done", leg=leg, plan_t_s=round(s, 2))
+                stream.unsprayed = stream.done
+                break
+            self.log.event("leg_done", leg=self.first_leg + stream.done, plan_t_s=round(s, 2))
             stream.done += 1
         return self.first_leg + int(np.searchsorted(legs[:, 0], s, side="right")) - 1
 
@@ -506,14 +541,18 @@ class _Run:
             if command.t_s > s or s < stream.held_until_s:
                 break
             stream.next_cmd += 1
-            off = self._due_off(stream, s) if command.fraction > 0 and not self.spray_on else None
+            starting = command.fraction > 0 and not self.spray_on
+            off = self._due_off(stream, s) if starting else None
             if off is not None:  # a whole pulse due at once: its latest flow, or none
                 latest = stream.commands[off - 1]
                 stream.next_cmd = off
-                if not self._late_pulse(stream, s, command, stream.commands[off]):
+                if not self._late_pulse(stream, s, command, stream.commands[off], whole=True):
                     stream.next_cmd += 1  # too late to land on its point: not sprayed at all
                     continue
                 command = replace(command, fraction=latest.fraction)
+            elif starting and self._pulse_next(stream):
+                # a pulse taken at a later tick than due: its off held for its length
+                self._late_pulse(stream, s, command, stream.commands[stream.next_cmd])
             fraction = command.fraction
             if phase != "plan" and fraction > 0 and self.spec.spray.flow_mode == "speed":
                 fraction = round(max(fraction * stream.rate, MIN_FLOW_FRACTION), 3)  # on stays on
@@ -545,22 +584,38 @@ class _Run:
         due = j < len(commands) and commands[j].t_s <= s
         return j if due else None
 
-    def _late_pulse(self, stream: _Stream, s: float, on: SprayCommand, off: SprayCommand) -> bool:
-        """A spray-on whose off is due already: the loop was held up past a short pulse
-        (a point's, a tenth of a second). When the plan has moved less than the tracking
-        tolerance since the on was due, the off is held back for the pulse's own length
-        from now, so the pulse is sprayed, late by the hold-up (logged), rather than its
-        on overtaken by its off and nothing sprayed; else (False) it is not sprayed, and
-        its leg is not done (:meth:`_legs_done`)."""
+    @staticmethod
+    def _pulse_next(stream: _Stream) -> bool:
+        """Whether the spray-on just taken is a point's pulse: its very next command the
+        off, within a pulse's length (a strip's end is left where it is planned)."""
+        j, commands = stream.next_cmd, stream.commands
+        if not 0 < j < len(commands) or commands[j].fraction != 0:
+            return False
+        return commands[j].t_s - commands[j - 1].t_s <= 2.0 * POINT_PULSE_HALF_MAX_S
+
+    def _late_pulse(
+        self, stream: _Stream, s: float, on: SprayCommand, off: SprayCommand, whole: bool = False
+    ) -> bool:
+        """A pulse's spray-on (a point's, a tenth of a second) taken at plan time ``s``,
+        later than due: by a tick at most as the loop runs, or held up past the whole
+        pulse (``whole``). When the plan has moved less than the tracking tolerance since the on was
+        due, its off is held back for the pulse's own length from now, so the pulse is
+        sprayed whole, late by the hold-up (logged when more than a tick), rather than cut
+        short or overtaken by its off; else (False) it is left as it falls: a pulse due
+        whole by then is not sprayed, and its leg is not done (:meth:`_legs_done`)."""
+        if stream.warp is None:  # now, not the tick's start: sending the setpoint may lag
+            s = max(s, self.clock() - stream.start)
         t, track = self.schedule.t_s, self.schedule.position_ned_m
         was, now = ([np.interp(x, t, track[:, i]) for i in (0, 1)] for x in (on.t_s, s))
         moved_m = float(np.hypot(now[0] - was[0], now[1] - was[1]))
-        late = {"leg": self.first_leg + on.leg, "late_s": round(s - on.t_s, 3)}
+        late = {"leg": self.first_leg + on.leg, "late_s": round(float(s - on.t_s), 3)}
         if moved_m > self.spec.vehicle.tracking_tolerance_m:
-            self.log.event("spray_skipped", **late, moved_m=round(moved_m, 3))
+            if whole:
+                self.log.event("spray_skipped", **late, moved_m=round(moved_m, 3))
             return False
         stream.held_until_s = s + (off.t_s - on.t_s)
-        self.log.event("spray_late", **late, pulse_s=round(off.t_s - on.t_s, 3))
+        if s - on.t_s > 1.0 / self.spec.planning.setpoint_rate_hz:
+            self.log.event("spray_late", **late, pulse_s=round(off.t_s - on.t_s, 3))
         return True
 
     @property
