@@ -83,10 +83,13 @@ def main(argv: list[str] | None = None) -> int:
             args.record_hardest,
             {
                 "seeds": [r.seed for r in picked],
+                "size": "small" if args.small else "campaign",
                 "criterion": "passed ArduPilot mission-mode cases with the least true "
                 "clearance to spare, then the most corners mended, then the lowest coverage",
                 "campaign": f"scripts/campaign.py --seeds {args.seeds[0]}-{args.seeds[-1]}"
-                + (" --every" if args.every else ""),
+                + (" --every" if args.every else "")
+                + (" --in-turn" if args.in_turn else "")
+                + (" --small" if args.small else ""),
                 "cases": [rows_json([r])["cases"][0] for r in picked],
             },
         )

@@ -54,7 +54,7 @@ def test_a_dry_run_killed_while_spraying_resumes_to_cover_all_spraying_nothing_t
     journalled_s = spraying_s - legs * (spec.spray.latency_s + 2 * SPRAYED_EVERY_S)
     rng = np.random.default_rng(24)
     instants_s = sorted(rng.uniform(0.05, 0.8, KILLS) * journalled_s)
-    cut_short, after = 0, []
+    cut_short, after, doubled = 0, [], []
     for k, sprayed_s in enumerate(instants_s):
         out = tmp_path / f"kill-{k}"
         run = kill_and_resume(SMALL, out, autopilot, mode, float(sprayed_s), 20.0)
@@ -64,8 +64,12 @@ def test_a_dry_run_killed_while_spraying_resumes_to_cover_all_spraying_nothing_t
         assert run.figures.coverage_ratio >= 0.995, run
         assert run.figures.double_m <= latency_m + run.after_proof_m + SAMPLE_M, run
         after.append(run.after_proof_m)
+        doubled.append(run.figures.double_m)
         cut_short += read_progress(out / "flight").stopped is not None
     assert cut_short >= KILLS // 2, cut_short  # most kills cut a leg short
     # the journal keeps up: what it could not prove is about an interval at spray speed
     # (the kill's own delay at 20x on a busy host on top), not a strip
     assert float(np.median(after)) <= 4 * SPRAYED_EVERY_S * v.spray_speed_m_s, after
+    # and so a kill sprays twice no more than the latency's stretch (measured idle: 0 to
+    # 0.08 m offboard, 0.3 to 0.6 m in mission mode, of 0.9 m)
+    assert float(np.median(doubled)) <= latency_m, doubled

@@ -41,7 +41,10 @@ def test_a_dry_run_on_the_ardupilot_flavour_flies_as_the_sitl_did(
     real = recorded(name)
     out = tmp_path / "run"
     args = ["dry-run", str(MISSIONS / f"{mission}.yaml"), "--flavor", "ardupilot"]
-    args += ["--mode", mode, "--out", str(out), "--speedup", "8", "--no-plot"]
+    # mission mode streams nothing (the simulator flies the items): at 20x as the
+    # campaign; offboard at 8x, the stream's timing part of the tracking compared
+    speedup = "20" if mode == "mission" else "8"
+    args += ["--mode", mode, "--out", str(out), "--speedup", speedup, "--no-plot"]
     assert main(args) == 0
     dry = json.loads((out / "asflown.json").read_text())
     assert dry["asflown_coverage_ratio"] == pytest.approx(real["coverage"], abs=0.005)

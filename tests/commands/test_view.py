@@ -109,7 +109,7 @@ def demo_plan(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def demo_dryrun(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("view") / "demo-dryrun"
-    assert main(["dry-run", str(MISSIONS / "demo.yaml"), "--out", str(out), "--speedup", "10"]) == 0
+    assert main(["dry-run", str(MISSIONS / "demo.yaml"), "--out", str(out), "--speedup", "20"]) == 0
     return out
 
 

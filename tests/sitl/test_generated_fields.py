@@ -2,10 +2,13 @@
 SITL: ArduPilot's own waypoint navigation through the checked mission keeps the
 clearance, the zones and the coverage by the SITL's own truth.
 
-The fields are those ``scripts/campaign.py --record-hardest`` picked from a full-size
-campaign (``tests/data/hardest_mission_fields.json``: the least true clearance to spare,
-then the most corners mended by the mission check). A field of sorties is flown by one
-``fly --yes``, the test's crew swapping the battery at each turnaround.
+The fields are those ``scripts/campaign.py --record-hardest`` picked from CI's own
+campaign, the forty small fixed-seed fields of ``tests/testing/test_campaign.py``
+(``tests/data/hardest_mission_fields.json``: the least true clearance to spare, then the
+most corners mended by the mission check); the full-size campaign's hardest three (seeds
+27, 31 and 39, 9-14 ha, up to six sorties) flew so too, at four minutes of SITL, too long
+for CI. A field of sorties is flown by one ``fly --yes``, the test's crew swapping the
+battery at each turnaround.
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ def test_a_hard_generated_field_flies_in_mission_mode_keeping_every_promise(
 ) -> None:
     from pymavlink.dialects.v20 import ardupilotmega as mav
 
-    field = generate_field(seed, autopilot="ardupilot", mode="mission")
+    field = generate_field(seed, size=HARDEST["size"], autopilot="ardupilot", mode="mission")
     mission = field.write(tmp_path)
     spec = load_mission(mission)
     plan = plan_mission(spec, autopilot="ardupilot", mode="mission")

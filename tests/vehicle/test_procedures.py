@@ -675,15 +675,18 @@ def test_a_spray_command_whose_ack_is_lost_is_not_sent_again_once_it_is_stale(
     assert vehicle.spray[-1][1] == off_value(spec)
 
 
-def _first_leg_a_pulse(pulse_s: float = 0.1) -> Plan:
+def _first_leg_a_pulse(pulse_s: float = 0.1, flows: tuple[float, ...] = (1.0,)) -> Plan:
     """The plan with its first spray leg a point's pulse of ``pulse_s`` where its strip
-    starts (the rest as planned)."""
+    starts, at ``flows`` in turn (a flow following the speed changes within a pulse; the
+    rest as planned)."""
     plan = _plan()
     schedule = plan.schedule
     lead = plan.spec.spray.latency_s
     on = float(schedule.spray_intervals_s[0, 0]) - lead
     commands = tuple(c for c in schedule.commands if c.leg != 0)
-    pulse = (SprayCommand(on, 1.0, 0), SprayCommand(on + pulse_s, 0.0, 0))
+    step_s = pulse_s / len(flows)
+    pulse = tuple(SprayCommand(on + k * step_s, f, 0) for k, f in enumerate(flows))
+    pulse += (SprayCommand(on + pulse_s, 0.0, 0),)
     intervals = schedule.spray_intervals_s.copy()
     intervals[0] = (on + lead, on + lead + pulse_s)
     short = dataclasses.replace(schedule, commands=pulse + commands, spray_intervals_s=intervals)
@@ -735,12 +738,16 @@ def test_a_pulse_overtaken_by_a_held_up_loop_is_sprayed_late_for_its_own_length(
     assert [e["leg"] for e in events if e["event"] == "leg_done"] == list(range(1, legs + 1))
 
 
-def test_a_pulse_whose_on_was_late_keeps_its_length(tmp_path: Path) -> None:
+@pytest.mark.parametrize("flows", [(1.0,), (1.0, 0.8)])
+def test_a_pulse_whose_on_was_late_keeps_its_length(
+    tmp_path: Path, flows: tuple[float, ...]
+) -> None:
     """Held up across a pulse's spray-on but not its off (the on taken late, the off due
-    at its planned time): the off is held so the pulse sprays its whole length, instead
-    of shrinking to what was left of it (a 0.1 s pulse taken 0.08 s late sprayed 0.02 s
-    and the simulator's truth none)."""
-    plan = _first_leg_a_pulse(pulse_s=0.3)
+    at its planned time): the pulse's commands are shifted by the lateness so it sprays
+    its whole length, instead of shrinking to what was left of it (a 0.1 s pulse taken
+    0.08 s late sprayed 0.02 s and the simulator's truth none), a flow change within it
+    too."""
+    plan = _first_leg_a_pulse(pulse_s=0.3, flows=flows)
     on_s = _pulse_on_s(tmp_path, plan)
     tick_s = 1.0 / plan.spec.planning.setpoint_rate_hz
     vehicle = _HeldUp(plan.spec, at_s=on_s - 0.6 * tick_s, for_s=tick_s)  # 0.19 m on

@@ -31,11 +31,12 @@ from sprayplan.testing.fields import AUTOPILOTS, MODES, FieldCase, Size, generat
 MIN_COVERAGE = 0.995
 #: Wall seconds a case may take before it is stopped and failed.
 CASE_TIMEOUT_S = 600.0
-#: The simulator's speed in a campaign (simulated seconds per wall second): a mission
-#: flight's (the autopilot flies it, nothing is streamed) and an offboard one's (the
-#: dry run's own default: twenty setpoints a simulated second keep up on a busy machine).
+#: The simulator's speed in a campaign (simulated seconds per wall second), both modes.
+#: Offboard at 20x the stream's 400 setpoints a wall second fall behind on a busy host
+#: now and then: late pulses held to their length, a leg whose spray never took re-flown
+#: (``spray_late``, ``refly`` in the logs). The campaign flies through them on purpose;
+#: six small offboard fields took 61 s at 20x and 94 s at 10x, every one covered.
 SPEEDUP = 20.0
-OFFBOARD_SPEEDUP = 10.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -117,10 +118,8 @@ def cases(
 
 def run_case(case: Case, folder: Path, speedup: float = SPEEDUP) -> Row:
     """Write the case's mission into ``folder``, dry-run it in a process of its own and
-    score it (see the module docstring); offboard at most :data:`OFFBOARD_SPEEDUP`."""
+    score it (see the module docstring)."""
     field = case.field()
-    if case.mode == "offboard":
-        speedup = min(speedup, OFFBOARD_SPEEDUP)
     mission = field.write(folder)
     out = folder / case.name
     command = [

@@ -11,6 +11,7 @@ neighbours' by design, so areas of overlapping footprints would count what is me
 
 from __future__ import annotations
 
+import functools
 import json
 import signal
 import subprocess
@@ -19,6 +20,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import shapely
@@ -28,6 +30,9 @@ from sprayplan.arrays import FloatArray
 from sprayplan.flight.asflown import runs, true_footprint
 from sprayplan.planning.coverage import CoveragePlan
 from sprayplan.planning.route import Leg
+
+if TYPE_CHECKING:
+    from sprayplan.pipeline import Plan
 
 
 @dataclass(frozen=True, slots=True)
@@ -151,6 +156,15 @@ def sprayed_after_proof_m(journal_text: str, truth: FloatArray) -> float:
     return float(np.sum(np.hypot(*np.diff(xy[j:], axis=0).T)))
 
 
+@functools.cache
+def _planned(mission: Path, autopilot: str, mode: str) -> Plan:
+    """The plan both runs fly (planned once per mission: each kill scores against it)."""
+    from sprayplan.mission import load_mission
+    from sprayplan.pipeline import plan_mission
+
+    return plan_mission(load_mission(mission), autopilot=autopilot, mode=mode)  # type: ignore[arg-type]
+
+
 def kill_and_resume(
     mission: Path,
     out: Path,
@@ -165,8 +179,7 @@ def kill_and_resume(
     it has flown), then ``dry-run --resume`` of its flight folder to the end; scored from
     both truths (:func:`resumed_figures`)."""
     from sprayplan.flight.asflown import truth_in_mission_frame
-    from sprayplan.mission import load_mission
-    from sprayplan.pipeline import flights_to_fly, plan_mission
+    from sprayplan.pipeline import flights_to_fly
 
     base = [sys.executable, "-m", "sprayplan", "dry-run", str(mission), "--out", str(out)]
     base += ["--no-plot", "--speedup", f"{speedup:g}", "--flavor", autopilot, "--mode", mode]
@@ -203,8 +216,7 @@ def kill_and_resume(
         check=False,
     )
     errors = [line for line in resumed.stderr.splitlines() if "error" in line]
-    spec = load_mission(mission)
-    plan = plan_mission(spec, autopilot=autopilot, mode=mode)  # type: ignore[arg-type]
+    plan = _planned(mission, autopilot, mode)
     # each simulator stood where its first flight took off: the killed one at the plan's,
     # the resumed one where the rest carried on from a leg cut short takes off (the
     # refill point, if there is one)

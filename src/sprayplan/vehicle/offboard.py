@@ -48,7 +48,7 @@ import asyncio
 import contextlib
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -230,8 +230,9 @@ class _Stream:
     history: deque[tuple[float, int]] = field(default_factory=lambda: deque(maxlen=HISTORY))
     #: the spray sender's wishes of flow, by spray leg (0-based), whether each took
     wishes: dict[int, list[int]] = field(default_factory=dict)
-    #: plan time before which no further spray command is issued (a late pulse's own length)
-    held_until_s: float = -np.inf
+    #: a late pulse's commands, up to index ``shift_to``, are issued this much later (s)
+    shift_s: float = 0.0
+    shift_to: int = -1
     #: a leg (0-based) found flown without its spray-on taking effect, to be re-flown
     unsprayed: int | None = None
 
@@ -393,7 +394,7 @@ class _Run:
         """Fly ``refly`` from now: its warp and its spray commands."""
         stream.monitor.reset()
         stream.commands, stream.next_cmd = refly.commands, 0
-        stream.held_until_s = -np.inf
+        stream.shift_s, stream.shift_to = 0.0, -1
         stream.warp, stream.warp_start = refly.warp, self.clock()
         stream.warp_tick = stream.warp_start
         stream.reflown[refly.leg_index] += 1
@@ -534,25 +535,20 @@ class _Run:
 
     def _issue_spray(self, stream: _Stream, s: float, phase: str) -> None:
         """The spray commands due by plan time ``s`` (keyed to plan time; not while braking
-        or backing up), handed to the spray sender; in a slower re-spray, with the flow
-        following ground speed, at that share of their flow (the dose stays the plan's)."""
+        or backing up; a late pulse's shifted, :meth:`_late_pulse`), handed to the spray
+        sender; in a slower re-spray, with the flow following ground speed, at that share
+        of their flow (the dose stays the plan's)."""
         while phase in SPRAYING_PHASES and stream.next_cmd < len(stream.commands) and not self.dry:
-            command = stream.commands[stream.next_cmd]
-            if command.t_s > s or s < stream.held_until_s:
+            j = stream.next_cmd
+            command = stream.commands[j]
+            if command.t_s + (stream.shift_s if j <= stream.shift_to else 0.0) > s:
                 break
             stream.next_cmd += 1
-            starting = command.fraction > 0 and not self.spray_on
-            off = self._due_off(stream, s) if starting else None
-            if off is not None:  # a whole pulse due at once: its latest flow, or none
-                latest = stream.commands[off - 1]
-                stream.next_cmd = off
-                if not self._late_pulse(stream, s, command, stream.commands[off], whole=True):
-                    stream.next_cmd += 1  # too late to land on its point: not sprayed at all
-                    continue
-                command = replace(command, fraction=latest.fraction)
-            elif starting and self._pulse_next(stream):
-                # a pulse taken at a later tick than due: its off held for its length
-                self._late_pulse(stream, s, command, stream.commands[stream.next_cmd])
+            off = self._pulse_off(stream, j) if command.fraction > 0 and not self.spray_on else None
+            kept = off is None or s <= command.t_s or self._late_pulse(stream, s, j, off)
+            if off is not None and not kept and stream.commands[off].t_s <= s:
+                stream.next_cmd = off + 1  # the whole pulse overtaken, off its point
+                continue
             fraction = command.fraction
             if phase != "plan" and fraction > 0 and self.spec.spray.flow_mode == "speed":
                 fraction = round(max(fraction * stream.rate, MIN_FLOW_FRACTION), 3)  # on stays on
@@ -575,47 +571,41 @@ class _Run:
             f"a spray command was not acknowledged: {failed}", step="spray", result="TIMEOUT"
         )
 
-    def _due_off(self, stream: _Stream, s: float) -> int | None:
-        """The index of the spray-off ending the pulse whose on was just taken, when it is
-        due by plan time ``s`` already (with every flow change before it)."""
-        j, commands = stream.next_cmd, stream.commands
-        while j < len(commands) and commands[j].t_s <= s and commands[j].fraction > 0:
-            j += 1
-        due = j < len(commands) and commands[j].t_s <= s
-        return j if due else None
-
     @staticmethod
-    def _pulse_next(stream: _Stream) -> bool:
-        """Whether the spray-on just taken is a point's pulse: its very next command the
-        off, within a pulse's length (a strip's end is left where it is planned)."""
-        j, commands = stream.next_cmd, stream.commands
-        if not 0 < j < len(commands) or commands[j].fraction != 0:
-            return False
-        return commands[j].t_s - commands[j - 1].t_s <= 2.0 * POINT_PULSE_HALF_MAX_S
+    def _pulse_off(stream: _Stream, j: int) -> int | None:
+        """The index of the off ending the spray-on ``j`` when that is a point's pulse (the
+        off within a pulse's length; a strip's end is left where it is planned)."""
+        commands = stream.commands
+        for k in range(j + 1, len(commands)):
+            if commands[k].t_s - commands[j].t_s > 2.0 * POINT_PULSE_HALF_MAX_S:
+                return None
+            if commands[k].fraction == 0:
+                return k
+        return None
 
-    def _late_pulse(
-        self, stream: _Stream, s: float, on: SprayCommand, off: SprayCommand, whole: bool = False
-    ) -> bool:
-        """A pulse's spray-on (a point's, a tenth of a second) taken at plan time ``s``,
-        later than due: by a tick at most as the loop runs, or held up past the whole
-        pulse (``whole``). When the plan has moved less than the tracking tolerance since the on was
-        due, its off is held back for the pulse's own length from now, so the pulse is
-        sprayed whole, late by the hold-up (logged when more than a tick), rather than cut
-        short or overtaken by its off; else (False) it is left as it falls: a pulse due
-        whole by then is not sprayed, and its leg is not done (:meth:`_legs_done`)."""
+    def _late_pulse(self, stream: _Stream, s: float, on: int, off: int) -> bool:
+        """A pulse's spray-on (a point's, a tenth of a second; command ``on``, its off
+        ``off``) taken at plan time ``s``, later than due: by a tick at most as the loop
+        runs, or held up past part or all of the pulse. When the plan has moved less than
+        the tracking tolerance since the on was due, the pulse's commands are shifted by
+        that lateness, so it is sprayed whole and as planned, late by the hold-up (logged
+        when more than a tick), rather than cut short or overtaken by its off; else
+        (False) it is left as it falls: a pulse due whole by then is not sprayed
+        (``spray_skipped``), and its leg is not done (:meth:`_legs_done`)."""
         if stream.warp is None:  # now, not the tick's start: sending the setpoint may lag
             s = max(s, self.clock() - stream.start)
+        first, last = stream.commands[on], stream.commands[off]
         t, track = self.schedule.t_s, self.schedule.position_ned_m
-        was, now = ([np.interp(x, t, track[:, i]) for i in (0, 1)] for x in (on.t_s, s))
+        was, now = ([np.interp(x, t, track[:, i]) for i in (0, 1)] for x in (first.t_s, s))
         moved_m = float(np.hypot(now[0] - was[0], now[1] - was[1]))
-        late = {"leg": self.first_leg + on.leg, "late_s": round(float(s - on.t_s), 3)}
+        late = {"leg": self.first_leg + first.leg, "late_s": round(float(s - first.t_s), 3)}
         if moved_m > self.spec.vehicle.tracking_tolerance_m:
-            if whole:
+            if last.t_s <= s:
                 self.log.event("spray_skipped", **late, moved_m=round(moved_m, 3))
             return False
-        stream.held_until_s = s + (off.t_s - on.t_s)
-        if s - on.t_s > 1.0 / self.spec.planning.setpoint_rate_hz:
-            self.log.event("spray_late", **late, pulse_s=round(off.t_s - on.t_s, 3))
+        stream.shift_s, stream.shift_to = s - first.t_s, off
+        if s - first.t_s > 1.0 / self.spec.planning.setpoint_rate_hz:
+            self.log.event("spray_late", **late, pulse_s=round(last.t_s - first.t_s, 3))
         return True
 
     @property
