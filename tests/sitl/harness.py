@@ -228,11 +228,13 @@ class Sitl:
         instance: int,
         speedup: float,
         params: dict[str, float] | None = None,
+        home_m: tuple[float, float] | None = None,
     ) -> None:
         exe = binary()
         assert exe is not None, f"{BINARY_ENV} names no executable"
         self.exe = exe
         self.spec = spec
+        self.home_m = home_m
         self.instance = instance
         self.speedup = speedup
         self.params = {**speedup_params(speedup, {"FS_GCS_TIMEOUT": 5.0}), **(params or {})}
@@ -249,9 +251,10 @@ class Sitl:
         return 5760 + 10 * self.instance
 
     def __enter__(self) -> Sitl:
-        # where the first flight takes off: the refill point, where the mission names one
-        # (the tests name one only for a field of sorties)
-        lon, lat = self.spec.frame.to_geodetic([self.spec.from_refill.home_m])[0]
+        # where the first flight takes off: ``home_m``, else the refill point, where the
+        # mission names one (the shipped tests name one only for a field of sorties)
+        home_m = self.home_m if self.home_m is not None else self.spec.from_refill.home_m
+        lon, lat = self.spec.frame.to_geodetic([home_m])[0]
         overrides = self.folder / "test.parm"
         overrides.write_text("".join(f"{k} {v:g}\n" for k, v in self.params.items()))
         defaults = ",".join(

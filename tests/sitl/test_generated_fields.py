@@ -21,7 +21,7 @@ import pytest
 
 from sprayplan.flight.asflown import score
 from sprayplan.mission import load_mission
-from sprayplan.pipeline import plan_mission
+from sprayplan.pipeline import flights_to_fly, plan_mission
 from sprayplan.testing.fields import generate_field
 from tests.sitl.flights import SPEEDUP, Flight, finish, start
 from tests.sitl.harness import REPO, Sitl
@@ -42,7 +42,8 @@ def test_a_hard_generated_field_flies_in_mission_mode_keeping_every_promise(
     spec = load_mission(mission)
     plan = plan_mission(spec, autopilot="ardupilot", mode="mission")
     flights = len(plan.sorties) or 1
-    with Sitl(plan.spec, sitl_instance(), SPEEDUP) as sitl:
+    takeoff = flights_to_fly(plan, None, "")[0].spec.home_m  # home, or the refill point
+    with Sitl(plan.spec, sitl_instance(), SPEEDUP, home_m=takeoff) as sitl:
         out = tmp_path / "out"
         process = start(mission, "mission", sitl.url, out, sitl.speedup)
         planned_s = sum(s.schedule.duration_s for s in plan.sorties) or plan.schedule.duration_s
