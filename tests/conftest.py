@@ -19,6 +19,20 @@ from hypothesis import settings
 settings.register_profile("ci", derandomize=True, print_blob=True)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The tests marked ``first`` (the longest of the slow tier), and the SITL's group,
+    ahead of the rest: started last, one of them ran on alone while the other worker
+    had nothing left. A stable sort, the same on every worker."""
+
+    def rank(item: pytest.Item) -> int:
+        if item.get_closest_marker("first"):
+            return 0
+        return 1 if item.get_closest_marker("sitl") else 2
+
+    items.sort(key=rank)
+
+
 REPO = Path(__file__).resolve().parent.parent
 MISSIONS = REPO / "missions"
 

@@ -207,12 +207,13 @@ def test_twenty_percent_packet_loss_each_way_flies_to_the_end_and_logs_late_spra
     """The stream and the telemetry ride out the loss; lost spray commands are re-sent by
     MAVSDK, late, and the log says by how much (the as-flown report shows the cost).
 
-    At 4x, not 8x: MAVSDK re-sends a lost command after 0.5 s of wall time, which at 8x is
+    At 2x, not 8x: MAVSDK re-sends a lost command after 0.5 s of wall time, which at 8x is
     4 s of the vehicle's, and three lost take-off commands in a row outlast the autopilot's
-    10 s disarm-before-take-off (a dry-run artefact no vehicle flying at 1x has)."""
+    10 s disarm-before-take-off (a dry-run artefact no vehicle flying at 1x has; at 4x on a
+    busy host it still happened, once in four runs)."""
     out = tmp_path / "run"
     args = ["dry-run", str(SMALL), "--out", str(out), "--no-plot", "--mode", "offboard"]
-    code = main([*args, "--faults", "loss_rx=0.2,loss_tx=0.2", "--speedup", "4"])
+    code = main([*args, "--faults", "loss_rx=0.2,loss_tx=0.2", "--speedup", "2"])
     result = json.loads((out / "asflown.json").read_text())
     # a flight that sprayed over transits (late spray-off) or missed target never exits 0
     late = result["spray_on_over_transit_s"] > MAX_SPRAY_OFF_TARGET_S

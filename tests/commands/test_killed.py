@@ -30,6 +30,7 @@ SAMPLE_M = 0.15
 
 
 @pytest.mark.slow
+@pytest.mark.first
 @pytest.mark.timeout(900)
 @pytest.mark.parametrize(("mode", "autopilot"), [("offboard", "px4"), ("mission", "ardupilot")])
 def test_a_dry_run_killed_while_spraying_resumes_to_cover_all_spraying_nothing_twice(

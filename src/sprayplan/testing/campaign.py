@@ -27,6 +27,17 @@ from typing import Any
 
 from sprayplan.testing.fields import AUTOPILOTS, MODES, FieldCase, Size, generate_field
 
+#: How much a campaign's dry runs yield the processor (``nice``): CI flies them beside
+#: the SITL, whose offboard stream must keep its timing; they ride out lag by design
+#: (late pulses shifted, unsprayed legs re-flown).
+NICENESS = 10
+
+
+def yielding() -> None:
+    """In a dry run's child process before it starts: yield the processor to the rest."""
+    os.nice(NICENESS)
+
+
 #: As-flown coverage a case must reach (the dry run's own bar).
 MIN_COVERAGE = 0.995
 #: Wall seconds a case may take before it is stopped and failed.
@@ -132,7 +143,13 @@ def run_case(case: Case, folder: Path, speedup: float = SPEEDUP) -> Row:
     env = {**os.environ, "PYTHONUNBUFFERED": "1", "COLUMNS": "1000"}
     try:
         done = subprocess.run(
-            command, capture_output=True, text=True, timeout=CASE_TIMEOUT_S, env=env, check=False
+            command,
+            capture_output=True,
+            text=True,
+            timeout=CASE_TIMEOUT_S,
+            env=env,
+            check=False,
+            preexec_fn=yielding,
         )
         code, said = done.returncode, done.stderr
     except subprocess.TimeoutExpired:

@@ -545,10 +545,13 @@ class _Run:
                 break
             stream.next_cmd += 1
             off = self._pulse_off(stream, j) if command.fraction > 0 and not self.spray_on else None
-            kept = off is None or s <= command.t_s or self._late_pulse(stream, s, j, off)
-            if off is not None and not kept and stream.commands[off].t_s <= s:
-                stream.next_cmd = off + 1  # the whole pulse overtaken, off its point
-                continue
+            if off is not None and s > command.t_s:
+                # now, not the tick's start: sending the setpoint may have lagged
+                now = max(s, self.clock() - stream.start) if stream.warp is None else s
+                kept = self._late_pulse(stream, now, j, off)
+                if not kept and stream.commands[off].t_s <= now:
+                    stream.next_cmd = off + 1  # the whole pulse overtaken, off its point
+                    continue
             fraction = command.fraction
             if phase != "plan" and fraction > 0 and self.spec.spray.flow_mode == "speed":
                 fraction = round(max(fraction * stream.rate, MIN_FLOW_FRACTION), 3)  # on stays on
@@ -592,8 +595,6 @@ class _Run:
         when more than a tick), rather than cut short or overtaken by its off; else
         (False) it is left as it falls: a pulse due whole by then is not sprayed
         (``spray_skipped``), and its leg is not done (:meth:`_legs_done`)."""
-        if stream.warp is None:  # now, not the tick's start: sending the setpoint may lag
-            s = max(s, self.clock() - stream.start)
         first, last = stream.commands[on], stream.commands[off]
         t, track = self.schedule.t_s, self.schedule.position_ned_m
         was, now = ([np.interp(x, t, track[:, i]) for i in (0, 1)] for x in (first.t_s, s))
