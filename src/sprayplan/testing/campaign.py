@@ -29,7 +29,8 @@ from sprayplan.testing.fields import AUTOPILOTS, MODES, FieldCase, Size, generat
 
 #: How much a campaign's dry runs yield the processor (``nice``): CI flies them beside
 #: the SITL, whose offboard stream must keep its timing; they ride out lag by design
-#: (late pulses shifted, unsprayed legs re-flown).
+#: (late pulses shifted, unsprayed legs re-flown). The kill test's do not: niced, its
+#: killed runs lagged so far that a re-flown pulse went unsprayed.
 NICENESS = 10
 
 

@@ -30,7 +30,6 @@ from sprayplan.arrays import FloatArray
 from sprayplan.flight.asflown import runs, true_footprint
 from sprayplan.planning.coverage import CoveragePlan
 from sprayplan.planning.route import Leg
-from sprayplan.testing.campaign import yielding
 
 if TYPE_CHECKING:
     from sprayplan.pipeline import Plan
@@ -187,7 +186,7 @@ def kill_and_resume(
     journal = out / "flight" / "events.jsonl.part"
     out.mkdir(parents=True, exist_ok=True)
     said = (out / "killed-run.stderr").open("w")  # what the killed run said, to look at
-    first = subprocess.Popen(base, stdout=subprocess.DEVNULL, stderr=said, preexec_fn=yielding)
+    first = subprocess.Popen(base, stdout=subprocess.DEVNULL, stderr=said)
     started = time.monotonic()
     try:
         size = -1
@@ -215,7 +214,6 @@ def kill_and_resume(
         text=True,
         timeout=timeout_s,
         check=False,
-        preexec_fn=yielding,
     )
     errors = [line for line in resumed.stderr.splitlines() if "error" in line]
     plan = _planned(mission, autopilot, mode)
