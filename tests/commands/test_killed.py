@@ -27,6 +27,10 @@ SMALL = REPO / "tests" / "data" / "small.yaml"
 KILLS = 10
 #: The truth's sampling along the track (m): 0.04 s at 3 m/s, and the strip's projection.
 SAMPLE_M = 0.15
+#: The dry runs' speed-up: offboard at 10x, where the journal's "sprayed" points (the
+#: setpoint streamed) stay with the vehicle; at 20x beside two busy CI workers the stream
+#: ran ahead of it, and a resume left 0.5 % of the field between the two runs.
+SPEEDUP = {"offboard": 10.0, "mission": 20.0}
 
 
 @pytest.mark.slow
@@ -58,7 +62,7 @@ def test_a_dry_run_killed_while_spraying_resumes_to_cover_all_spraying_nothing_t
     cut_short, after, doubled = 0, [], []
     for k, sprayed_s in enumerate(instants_s):
         out = tmp_path / f"kill-{k}"
-        run = kill_and_resume(SMALL, out, autopilot, mode, float(sprayed_s), 20.0)
+        run = kill_and_resume(SMALL, out, autopilot, mode, float(sprayed_s), SPEEDUP[mode])
         assert run.killed_exit == -9, run  # it was still flying when killed
         assert run.resumed_exit == 0, run
         assert run.figures is not None
