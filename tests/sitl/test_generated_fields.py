@@ -27,6 +27,9 @@ from tests.sitl.flights import SPEEDUP, Flight, finish, start
 from tests.sitl.harness import REPO, Sitl
 from tests.sitl.test_arducopter import PUMP, SWAP_S, sitl_instance
 
+#: At most 10x: at 20x beside two busy CI workers the recorded truth of one field came
+#: out 0.2 m² short of its coverage (alone it was whole).
+FIELD_SPEEDUP = min(SPEEDUP, 10.0)
 HARDEST = json.loads((REPO / "tests" / "data" / "hardest_mission_fields.json").read_text())
 
 
@@ -43,11 +46,11 @@ def test_a_hard_generated_field_flies_in_mission_mode_keeping_every_promise(
     plan = plan_mission(spec, autopilot="ardupilot", mode="mission")
     flights = len(plan.sorties) or 1
     takeoff = flights_to_fly(plan, None, "")[0].spec.home_m  # home, or the refill point
-    with Sitl(plan.spec, sitl_instance(), SPEEDUP, home_m=takeoff) as sitl:
+    with Sitl(plan.spec, sitl_instance(), FIELD_SPEEDUP, home_m=takeoff) as sitl:
         out = tmp_path / "out"
         process = start(mission, "mission", sitl.url, out, sitl.speedup)
         planned_s = sum(s.schedule.duration_s for s in plan.sorties) or plan.schedule.duration_s
-        deadline = time.monotonic() + 3.0 * planned_s / SPEEDUP + 120.0 * flights
+        deadline = time.monotonic() + 3.0 * planned_s / FIELD_SPEEDUP + 120.0 * flights
         for k in range(2, flights + 1):  # the crew: a charged battery at each turnaround
             journal = out / f"flight-{k}" / "events.jsonl.part"
             while not (journal.exists() and "turnaround" in journal.read_text()):

@@ -43,12 +43,14 @@ def yielding() -> None:
 MIN_COVERAGE = 0.995
 #: Wall seconds a case may take before it is stopped and failed.
 CASE_TIMEOUT_S = 600.0
-#: The simulator's speed in a campaign (simulated seconds per wall second), both modes.
-#: Offboard at 20x the stream's 400 setpoints a wall second fall behind on a busy host
-#: now and then: late pulses held to their length, a leg whose spray never took re-flown
-#: (``spray_late``, ``refly`` in the logs). The campaign flies through them on purpose;
-#: six small offboard fields took 61 s at 20x and 94 s at 10x, every one covered.
+#: The simulator's speed in a campaign (simulated seconds per wall second): a mission
+#: flight's (the autopilot flies it, nothing is streamed) and an offboard one's. Offboard
+#: at 20x the stream's 400 setpoints a wall second fall behind on a busy host: late
+#: pulses are shifted to their length and legs whose spray never took are re-flown, but
+#: beside two busy CI workers a field was left 97 % covered, the simulator stepping a
+#: pulse's on and off together; at 10x the stream keeps up.
 SPEEDUP = 20.0
+OFFBOARD_SPEEDUP = 10.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -130,8 +132,10 @@ def cases(
 
 def run_case(case: Case, folder: Path, speedup: float = SPEEDUP) -> Row:
     """Write the case's mission into ``folder``, dry-run it in a process of its own and
-    score it (see the module docstring)."""
+    score it (see the module docstring); offboard at most :data:`OFFBOARD_SPEEDUP`."""
     field = case.field()
+    if case.mode == "offboard":
+        speedup = min(speedup, OFFBOARD_SPEEDUP)
     mission = field.write(folder)
     out = folder / case.name
     command = [
