@@ -391,7 +391,15 @@ class _Run:
         return s, phase
 
     def _start_refly(self, stream: _Stream, refly: Refly) -> None:
-        """Fly ``refly`` from now: its warp and its spray commands."""
+        """Fly ``refly`` from now: its warp and its spray commands (logged, with the
+        attempt it is at that leg)."""
+        self.log.event(
+            "refly",
+            leg=self.first_leg + refly.leg_index,
+            attempt=stream.reflown[refly.leg_index] + 1,
+            back_to_plan_t_s=round(refly.warp.phases[-1].s0, 2),
+            respray_from_plan_t_s=round(refly.respray_from_s, 2),
+        )
         stream.monitor.reset()
         stream.commands, stream.next_cmd = refly.commands, 0
         stream.shift_s, stream.shift_to = 0.0, -1
@@ -421,15 +429,7 @@ class _Run:
                 result="NOT_SPRAYED",
             )
         on_s = float(self.schedule.spray_intervals_s[i, 0])
-        refly = plan_refly(self.spec, self.schedule, s, on_s)
-        self.log.event(
-            "refly",
-            leg=leg,
-            attempt=stream.reflown[i] + 1,
-            back_to_plan_t_s=round(refly.warp.phases[-1].s0, 2),
-            respray_from_plan_t_s=round(refly.respray_from_s, 2),
-        )
-        return refly
+        return plan_refly(self.spec, self.schedule, s, on_s)
 
     def _legs_done(self, stream: _Stream, s: float, phase: str) -> int:
         """Log the legs finished by plan time ``s``; the number of the leg being flown.
@@ -658,13 +658,6 @@ class _Run:
                 f"{lost}, after {flight.refly_attempts} re-flights of that leg: spray off, "
                 "holding and coming down"
             )
-        self.log.event(
-            "refly",
-            leg=leg,
-            attempt=reflown[refly.leg_index] + 1,
-            back_to_plan_t_s=round(refly.warp.phases[-1].s0, 2),
-            respray_from_plan_t_s=round(refly.respray_from_s, 2),
-        )
         return refly
 
     async def wind_down(self, raise_problems: bool, sender: asyncio.Task[None] | None) -> None:
