@@ -15,6 +15,7 @@ import pytest
 from sprayplan.cli import main
 from sprayplan.mission import load_mission
 from sprayplan.pipeline import plan_mission
+from sprayplan.testing.campaign import SPEEDUP as CAMPAIGN_SPEEDUP
 from tests.conftest import MISSIONS
 
 #: dry runs against the SITL's recorded figures: the slow tier
@@ -41,9 +42,9 @@ def test_a_dry_run_on_the_ardupilot_flavour_flies_as_the_sitl_did(
     real = recorded(name)
     out = tmp_path / "run"
     args = ["dry-run", str(MISSIONS / f"{mission}.yaml"), "--flavor", "ardupilot"]
-    # mission mode streams nothing (the simulator flies the items): at 20x as the
+    # mission mode streams nothing (the simulator flies the items): as fast as the
     # campaign; offboard at 8x, the stream's timing part of the tracking compared
-    speedup = "20" if mode == "mission" else "8"
+    speedup = f"{CAMPAIGN_SPEEDUP:g}" if mode == "mission" else "8"
     args += ["--mode", mode, "--out", str(out), "--speedup", speedup, "--no-plot"]
     assert main(args) == 0
     dry = json.loads((out / "asflown.json").read_text())
