@@ -10,7 +10,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from sprayplan.commands import COMMANDS
+from sprayplan.commands import register_all
 from sprayplan.errors import MissionError, SprayplanError
 from sprayplan.version import __version__
 
@@ -19,8 +19,8 @@ EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The parser with every subcommand registered."""
+def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
+    """The parser with every subcommand registered, the one ``argv`` asks for whole."""
     parser = argparse.ArgumentParser(
         prog="sprayplan",
         description="Plan, upload and fly pesticide-spraying missions for multicopters.",
@@ -30,15 +30,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--debug", action="store_true", help="show tracebacks of failures (for bug reports)"
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for command in COMMANDS:
-        command.register(sub)
+    register_all(sub, list(argv))
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one command; return its exit code (also used by ``python -m sprayplan``)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    words = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(words).parse_args(words)
     try:
         code: int = args.run(args)
     except MissionError as exc:

@@ -75,3 +75,36 @@ def test_every_subcommand_has_help(command: str, capsys: pytest.CaptureFixture[s
         main([command, "--help"])
     assert exc.value.code == 0
     assert "usage: sprayplan " + command in capsys.readouterr().out
+
+
+#: What a command line that only lists the commands or prints the version must not load.
+HEAVY = ("numpy", "scipy", "shapely", "mavsdk", "pymavlink", "sprayplan.planning")
+
+
+@pytest.mark.parametrize("argv", [["--version"], ["--help"]])
+def test_help_and_version_load_no_command(argv: list[str]) -> None:
+    """``--help`` and ``--version`` import no command's module (they start at once)."""
+    script = (
+        "import sys\nfrom sprayplan.cli import main\ntry:\n    main(sys.argv[1:])\n"
+        "except SystemExit:\n    pass\n"
+        f"print(sorted(m for m in sys.modules if m.split('.')[0] in {HEAVY!r} "
+        f"or m.startswith({HEAVY!r})))"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", script, *argv], capture_output=True, text=True, check=True
+    )
+    assert done.stdout.splitlines()[-1] == "[]", done.stdout
+
+
+def test_each_commands_help_names_its_own_arguments(capsys: pytest.CaptureFixture[str]) -> None:
+    """A command's ``--help`` loads that command and shows its arguments."""
+    from sprayplan.commands import COMMANDS
+
+    for command in COMMANDS:
+        with pytest.raises(SystemExit) as done:
+            main([command.name, "--help"])
+        assert done.value.code == 0
+        shown = capsys.readouterr().out
+        assert shown.startswith(f"usage: sprayplan {command.name}") and command.help in " ".join(
+            shown.split()
+        ), shown

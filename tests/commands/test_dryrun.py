@@ -44,13 +44,6 @@ ASFLOWN_KEYS = {
 }
 
 
-#: The sortie dry runs' speed-up by mode: offboard at 8x, the stream's timing part of what
-#: is tested; in mission mode the simulator flies the items and the ground station keeps
-#: the vehicle's clock, at 20x as in the campaign. A dry run whose as-applied record is
-#: compared with the truth stays at 8x (see :func:`assert_applied_matches_truth`).
-SPEEDUP = {"offboard": "8", "mission": "20"}
-
-
 def dry_run(out: Path, *extra: str) -> dict[str, Any]:
     """``sprayplan dry-run`` of the small mission at 8x; its as-flown score."""
     args = ["dry-run", str(SMALL), "--out", str(out), "--speedup", "8", "--no-plot", *extra]
@@ -532,8 +525,7 @@ def test_a_field_of_two_tanks_and_more_is_dry_run_as_three_sorties_with_refills(
     spec = load_mission(mission)
     assert spec.refill_m == refill
     out = tmp_path / "run"
-    speedup = SPEEDUP["mission" if "mission" in how else "offboard"]
-    args = ["dry-run", str(mission), "--out", str(out), "--speedup", speedup, "--no-plot", *how]
+    args = ["dry-run", str(mission), "--out", str(out), "--speedup", "8", "--no-plot", *how]
     assert main(args) == 0
     if refill is not None:  # the truth taken as starting there covers the target
         from sprayplan.flight.asflown import score, truth_in_mission_frame
@@ -728,7 +720,7 @@ def test_a_tank_that_runs_dry_mid_sortie_ends_its_spraying_and_carries_the_rest_
     assert "tank_level_battery" in text
     mission.write_text(text)
     out = tmp_path / "run"
-    args = ["dry-run", str(mission), "--out", str(out), "--speedup", SPEEDUP[mode], "--no-plot"]
+    args = ["dry-run", str(mission), "--out", str(out), "--speedup", "8", "--no-plot"]
     faults = f"tank_l={loaded_l}"
     assert main([*args, "--faults", faults, "--mode", mode, "--flavor", flavor]) == 0
     err = " ".join(capsys.readouterr().err.split())

@@ -42,8 +42,8 @@ def test_a_dry_run_on_the_ardupilot_flavour_flies_as_the_sitl_did(
     real = recorded(name)
     out = tmp_path / "run"
     args = ["dry-run", str(MISSIONS / f"{mission}.yaml"), "--flavor", "ardupilot"]
-    # mission mode streams nothing (the simulator flies the items): as fast as the
-    # campaign; offboard at 8x, the stream's timing part of the tracking compared
+    # mission mode streams nothing (the simulator flies the items): at the campaign's
+    # speed; offboard at 8x, the stream's timing part of the tracking compared
     speedup = f"{CAMPAIGN_SPEEDUP:g}" if mode == "mission" else "8"
     args += ["--mode", mode, "--out", str(out), "--speedup", speedup, "--no-plot"]
     assert main(args) == 0

@@ -55,8 +55,6 @@ from sprayplan.vehicle.procedures import fly_plan
 from sprayplan.vehicle.sim import SimAutopilot, free_udp_port, running, udp_link
 from sprayplan.vehicle.sim.config import config_for
 
-HELP = "plan a mission and fly it against the built-in simulated autopilot, then score it"
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("mission", type=Path, metavar="MISSION")

@@ -56,8 +56,6 @@ from sprayplan.vehicle.procedures import fly_plan, plan_needs
 from sprayplan.vehicle.tank import TANK_EMPTY_PERCENT, TANK_SLACK_PERCENT
 from sprayplan.vehicle.waits import within
 
-HELP = "fly a mission on a vehicle through MAVSDK (offboard or as an uploaded mission)"
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(

@@ -13,8 +13,6 @@ from sprayplan.files import write_text_atomic
 from sprayplan.mission import check_mission
 from sprayplan.mission.farm_import import mission_document, read_farm_file
 
-HELP = "turn a KML/KMZ, shapefile, GeoPackage or QGroundControl .plan into a mission YAML"
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("file", type=Path, metavar="FILE", help=".kml .kmz .shp .gpkg .plan")

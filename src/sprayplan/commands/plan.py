@@ -23,8 +23,6 @@ from sprayplan.commands.common import PlanProgress, load
 from sprayplan.output.plan_folder import write_plan
 from sprayplan.pipeline import plan_mission
 
-HELP = "plan a mission: convex pieces, strips, route; write plan.json, report.json, maps"
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("mission", type=Path, metavar="MISSION")

@@ -22,8 +22,6 @@ from sprayplan.vehicle.sim import Faults, SimAutopilot, SimConfig, udp_link
 from sprayplan.vehicle.sim.config import flavour_params, speedup_params
 from sprayplan.vehicle.sim.dynamics import flavour_dynamics
 
-HELP = "run the simulated autopilot (PX4 or ArduPilot flavour) on a MAVLink UDP link"
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--flavor", choices=("px4", "ardupilot"), default="px4")

@@ -22,8 +22,6 @@ from sprayplan.vehicle.log import FlightLog, log_folder
 from sprayplan.vehicle.mavsdk_link import connected
 from sprayplan.vehicle.mission_mode import upload_only
 
-HELP = "upload a mission's items (spray commands included) and verify them, without flying"
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(

@@ -10,8 +10,6 @@ from pathlib import Path
 from sprayplan.errors import Problem
 from sprayplan.mission import MissionSpec, check_mission
 
-HELP = "check mission files: one line per problem (FILE:LINE: key: what; what to do)"
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("missions", nargs="+", type=Path, metavar="MISSION")

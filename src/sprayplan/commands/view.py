@@ -9,8 +9,6 @@ from pathlib import Path
 from sprayplan.files import write_text_atomic
 from sprayplan.output.map_files import folder_map
 
-HELP = "write the map page (one offline HTML file) of a plan, dry-run or flight folder"
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("folder", type=Path, metavar="DIR", help="PLANDIR or FLIGHTDIR")

@@ -44,15 +44,14 @@ MIN_COVERAGE = 0.995
 #: Wall seconds a case may take before it is stopped and failed.
 CASE_TIMEOUT_S = 600.0
 #: The simulator's speed in a campaign (simulated seconds per wall second): a mission
-#: flight's and an offboard one's. In mission mode the autopilot flies the items and
-#: nothing is streamed: the simulator steps as fast as it can (near 40x on this project's
-#: two-core machines) and the ground station keeps the vehicle's clock, so a simulator
-#: that falls behind flies the same flight, only later. Offboard at 20x the stream's 400
-#: setpoints a wall second fall behind on a busy host: late pulses are shifted to their
-#: length and legs whose spray never took are re-flown, but beside two busy CI workers a
-#: field was left 97 % covered, the simulator stepping a pulse's on and off together; at
-#: 10x the stream keeps up.
-SPEEDUP = 40.0
+#: flight's and an offboard one's. In mission mode nothing is streamed, but not faster
+#: than 20x: near 40x the simulator steps without pause, a whole core even when niced,
+#: and beside it in CI the SITL's offboard stream (400 setpoints a wall second) lost its
+#: timing. Offboard at 20x the stream's 400 setpoints a wall second fall behind on a busy
+#: host: late pulses are shifted to their length and legs whose spray never took are
+#: re-flown, but beside two busy CI workers a field was left 97 % covered, the simulator
+#: stepping a pulse's on and off together; at 10x the stream keeps up.
+SPEEDUP = 20.0
 OFFBOARD_SPEEDUP = 10.0
 
 
