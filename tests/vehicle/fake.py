@@ -32,9 +32,6 @@ from sprayplan.vehicle.interface import (
 
 T = TypeVar("T")
 
-#: A command's round trip to the fake and back (it acts at its end).
-ROUND_TRIP_S = 0.02
-
 
 class _AdvancingSelector(selectors.DefaultSelector):
     """Never blocks: a wait for the next timer moves the loop's virtual clock there."""
@@ -155,7 +152,7 @@ class FakeVehicle:
 
     async def _command(self, name: str, *args: Any) -> None:
         """Record the command; lose it if told to, or if the link is down."""
-        await asyncio.sleep(ROUND_TRIP_S)
+        await asyncio.sleep(0.02)  # the round trip
         if not self.link_up() or self.lose.get(name, 0) > 0:
             if self.lose.get(name, 0) > 0:
                 self.lose[name] -= 1

@@ -27,13 +27,7 @@ from sprayplan.vehicle.procedures import fly_plan
 from sprayplan.vehicle.spray_output import SprayWiring
 from sprayplan.vehicle.tracking import TRACKING_GRACE_S
 from tests.conftest import MISSIONS
-from tests.vehicle.fake import (
-    ROUND_TRIP_S,
-    CommandLostError,
-    FakeVehicle,
-    VirtualTimeLoop,
-    run_virtual,
-)
+from tests.vehicle.fake import CommandLostError, FakeVehicle, VirtualTimeLoop, run_virtual
 
 MISSION = MISSIONS / "geodetic.yaml"  # 10 spray legs, 161 s
 #: The fingerprint the flights here log for their plan.
@@ -131,10 +125,6 @@ def test_a_nominal_flight_streams_on_time_and_sprays_every_leg(tmp_path: Path) -
     assert [e["leg"] for e in events if e["event"] == "leg_done"] == list(range(1, legs + 1))
     assert len(spray_on_intervals(vehicle, spec)) == legs
     assert vehicle.spray[-1][1] == off_value(spec)
-    # each spray command handed over on its own time between two ticks: every leg as
-    # long as planned, not rounded to the setpoint period
-    sprayed = np.diff(np.array(spray_on_intervals(vehicle, spec)), axis=1).ravel()
-    assert np.allclose(sprayed, np.diff(schedule.spray_intervals_s, axis=1).ravel(), atol=1e-6)
 
 
 def _gust(start_s: float, metres: float, duration_s: float) -> Any:
@@ -728,15 +718,6 @@ def _pulse_on_s(tmp_path: Path, plan: Plan) -> float:
     return spray_on_intervals(vehicle, plan.spec)[0][0]
 
 
-def _tick_before_s(plan: Plan) -> float:
-    """How long before the pulse's spray-on is handed over the setpoint tick before it
-    falls, and its round trip to the fake (the on is handed over on its own time, between
-    two ticks): a hold-up from that tick on is one the on falls into."""
-    on_s = plan.schedule.commands[0].t_s
-    ticks = plan.schedule.t_s
-    return float(on_s - ticks[np.searchsorted(ticks, on_s) - 1]) + ROUND_TRIP_S
-
-
 def test_a_pulse_overtaken_by_a_held_up_loop_is_sprayed_late_for_its_own_length(
     tmp_path: Path,
 ) -> None:
@@ -744,9 +725,8 @@ def test_a_pulse_overtaken_by_a_held_up_loop_is_sprayed_late_for_its_own_length(
     the on is sent and the off held back for the pulse's length, so the point is sprayed
     (late by the hold-up, logged) instead of its on being overtaken by its off."""
     plan = _first_leg_a_pulse(pulse_s=0.05)
-    before_s = _tick_before_s(plan)
     on_s = _pulse_on_s(tmp_path, plan)
-    vehicle = _HeldUp(plan.spec, at_s=on_s - before_s - 1e-6, for_s=before_s - ROUND_TRIP_S + 0.07)
+    vehicle = _HeldUp(plan.spec, at_s=on_s - 0.08, for_s=0.1)
     events, error = fly(tmp_path / "held", vehicle, plan=plan)
     assert error is None
     late = [e for e in events if e["event"] == "spray_late"]
@@ -770,10 +750,7 @@ def test_a_pulse_whose_on_was_late_keeps_its_length(
     plan = _first_leg_a_pulse(pulse_s=0.3, flows=flows)
     on_s = _pulse_on_s(tmp_path, plan)
     tick_s = 1.0 / plan.spec.planning.setpoint_rate_hz
-    before_s = _tick_before_s(plan)  # the on taken 1.2 ticks late, 0.22 m on
-    vehicle = _HeldUp(
-        plan.spec, at_s=on_s - before_s - 1e-6, for_s=before_s - ROUND_TRIP_S + 1.2 * tick_s
-    )
+    vehicle = _HeldUp(plan.spec, at_s=on_s - 0.6 * tick_s, for_s=tick_s)  # 0.19 m on
     events, error = fly(tmp_path / "held", vehicle, plan=plan)
     assert error is None
     late = [e for e in events if e["event"] == "spray_late"]

@@ -3,9 +3,8 @@
 The sequence: wait for health, arm, take off to spray altitude with the autopilot, start
 the setpoint stream (PX4 wants it running before the switch), switch to offboard, stream
 position + velocity + acceleration setpoints from the plan on monotonic deadlines (a late
-tick skips ahead instead of bunching up), issue the spray commands at their own times
-(already early by the nozzle latency; between two ticks, not at the tick after), then
-stop offboard and land, return or hold per
+tick skips ahead instead of bunching up), issue the spray commands at their times (already
+early by the nozzle latency), then stop offboard and land, return or hold per
 ``flight.end``. Written against :class:`sprayplan.vehicle.interface.Vehicle`.
 
 Monitoring: while spraying, the vehicle's distance from the planned track must stay within
@@ -337,31 +336,8 @@ class _Run:
             self._journal_sprayed(stream, leg)
             if stream.warp is None and stream.k == len(times) - 1:
                 break
-            await self._to_next_tick(stream, phase)
+            await asyncio.sleep(max(0.0, self._until_next_tick(stream) / self.speedup))
         self.log.event("stream_done", setpoints=stream.k + 1)
-
-    async def _to_next_tick(self, stream: _Stream, phase: str) -> None:
-        """Sleep until the next setpoint is due; on the plan, a spray command due before
-        it is handed over on its own time on the way, not at the tick after: a point's
-        pulse (a tenth of a second, two ticks) then keeps its place by the whole of the
-        tracking tolerance's slack for a host's lag, none of it lost to the tick."""
-        wait_s = self._until_next_tick(stream)
-        while stream.warp is None and phase == "plan" and not self.dry:
-            due_s = self._next_command_s(stream)
-            if due_s is None or due_s - (self.clock() - stream.start) >= wait_s:
-                break
-            await asyncio.sleep(max(0.0, due_s - (self.clock() - stream.start)) / self.speedup)
-            self._issue_spray(stream, max(due_s, self.clock() - stream.start), phase)
-            wait_s = self._until_next_tick(stream)
-        await asyncio.sleep(max(0.0, wait_s / self.speedup))
-
-    @staticmethod
-    def _next_command_s(stream: _Stream) -> float | None:
-        """Plan time the next spray command is due (a late pulse's shifted), if any."""
-        j = stream.next_cmd
-        if j >= len(stream.commands):
-            return None
-        return stream.commands[j].t_s + (stream.shift_s if j <= stream.shift_to else 0.0)
 
     def _journal_sprayed(self, stream: _Stream, leg: int) -> None:
         """While a leg's liquid lands (its spray on for a latency), where: the planned
@@ -612,8 +588,8 @@ class _Run:
 
     def _late_pulse(self, stream: _Stream, s: float, on: int, off: int) -> bool:
         """A pulse's spray-on (a point's, a tenth of a second; command ``on``, its off
-        ``off``) taken at plan time ``s``, later than due: the loop held up (a busy host)
-        past part or all of the pulse. When the plan has moved less than
+        ``off``) taken at plan time ``s``, later than due: by a tick at most as the loop
+        runs, or held up past part or all of the pulse. When the plan has moved less than
         the tracking tolerance since the on was due, the pulse's commands are shifted by
         that lateness, so it is sprayed whole and as planned, late by the hold-up (logged
         when more than a tick), rather than cut short or overtaken by its off; else
