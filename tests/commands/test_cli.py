@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from sprayplan.cli import main
+from sprayplan.commands import COMMANDS, Command
 from tests.conftest import MISSIONS
 from tests.mission.test_load import BASE
 
@@ -69,12 +70,15 @@ def test_installed_program_reports_without_traceback(tmp_path: Path) -> None:
     assert proc.stderr.count("\n") == 1 and "not valid YAML" in proc.stderr
 
 
-@pytest.mark.parametrize("command", ["validate"])
-def test_every_subcommand_has_help(command: str, capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize("command", COMMANDS, ids=lambda c: c.name)
+def test_every_subcommand_has_help(command: Command, capsys: pytest.CaptureFixture[str]) -> None:
+    """A command's ``--help`` loads that command and shows its usage and its one line."""
     with pytest.raises(SystemExit) as exc:
-        main([command, "--help"])
+        main([command.name, "--help"])
     assert exc.value.code == 0
-    assert "usage: sprayplan " + command in capsys.readouterr().out
+    shown = capsys.readouterr().out
+    assert "usage: sprayplan " + command.name in shown
+    assert command.help in " ".join(shown.split()), shown
 
 
 #: What a command line that only lists the commands or prints the version must not load.
@@ -94,17 +98,3 @@ def test_help_and_version_load_no_command(argv: list[str]) -> None:
         [sys.executable, "-c", script, *argv], capture_output=True, text=True, check=True
     )
     assert done.stdout.splitlines()[-1] == "[]", done.stdout
-
-
-def test_each_commands_help_names_its_own_arguments(capsys: pytest.CaptureFixture[str]) -> None:
-    """A command's ``--help`` loads that command and shows its arguments."""
-    from sprayplan.commands import COMMANDS
-
-    for command in COMMANDS:
-        with pytest.raises(SystemExit) as done:
-            main([command.name, "--help"])
-        assert done.value.code == 0
-        shown = capsys.readouterr().out
-        assert shown.startswith(f"usage: sprayplan {command.name}") and command.help in " ".join(
-            shown.split()
-        ), shown
